@@ -1,0 +1,42 @@
+# softik: the pipeline's one interface. `make` lists the targets.
+# Stage targets are real files, so an up-to-date `make all` does nothing.
+
+.DEFAULT_GOAL := help
+.DELETE_ON_ERROR:
+SHELL := /bin/bash
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+SOFTIK := $(VENV)/bin/softik
+STAMP := $(VENV)/.installed
+
+.PHONY: help all test bench lint clean clean-venv finger
+
+help: ## Show this list of targets
+	@grep -hE '^[a-zA-Z_./-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | awk -F'\t' '{printf "  \033[36m%-14s\033[0m %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+all: $(STAMP) ## Bootstrap .venv and run the whole pipeline on the virtual rig
+
+test: $(STAMP) ## Run the test suite (what CI runs)
+	$(PY) -m pytest -q
+
+bench: $(STAMP) ## Run the benchmarks (benchmarks/bench_*.py) and print their figures
+	@set -e; for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b; done
+
+lint: $(STAMP) ## Check style with ruff
+	$(PY) -m ruff check pipeline tests benchmarks
+	$(PY) -m ruff format --check pipeline tests benchmarks
+
+clean: ## Remove generated data, models and reports (keeps .venv)
+	find data models -mindepth 1 ! -name README.md -exec rm -rf {} +
+	rm -rf reports .pytest_cache
+
+clean-venv: ## Remove .venv too
+	rm -rf $(VENV)

@@ -1,0 +1,5 @@
+"""``python -m pipeline.cli``: the same as the ``softik`` command."""
+
+from pipeline.cli import main
+
+main()

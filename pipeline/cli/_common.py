@@ -1,0 +1,59 @@
+"""Helpers shared by the CLI command modules: the params file and argument parsing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import ConfigError
+from pipeline.params import load_params
+
+__all__ = ["set_params_path", "params", "params_path", "parse_floats", "parse_ints"]
+
+_params_path: Path | None = None
+
+
+def set_params_path(path: Path | None) -> None:
+    """Remember the ``--params`` option of the root command."""
+    global _params_path
+    _params_path = path
+
+
+def params_path() -> Path | None:
+    """The ``--params`` path given on the command line, if any."""
+    return _params_path
+
+
+def params() -> dict[str, Any]:
+    """The parsed params file chosen by ``--params``, ``$SOFTIK_PARAMS`` or ``./params.toml``."""
+    return load_params(_params_path)
+
+
+def parse_floats(text: str, what: str) -> list[float]:
+    """Parse ``"1,2.5,3"`` into floats, or raise a ConfigError naming ``what``."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip() != ""]
+    except ValueError as e:
+        raise ConfigError(f"{what} must be comma-separated numbers, like 300,0; got {text!r}") from e
+    if not values:
+        raise ConfigError(f"{what} must hold at least one number, like 300,0; got {text!r}")
+    return values
+
+
+def parse_ints(text: str, what: str) -> list[int]:
+    """Parse ``"1,3,5"`` or ranges ``"1-5"`` into ints, or raise a ConfigError naming ``what``."""
+    out: list[int] = []
+    try:
+        for part in (p.strip() for p in text.split(",")):
+            if not part:
+                continue
+            if "-" in part[1:]:
+                lo, hi = part.split("-", 1)
+                out.extend(range(int(lo), int(hi) + 1))
+            else:
+                out.append(int(part))
+    except ValueError as e:
+        raise ConfigError(f"{what} must be integers or ranges, like 1-5 or 1,3,9; got {text!r}") from e
+    if not out:
+        raise ConfigError(f"{what} must hold at least one integer; got {text!r}")
+    return out

@@ -1,0 +1,7 @@
+"""Imports every command module so that its commands attach to :data:`pipeline.cli.app`.
+
+One line per module; keep them sorted. Each module imports heavy libraries inside its
+commands only.
+"""
+
+from pipeline.cli import info  # noqa: F401

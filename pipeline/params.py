@@ -1,0 +1,70 @@
+"""Loading ``params.toml``: every pipeline parameter, grouped by stage.
+
+The file is found at the path given on the command line (``softik --params FILE``), else in
+``$SOFTIK_PARAMS``, else as ``./params.toml``. Each stage reads its own table and records it,
+with a hash, in the artifacts it writes, so a stage whose inputs and parameters did not change
+can skip its work.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from pipeline._io import canonical_json
+from pipeline.errors import ConfigError
+
+__all__ = ["find_params_file", "load_params", "section", "params_hash"]
+
+
+def find_params_file(path: str | os.PathLike[str] | None = None) -> Path:
+    """Return the params file to use: ``path``, ``$SOFTIK_PARAMS`` or ``./params.toml``."""
+    if path is not None:
+        p = Path(path)
+    elif os.environ.get("SOFTIK_PARAMS"):
+        p = Path(os.environ["SOFTIK_PARAMS"])
+    else:
+        p = Path("params.toml")
+    if not p.is_file():
+        raise ConfigError(f"params file {str(p)!r} not found; run from the softik checkout or pass --params FILE")
+    return p
+
+
+def load_params(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Parse the params file into nested dicts.
+
+    Raises:
+        ConfigError: The file is missing or is not valid TOML (the message gives the line).
+    """
+    p = find_params_file(path)
+    try:
+        with open(p, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: invalid TOML: {e}; fix the file") from e
+
+
+def section(params: dict[str, Any], dotted: str) -> dict[str, Any]:
+    """Return the table ``dotted`` (for example ``"rig.finger"``) of ``params``.
+
+    Raises:
+        ConfigError: The table is missing.
+    """
+    node: Any = params
+    for i, key in enumerate(dotted.split(".")):
+        if not isinstance(node, dict) or key not in node:
+            have = sorted(node) if isinstance(node, dict) else []
+            where = ".".join(dotted.split(".")[:i]) or "top level"
+            raise ConfigError(f"params.toml has no table [{dotted}] (missing {key!r} under {where}; present: {have})")
+        node = node[key]
+    if not isinstance(node, dict):
+        raise ConfigError(f"params.toml entry {dotted!r} must be a table, not {type(node).__name__}")
+    return node
+
+
+def params_hash(obj: Any) -> str:
+    """sha256 of the canonical JSON of ``obj``: equal parameters give equal hashes."""
+    return hashlib.sha256(canonical_json(obj).encode("utf-8")).hexdigest()
