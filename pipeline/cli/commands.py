@@ -5,3 +5,4 @@ commands only.
 """
 
 from pipeline.cli import info  # noqa: F401
+from pipeline.cli import rig  # noqa: F401
