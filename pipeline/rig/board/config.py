@@ -1,0 +1,166 @@
+"""How the host reaches and drives the motor board: the ``[serial]`` table of ``params.toml``.
+
+The motor limits are the robot's (they live with the rig's parameters) and are passed in; the
+rest (protocol, port, timing, retries, motion settings) is the serial line's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import ConfigError
+
+__all__ = ["BoardConfig", "PROTOCOLS", "BACKENDS"]
+
+PROTOCOLS = ("softik", "learning-cube")
+BACKENDS = ("virtual", "port")
+
+
+def _ints(name: str, value: Any, n: int) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.ndim == 0:
+        arr = np.full(n, arr)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr.astype(float))):
+        raise ConfigError(
+            f"[serial] {name} must be one number or {n} numbers (one per motor), got {value!r}"
+        )
+    arr = np.rint(arr.astype(float)).astype(np.int64)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class BoardConfig:
+    """Everything the host driver needs to talk to a motor board.
+
+    Attributes:
+        min_steps: Lower motor limits [steps], shape (P,).
+        max_steps: Upper motor limits [steps], shape (P,).
+        max_speed: Cruise speed per motor [steps/s], shape (P,).
+        acceleration: Acceleration per motor [steps/s²], shape (P,).
+        protocol: ``"softik"`` (binary, COBS + CRC-16) or ``"learning-cube"`` (JSON lines).
+        backend: ``"virtual"`` (emulated board on a pseudo-terminal) or ``"port"`` (``port``).
+        port: Device path of a real board, such as ``/dev/ttyACM0``.
+        baud: Line speed [bit/s]; the learning-cube firmware uses 9600.
+        timeout: How long to wait for one reply before retrying [s].
+        retries: Retries of one command after a timeout or a bad frame.
+        ready_timeout: How long to wait for the board after opening the port (it resets) [s].
+        move_timeout: How long a move may take before the board counts as dead [s].
+        poll_interval: Pause between ``state`` polls while the motors move [s].
+    """
+
+    min_steps: np.ndarray
+    max_steps: np.ndarray
+    max_speed: np.ndarray
+    acceleration: np.ndarray
+    protocol: str = "softik"
+    backend: str = "virtual"
+    port: str = "/dev/ttyACM0"
+    baud: int = 115200
+    timeout: float = 0.2
+    retries: int = 5
+    ready_timeout: float = 3.0
+    move_timeout: float = 60.0
+    poll_interval: float = 0.002
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        n = np.asarray(self.min_steps).size
+        for name in ("min_steps", "max_steps", "max_speed", "acceleration"):
+            object.__setattr__(self, name, _ints(name, getattr(self, name), n))
+        if (
+            np.any(self.min_steps > self.max_steps)
+            or np.any(self.min_steps > 0)
+            or np.any(self.max_steps < 0)
+        ):
+            raise ConfigError(
+                f"motor limits must satisfy min <= 0 <= max (the board starts at 0), got min {self.min_steps.tolist()} max {self.max_steps.tolist()}"
+            )
+        if np.any(self.max_speed <= 0) or np.any(self.acceleration <= 0):
+            raise ConfigError(
+                "[serial] max_speed and acceleration must be positive [steps/s, steps/s²]"
+            )
+        if self.protocol not in PROTOCOLS:
+            raise ConfigError(
+                f"[serial] protocol must be one of {list(PROTOCOLS)}, got {self.protocol!r}"
+            )
+        if self.backend not in BACKENDS:
+            raise ConfigError(
+                f"[serial] backend must be one of {list(BACKENDS)}, got {self.backend!r}"
+            )
+        for name in ("timeout", "ready_timeout", "move_timeout", "poll_interval"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(
+                    f"[serial] {name} must be positive [s], got {getattr(self, name)}"
+                )
+        if self.retries < 0 or self.baud <= 0:
+            raise ConfigError(
+                f"[serial] retries must be >= 0 and baud positive, got {self.retries}, {self.baud}"
+            )
+
+    @property
+    def n_motors(self) -> int:
+        """Number of motors P."""
+        return int(self.min_steps.size)
+
+    @classmethod
+    def from_params(cls, table: dict[str, Any], min_steps: Any, max_steps: Any) -> BoardConfig:
+        """Build from the ``[serial]`` table and the robot's motor limits [steps].
+
+        Raises:
+            ConfigError: An unknown key or a bad value (the message names it).
+        """
+        known = {
+            "max_speed",
+            "acceleration",
+            "protocol",
+            "backend",
+            "port",
+            "baud",
+            "timeout",
+            "retries",
+            "ready_timeout",
+            "move_timeout",
+            "poll_interval",
+        }
+        kwargs = {k: v for k, v in table.items() if k in known}
+        unknown = sorted(k for k, v in table.items() if k not in known and not isinstance(v, dict))
+        if unknown:
+            raise ConfigError(f"[serial] has unknown keys {unknown}; known: {sorted(known)}")
+        missing = sorted({"max_speed", "acceleration"} - set(kwargs))
+        if missing:
+            raise ConfigError(f"[serial] is missing {missing} [steps/s, steps/s²]")
+        extra = {k: v for k, v in table.items() if isinstance(v, dict)}
+        return cls(
+            min_steps=np.asarray(min_steps), max_steps=np.asarray(max_steps), extra=extra, **kwargs
+        )
+
+    def check_limits(self, alpha: np.ndarray) -> np.ndarray:
+        """Return ``alpha`` as whole steps, or raise if any lies outside the limits.
+
+        Args:
+            alpha: Motor positions [steps], shape (P,).
+
+        Raises:
+            MotorLimitError: Wrong length, not whole steps, or outside [min, max].
+        """
+        from pipeline.errors import MotorLimitError
+
+        a = np.asarray(alpha, dtype=float)
+        if a.shape != (self.n_motors,) or not np.all(np.isfinite(a)):
+            raise MotorLimitError(
+                f"a move needs {self.n_motors} finite motor positions [steps], got {np.asarray(alpha).tolist()}"
+            )
+        steps = np.rint(a).astype(np.int64)
+        if np.any(np.abs(a - steps) > 1e-9):
+            raise MotorLimitError(f"motor positions must be whole steps, got {a.tolist()}")
+        bad = np.flatnonzero((steps < self.min_steps) | (steps > self.max_steps))
+        if bad.size:
+            i = int(bad[0])
+            raise MotorLimitError(
+                f"motor {i} position {int(steps[i])} is outside its limits [{int(self.min_steps[i])}, {int(self.max_steps[i])}] steps; nothing was sent"
+            )
+        return steps

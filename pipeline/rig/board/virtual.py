@@ -1,0 +1,158 @@
+"""The virtual motor board: emulated firmware behind a pseudo-terminal, opened like a real port.
+
+:class:`VirtualBoard` opens a pty pair (``os.openpty``) and runs the firmware of
+:mod:`pipeline.rig.board._firmware` in a thread on the master side. The host opens
+:attr:`VirtualBoard.path` (``/dev/pts/N``) with pyserial exactly as it would ``/dev/ttyACM0``.
+As an Arduino does, the board resets when the port is opened (the emulation notices the slave
+side being opened) and announces itself after a boot delay.
+
+Time on the board is simulated: ``time_scale`` simulated seconds pass per real second, so a
+sweep of slow stepper moves runs in a fraction of the time. Faults (:mod:`.faults`) are injected
+on the line. The finger of the virtual rig is solved at :meth:`VirtualBoard.physical_positions`.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import select
+import threading
+import time
+import tty
+
+import numpy as np
+
+from pipeline.errors import ConfigError
+from pipeline.rig.board._firmware import CubeFirmware, Firmware, SoftikFirmware
+from pipeline.rig.board.faults import FaultInjector, Faults
+
+__all__ = ["VirtualBoard"]
+
+
+class VirtualBoard:
+    """An emulated motor board on a pseudo-terminal.
+
+    Args:
+        n_motors: Motors on the board.
+        protocol: ``"softik"`` or ``"learning-cube"``.
+        max_speed: Power-on cruise speed [steps/s], shape (P,) or scalar.
+        acceleration: Power-on acceleration [steps/s²], shape (P,) or scalar.
+        time_scale: Simulated seconds per real second (1 = real time).
+        boot_delay: Simulated time from reset to ready [s].
+        faults: Faults to inject on the line.
+    """
+
+    def __init__(
+        self,
+        n_motors: int,
+        protocol: str = "softik",
+        max_speed: object = 800,
+        acceleration: object = 4000,
+        time_scale: float = 1.0,
+        boot_delay: float = 0.5,
+        faults: Faults | None = None,
+    ) -> None:
+        if not time_scale > 0 or n_motors < 1:
+            raise ConfigError(
+                f"virtual board needs time_scale > 0 and n_motors >= 1, got {time_scale}, {n_motors}"
+            )
+        speed = np.broadcast_to(np.asarray(max_speed, float), (n_motors,))
+        accel = np.broadcast_to(np.asarray(acceleration, float), (n_motors,))
+        kinds: dict[str, type[Firmware]] = {"softik": SoftikFirmware, "learning-cube": CubeFirmware}
+        if protocol not in kinds:
+            raise ConfigError(
+                f"virtual board protocol must be one of {sorted(kinds)}, got {protocol!r}"
+            )
+        self.firmware: Firmware = kinds[protocol](n_motors, speed, accel, boot_delay)
+        self.faults = FaultInjector(faults or Faults())
+        self.time_scale = float(time_scale)
+        self._master, slave = os.openpty()
+        tty.setraw(slave)
+        self.path = os.ttyname(slave)
+        os.close(slave)  # reads on the master fail with EIO until the host opens the slave
+        self._t0 = time.monotonic()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(
+            target=self._run, name=f"virtual-board {self.path}", daemon=True
+        )
+        self.opened = 0  # times the host opened the port
+        self.dead = False
+
+    def __enter__(self) -> VirtualBoard:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def start(self) -> None:
+        """Power the board on (start the emulation thread)."""
+        self._thread.start()
+
+    def close(self) -> None:
+        """Power off: stop the thread and close the pseudo-terminal."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5)
+        if self._master >= 0:
+            os.close(self._master)
+            self._master = -1
+
+    def sim_time(self) -> float:
+        """Simulated time since power-on [s]."""
+        return (time.monotonic() - self._t0) * self.time_scale
+
+    def physical_positions(self) -> np.ndarray:
+        """Where the motors physically are now [steps], shape (P,)."""
+        return self.firmware.physical_positions(self.sim_time())
+
+    def _run(self) -> None:
+        port_open = False
+        pending: list[tuple[float, bytes]] = []  # (real time, bytes) of delayed replies
+        while not self._stop.is_set():
+            wait = 0.002
+            nxt = self.firmware.next_due()
+            if nxt is not None:
+                wait = min(wait, max(0.0, (nxt - self.sim_time()) / self.time_scale))
+            try:
+                readable = select.select([self._master], [], [], wait)[0]
+                data = os.read(self._master, 4096) if readable else b""
+            except OSError as e:
+                if e.errno != errno.EIO:
+                    raise
+                port_open = False  # nobody has the port open
+                time.sleep(0.002)
+                continue
+            if not port_open:
+                port_open = True
+                self.opened += 1
+                self.firmware.reset(self.sim_time())  # opening the port resets the board (DTR)
+            if data and not self.dead:
+                data, action = self.faults.command(data)
+                if action == "dead":
+                    self.dead = True
+                elif action == "reset":
+                    self.firmware.reset(self.sim_time())
+                elif data:
+                    self.firmware.receive(data, self.sim_time())
+            if self.dead:
+                continue
+            now_real = time.monotonic()
+            for reply in self.firmware.due(self.sim_time()):
+                out, delay = self.faults.reply(reply)
+                if out:
+                    pending.append((now_real + delay, out))
+            keep = []
+            for at, out in pending:
+                if at <= now_real:
+                    self._write(out)
+                else:
+                    keep.append((at, out))
+            pending = keep
+
+    def _write(self, data: bytes) -> None:
+        try:
+            os.write(self._master, data)
+        except OSError as e:  # the host closed the port meanwhile: the bytes are lost, as on a wire
+            if e.errno not in (errno.EIO, errno.EAGAIN):
+                raise

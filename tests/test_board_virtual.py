@@ -1,0 +1,175 @@
+"""The host drivers against the virtual board on a pseudo-terminal, with faults on the line."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import serial
+
+from pipeline.errors import BoardTimeoutError, MotorLimitError, SerialError
+from pipeline.rig.board import BoardConfig, Faults, VirtualBoard, open_board
+
+LIMITS = ([-500, -500], [1500, 1500])
+
+
+def _config(**kw) -> BoardConfig:
+    base = dict(
+        min_steps=LIMITS[0],
+        max_steps=LIMITS[1],
+        max_speed=800,
+        acceleration=4000,
+        timeout=0.03,
+        retries=8,
+    )
+    base.update(kw)
+    return BoardConfig(**base)
+
+
+def _board(faults: Faults | None = None, protocol: str = "softik") -> VirtualBoard:
+    return VirtualBoard(2, protocol=protocol, time_scale=100.0, boot_delay=0.5, faults=faults)
+
+
+@pytest.mark.parametrize("protocol", ["softik", "learning-cube"])
+def test_moves_arrive_on_target_over_a_pty(protocol):
+    """Both protocols move the virtual motors to the commanded positions, opened by device path."""
+    with _board(protocol=protocol) as vb:
+        assert os.path.realpath(vb.path).startswith("/dev/pts/")
+        board = open_board(_config(protocol=protocol), vb.path)
+        try:
+            for target in ([1500, -500], [0, 1200], [3, 4]):
+                board.move_to(np.array(target))
+                assert board.wait_settled().tolist() == target
+                assert vb.physical_positions().tolist() == target
+        finally:
+            board.close()
+        assert vb.firmware.moves == 3
+
+
+def test_faults_never_execute_a_move_twice():
+    """Dropped, damaged and late frames are retried until each move has executed exactly once."""
+    faults = Faults(
+        drop_reply=0.15,
+        drop_byte=0.1,
+        corrupt_reply=0.1,
+        corrupt_command=0.15,
+        delay_reply=0.05,
+        delay=0.05,
+        seed=3,
+    )
+    rng = np.random.default_rng(0)
+    with _board(faults) as vb:
+        board = open_board(_config(), vb.path)
+        targets = rng.integers(-500, 1501, (25, 2))
+        for target in targets:
+            board.move_to(target)
+            assert board.wait_settled().tolist() == target.tolist()
+        board.close()
+        assert vb.firmware.moves == len(targets)
+        assert board.retried > 0 and sum(vb.faults.injected.values()) > 20
+
+
+def test_out_of_limit_move_sends_nothing():
+    """A position outside the limits raises MotorLimitError before any byte reaches the board."""
+    with _board() as vb:
+        board = open_board(_config(), vb.path)
+        sent = vb.faults.commands
+        with pytest.raises(MotorLimitError, match="motor 1 position 1501 is outside"):
+            board.move_to(np.array([0, 1501]))
+        with pytest.raises(MotorLimitError, match="whole steps"):
+            board.move_to(np.array([0.5, 0]))
+        assert vb.faults.commands == sent and vb.firmware.moves == 0
+        board.close()
+
+
+def test_reset_while_standing_is_survived():
+    """A reset while the motors stand still is recovered: configuration restored, moves go on."""
+    with _board(
+        Faults(reset_at=(3,))
+    ) as vb:  # commands: hello, state, configure (lost to the reset)
+        board = open_board(_config(), vb.path)
+        board.move_to(np.array([800, 200]))
+        assert board.wait_settled().tolist() == [800, 200]
+        assert vb.physical_positions().tolist() == [800, 200] and board.resets == 1
+        board.close()
+
+
+def test_reset_during_a_move_is_a_clear_error():
+    """A reset while moving loses the stepper positions: SerialError telling the user to home and resume."""
+    with _board(Faults(reset_at=(5,))) as vb:
+        board = open_board(_config(), vb.path)
+        board.move_to(np.array([1500, 0]))
+        with pytest.raises(SerialError, match="reset during a move"):
+            board.wait_settled()
+        board.close()
+
+
+def test_dead_board_times_out_clearly():
+    """A board that stops answering raises BoardTimeoutError naming the port and the command."""
+    with _board(Faults(die_at=5)) as vb:
+        board = open_board(_config(retries=2), vb.path)
+        board.move_to(np.array([10, 10]))
+        with pytest.raises(
+            BoardTimeoutError, match=rf"{vb.path} did not answer STATE \(3 attempts"
+        ):
+            board.wait_settled()
+        board.close()
+
+
+def test_no_board_at_all_times_out_at_connect():
+    """Opening a port where nothing answers fails after the ready timeout, not forever."""
+    with (
+        _board(Faults(die_at=1)) as vb,
+        pytest.raises(BoardTimeoutError, match="did not answer HELLO"),
+    ):
+        open_board(_config(retries=1, ready_timeout=0.05), vb.path)
+
+
+def test_missing_port_is_a_serial_error():
+    """A port that does not exist names itself and the fix."""
+    with pytest.raises(SerialError, match="cannot open serial port '/dev/does-not-exist'"):
+        open_board(_config(), "/dev/does-not-exist")
+
+
+def _lines(port: serial.Serial, n: int) -> list[bytes]:
+    return [port.read_until(b"\n") for _ in range(n)]
+
+
+def test_learning_cube_protocol_lines_including_the_error_line():
+    """The JSON protocol: Connected!, Received! and the sanity line, 1 on arrival, 0 for an unparsable line."""
+    with _board(protocol="learning-cube") as vb, serial.Serial(vb.path, 9600, timeout=2) as port:
+        port.write(b"5")
+        assert port.read_until(b"\n") == b"Connected!\r\n"
+        port.write(b'{"num_boards": 2}\n')
+        assert _lines(port, 2) == [b"Received!\r\n", b"2\r\n"]
+        port.write(b'{"position": [300, -20]}\n')
+        assert port.read_until(b"\n") == b"1\r\n"
+        assert vb.physical_positions().tolist() == [300, -20]
+        port.write(b'{"position": [1, 2\n')  # truncated JSON
+        assert port.read_until(b"\n") == b"0\r\n"
+        port.write(b'{"position": [1, 2, 3]}\n')  # wrong count
+        assert port.read_until(b"\n") == b"0\r\n"
+        port.write(b'{"num_boards": 7}\n')  # more boards than motors: configuration failed
+        assert _lines(port, 2) == [b"Received!\r\n", b"0\r\n"]
+        assert vb.firmware.moves == 1
+
+
+def test_learning_cube_driver_resends_after_a_zero_and_reports_failed_configuration():
+    """The cube driver re-sends a move the board could not parse, and turns sanity line 0 into an error."""
+    with _board(Faults(corrupt_command=1.0, seed=1), protocol="learning-cube") as vb:
+        vb.faults.faults = Faults()  # let the handshake through, then damage the first move
+        board = open_board(_config(protocol="learning-cube"), vb.path)
+        vb.faults.faults = Faults(corrupt_command=1.0, seed=1)
+        vb.faults.commands = 0
+        with pytest.raises(SerialError):
+            board.move_to(np.array([10, 20]))  # every copy damaged: refused, never executed
+        vb.faults.faults = Faults()
+        board.move_to(np.array([10, 20]))
+        assert board.wait_settled().tolist() == [10, 20] and vb.firmware.moves == 1
+        board.close()
+    with _board(protocol="learning-cube") as vb:
+        with pytest.raises(SerialError, match="configuring 3 motor boards failed"):
+            open_board(
+                _config(protocol="learning-cube", min_steps=[0, 0, 0], max_steps=[9, 9, 9]), vb.path
+            )
