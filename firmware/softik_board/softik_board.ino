@@ -9,6 +9,7 @@
 #define FW_MAJOR 1
 #define FW_MINOR 0
 #define BAUD 115200
+#define BEACON_MS 250  // READY is repeated this often until the host's first valid frame
 #define MAX_FRAME 64  // longest encoded frame: configure with 2 motors is 47 bytes
 
 #define CRC16_POLY 0x1021
@@ -52,6 +53,8 @@ uint8_t wire[MAX_FRAME + 2];
 uint8_t lastWire[MAX_FRAME + 2];  // encoded reply to the last executed command, for retries
 uint16_t lastWireLen = 0;
 int16_t lastSeq = -1;       // -1: nothing executed since reset
+bool contacted = false;     // a valid frame has arrived since reset: stop announcing READY
+uint32_t lastBeacon = 0;
 
 uint16_t crc16(const uint8_t *data, uint16_t n) {
   uint16_t crc = CRC16_INIT;
@@ -172,6 +175,7 @@ void handleFrame() {
   uint16_t crc = ((uint16_t)body[n - 2] << 8) | body[n - 1];
   if (crc16(body, n - 2) != crc) { sendSimple(body[0], KIND_NACK, ERR_BAD_CRC); return; }
   uint8_t seq = body[0];
+  contacted = true;
   if (seq == lastSeq) { Serial.write(lastWire, lastWireLen); return; }  // a retry: never execute twice
   uint16_t len = sealReply(execute(seq, body[1], body + 2, n - 4));
   memcpy(lastWire, wire, len);
@@ -188,13 +192,18 @@ void setup() {
     motor[i].setAcceleration(4000);
   }
   Serial.begin(BAUD);
+}
+
+void sendReady() {
   reply[0] = 0; reply[1] = KIND_READY;
   reply[2] = FW_MAJOR; reply[3] = FW_MINOR; reply[4] = NUM_MOTORS;
   uint16_t len = sealReply(5);
   Serial.write(wire, len);
+  lastBeacon = millis();
 }
 
 void loop() {
+  if (!contacted && millis() - lastBeacon >= BEACON_MS) sendReady();
   for (uint8_t i = 0; i < NUM_MOTORS; i++) motor[i].run();  // at most one step per call
   while (Serial.available()) {
     uint8_t b = Serial.read();

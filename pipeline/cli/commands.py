@@ -6,4 +6,5 @@ commands only.
 
 from pipeline.cli import import_csv  # noqa: F401
 from pipeline.cli import info  # noqa: F401
+from pipeline.cli import record  # noqa: F401
 from pipeline.cli import rig  # noqa: F401

@@ -21,6 +21,7 @@ from pipeline.rig.board.motion import move_duration, positions_at
 __all__ = ["Firmware", "SoftikFirmware", "CubeFirmware", "FIRMWARE_VERSION"]
 
 FIRMWARE_VERSION = (1, 0)
+BEACON_PERIOD = 0.25  # READY is repeated this often until the host's first valid frame [s]
 
 
 class Firmware:
@@ -126,8 +127,23 @@ class SoftikFirmware(Firmware):
         self._reader.clear()
         self._limits = None
         self._last = None
-        hello = P.pack_hello(P.BoardHello(FIRMWARE_VERSION, self.n))
-        self._emit(P.encode_frame(P.Frame(0, P.Kind.READY, hello)), now + self.boot_delay)
+        self._beacon: float | None = now + self.boot_delay  # next READY, until contacted
+
+    def due(self, now: float) -> list[bytes]:
+        """Replies whose time has come, preceded by the READY beacons due."""
+        beacons = []
+        with self._lock:
+            while self._beacon is not None and self._beacon <= now:
+                hello = P.pack_hello(P.BoardHello(FIRMWARE_VERSION, self.n))
+                beacons.append(P.encode_frame(P.Frame(0, P.Kind.READY, hello)))
+                self._beacon += BEACON_PERIOD
+        return beacons + super().due(now)
+
+    def next_due(self) -> float | None:
+        """Simulated time of the next reply or beacon, if any."""
+        nxt = super().next_due()
+        beacon = self._beacon
+        return beacon if nxt is None else (nxt if beacon is None else min(nxt, beacon))
 
     def _receive(self, data: bytes, now: float) -> None:
         for raw in self._reader.feed(data):
@@ -138,6 +154,7 @@ class SoftikFirmware(Firmware):
                 seq = cobs_decode(raw)[0] if code == P.ErrorCode.BAD_CRC else 0
                 self._emit(P.encode_frame(P.Frame(seq, P.Kind.NACK, bytes([code]))), now)
                 continue
+            self._beacon = None  # contacted: stop announcing
             if self._last is not None and self._last[0] == frame.seq:
                 self._emit(self._last[1], now)  # a retry: answer again, execute nothing
                 continue

@@ -5,7 +5,9 @@ to ``retries`` times after a timeout or a corrupted frame; the board answers a r
 from its cache, so a retried ``move_to`` is never executed twice. Positions are checked against
 the limits before anything is sent. If the board resets (it announces ``READY``) while the
 motors are known to stand still, the driver restores its configuration and step counters and
-carries on; a reset during a move loses the stepper positions and is an error.
+carries on; a reset during a move loses the stepper positions and is an error. After a reset
+the board repeats ``READY`` until it receives a valid frame (so a host that opens the port late
+still sees it); until the first ACK the driver takes further ``READY`` frames for those beacons.
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ class SoftikBoard:
         self._known = np.zeros(config.n_motors, dtype=np.int64)  # last settled positions [steps]
         self._moving = False
         self._target = self._known
+        self._booting = True  # READY frames are boot beacons until the first ACK
 
     def connect(self) -> P.BoardHello:
         """Wait for the board to boot, check it, and configure limits, speed and acceleration.
@@ -150,6 +153,7 @@ class SoftikBoard:
                         "home the motors to 0 and run the same command again (the recording resumes)"
                     ) from None
                 self.resets += 1
+                self._booting = True
                 if kind != P.Kind.CONFIGURE:
                     self._configure()  # restore limits and counters, then send the command again
         raise SerialError(
@@ -167,10 +171,13 @@ class SoftikBoard:
             deadline = time.monotonic() + self.config.timeout
             while (frame := self._read_frame(deadline)) is not None:
                 if frame.kind == P.Kind.READY:
+                    if self._booting:
+                        continue  # the board announces itself until it hears from us
                     raise _BoardReset
                 if frame.seq != seq:
                     continue  # a late reply to an earlier attempt or command
                 if frame.kind == P.Kind.ACK:
+                    self._booting = False
                     return frame.payload
                 code = frame.payload[0] if frame.kind == P.Kind.NACK and frame.payload else -1
                 if code in _RETRY_CODES:

@@ -3,8 +3,11 @@
 :class:`VirtualBoard` opens a pty pair (``os.openpty``) and runs the firmware of
 :mod:`pipeline.rig.board._firmware` in a thread on the master side. The host opens
 :attr:`VirtualBoard.path` (``/dev/pts/N``) with pyserial exactly as it would ``/dev/ttyACM0``.
-As an Arduino does, the board resets when the port is opened (the emulation notices the slave
-side being opened) and announces itself after a boot delay.
+The board boots when powered on (:meth:`VirtualBoard.start`) and announces itself after a boot
+delay, as an Arduino does after the reset that opening its port causes, repeating the
+announcement until the host's first frame arrives. (A pty gives no reliable signal when its
+slave side is opened, so the emulation boots at power-on rather than at open; the repeats make
+the host see it whenever it opens the port.)
 
 Time on the board is simulated: ``time_scale`` simulated seconds pass per real second, so a
 sweep of slow stepper moves runs in a fraction of the time. Faults (:mod:`.faults`) are injected
@@ -13,7 +16,7 @@ on the line. The finger of the virtual rig is solved at :meth:`VirtualBoard.phys
 
 from __future__ import annotations
 
-import errno
+import contextlib
 import os
 import select
 import threading
@@ -66,16 +69,15 @@ class VirtualBoard:
         self.firmware: Firmware = kinds[protocol](n_motors, speed, accel, boot_delay)
         self.faults = FaultInjector(faults or Faults())
         self.time_scale = float(time_scale)
-        self._master, slave = os.openpty()
-        tty.setraw(slave)
-        self.path = os.ttyname(slave)
-        os.close(slave)  # reads on the master fail with EIO until the host opens the slave
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line editing: bytes pass as on a USB serial port
+        self.path = os.ttyname(self._slave)
+        os.set_blocking(self._master, False)  # a full pty drops bytes instead of blocking the board
         self._t0 = time.monotonic()
         self._stop = threading.Event()
         self._thread = threading.Thread(
             target=self._run, name=f"virtual-board {self.path}", daemon=True
         )
-        self.opened = 0  # times the host opened the port
         self.dead = False
 
     def __enter__(self) -> VirtualBoard:
@@ -94,9 +96,10 @@ class VirtualBoard:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5)
-        if self._master >= 0:
-            os.close(self._master)
-            self._master = -1
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                os.close(fd)
+        self._master = self._slave = -1
 
     def sim_time(self) -> float:
         """Simulated time since power-on [s]."""
@@ -107,26 +110,16 @@ class VirtualBoard:
         return self.firmware.physical_positions(self.sim_time())
 
     def _run(self) -> None:
-        port_open = False
         pending: list[tuple[float, bytes]] = []  # (real time, bytes) of delayed replies
         while not self._stop.is_set():
             wait = 0.002
             nxt = self.firmware.next_due()
             if nxt is not None:
                 wait = min(wait, max(0.0, (nxt - self.sim_time()) / self.time_scale))
-            try:
-                readable = select.select([self._master], [], [], wait)[0]
-                data = os.read(self._master, 4096) if readable else b""
-            except OSError as e:
-                if e.errno != errno.EIO:
-                    raise
-                port_open = False  # nobody has the port open
-                time.sleep(0.002)
-                continue
-            if not port_open:
-                port_open = True
-                self.opened += 1
-                self.firmware.reset(self.sim_time())  # opening the port resets the board (DTR)
+            data = b""
+            if select.select([self._master], [], [], wait)[0]:
+                with contextlib.suppress(BlockingIOError):
+                    data = os.read(self._master, 4096)
             if data and not self.dead:
                 data, action = self.faults.command(data)
                 if action == "dead":
@@ -140,8 +133,8 @@ class VirtualBoard:
             now_real = time.monotonic()
             for reply in self.firmware.due(self.sim_time()):
                 out, delay = self.faults.reply(reply)
-                if out:
-                    pending.append((now_real + delay, out))
+                if out:  # a held-back reply stalls the ones behind it: a serial line never reorders
+                    pending.append((max(now_real + delay, pending[-1][0] if pending else 0.0), out))
             keep = []
             for at, out in pending:
                 if at <= now_real:
@@ -153,6 +146,5 @@ class VirtualBoard:
     def _write(self, data: bytes) -> None:
         try:
             os.write(self._master, data)
-        except OSError as e:  # the host closed the port meanwhile: the bytes are lost, as on a wire
-            if e.errno not in (errno.EIO, errno.EAGAIN):
-                raise
+        except BlockingIOError:
+            pass  # the pty's buffer is full (nobody reads): the bytes are lost, as on a wire

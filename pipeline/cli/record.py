@@ -1,0 +1,60 @@
+"""``softik record``: sweep the plan on the rig and write an MCAP recording."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pipeline.cli import _common, app
+
+
+@app.command("record")
+def record_command(
+    out: Annotated[Path, typer.Option("--out", help="Recording to write, data/raw/NAME.mcap.")],
+    grid: Annotated[
+        int | None,
+        typer.Option("--grid", help="Levels per motor across its limits ([record] grid)."),
+    ] = None,
+    random: Annotated[
+        int | None,
+        typer.Option("--random", help="Uniform random validation samples ([record] random)."),
+    ] = None,
+    cameras: Annotated[
+        int | None, typer.Option("--cameras", help="Number of cameras ([cameras] count).")
+    ] = None,
+    seed: Annotated[
+        int | None,
+        typer.Option("--seed", help="Rig instance: robot perturbation and sensor noise."),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace a finished recording of other parameters.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Record the sampling plan: command the motors, wait, capture RGB-D frames, log it all to MCAP.
+
+    An interrupted run resumes where it stopped when run again with the same arguments.
+    """
+    from pipeline.record import record
+
+    r = record(
+        _common.params(),
+        out,
+        grid=grid,
+        random=random,
+        cameras=cameras,
+        seed=seed,
+        force=force,
+        quiet=quiet,
+    )
+    mb = r.size / 1e6
+    if r.up_to_date:
+        typer.echo(f"{r.out} is up to date ({r.samples} samples, {mb:.1f} MB)")
+        return
+    resumed = f", {r.resumed} resumed" if r.resumed else ""
+    typer.echo(
+        f"recorded {r.recorded} samples{resumed} in {r.seconds:.1f} s -> {r.out} "
+        f"({r.samples} samples, {mb:.1f} MB, {mb / r.samples:.2f} MB/sample)"
+    )

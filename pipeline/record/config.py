@@ -1,0 +1,87 @@
+"""The ``[record]`` table: what a recording samples and how it stores it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+from pipeline.errors import ConfigError
+from pipeline.record.layout import COLOR_FORMATS, DEPTH_FORMATS
+
+__all__ = ["RecordConfig"]
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    """Plan and storage settings (``[record]`` in ``params.toml``; CLI flags override).
+
+    Attributes:
+        grid: Levels per motor of the grid (N^P grid samples).
+        random: Uniform random validation samples after the grid.
+        plan_seed: Seed of the random samples.
+        frames: Frames captured per camera per sample.
+        settle_time: Wait after the motors arrive, before the first frame [s].
+        color_format: ``"jpeg"``, ``"png"`` or ``"raw"`` (RawImage rgb8).
+        jpeg_quality: JPEG quality, 1..100.
+        depth_format: ``"png"`` (16-bit, lossless) or ``"raw"`` (RawImage 16UC1).
+        chunk_size: MCAP chunk size of the final file [bytes].
+        sweep_min: Lowest position per motor [steps]; empty: the motor limits.
+        sweep_max: Highest position per motor [steps]; empty: the motor limits.
+    """
+
+    grid: int = 19
+    random: int = 40
+    plan_seed: int = 0
+    frames: int = 1
+    settle_time: float = 0.2
+    color_format: str = "jpeg"
+    jpeg_quality: int = 95
+    depth_format: str = "png"
+    chunk_size: int = 4 << 20
+    sweep_min: tuple[int, ...] = ()
+    sweep_max: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.grid < 0 or self.random < 0 or self.grid + self.random == 0:
+            raise ConfigError(
+                f"[record] grid and random must be >= 0 and not both 0, got {self.grid}, {self.random}"
+            )
+        if self.frames < 1 or self.settle_time < 0:
+            raise ConfigError(
+                f"[record] frames must be >= 1 and settle_time >= 0 [s], got {self.frames}, {self.settle_time}"
+            )
+        if self.color_format not in COLOR_FORMATS or self.depth_format not in DEPTH_FORMATS:
+            raise ConfigError(
+                f"[record] color_format must be one of {COLOR_FORMATS} and depth_format one of {DEPTH_FORMATS}, "
+                f"got {self.color_format!r}, {self.depth_format!r}"
+            )
+        if not 1 <= self.jpeg_quality <= 100 or self.chunk_size < 1024:
+            raise ConfigError(
+                f"[record] jpeg_quality must be 1..100 and chunk_size >= 1024 bytes, got {self.jpeg_quality}, {self.chunk_size}"
+            )
+        object.__setattr__(self, "sweep_min", tuple(int(v) for v in self.sweep_min))
+        object.__setattr__(self, "sweep_max", tuple(int(v) for v in self.sweep_max))
+
+    @classmethod
+    def from_table(cls, table: dict[str, Any], **overrides: Any) -> RecordConfig:
+        """Build from ``[record]``, with non-None ``overrides`` (CLI flags) taking precedence.
+
+        Raises:
+            ConfigError: An unknown key or a bad value.
+        """
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(table) - known)
+        if unknown:
+            raise ConfigError(f"[record] has unknown keys {unknown}; known: {sorted(known)}")
+        values = {**table, **{k: v for k, v in overrides.items() if v is not None}}
+        try:
+            return cls(**values)
+        except TypeError as e:
+            raise ConfigError(f"[record]: {e}") from e
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready fields."""
+        return {
+            f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+            for f in fields(self)
+        }

@@ -1,0 +1,363 @@
+"""The record stage: sweep the plan on the rig and write every sample to an MCAP recording.
+
+Per sample k: log the ``start`` event and the motor command, command the motors, wait until
+they have settled (plus ``settle_time``), log the settled state, capture F frames per camera
+(colour, aligned depth, calibration), log the ``end`` event, and write the sample's segment
+(:mod:`pipeline.record.segments`). On the virtual rig every timestamp comes from the plan's
+simulation-clock schedule (:func:`pipeline.record.plan.schedule`) and only deterministic
+content is logged (the settled state, not the polls), so the same parameters and seed give a
+byte-identical file, resumed or not. A finished recording is never overwritten without
+``force``; an unchanged re-run does nothing.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline import __version__
+from pipeline._io import atomic_write_text, canonical_json
+from pipeline.errors import RecordingError, SoftIKError
+from pipeline.params import params_hash, section
+from pipeline.record import layout
+from pipeline.record.config import RecordConfig
+from pipeline.record.plan import Plan, Schedule, build_plan, schedule
+from pipeline.record.recording import read_spec_hash
+from pipeline.record.rig import Rig, board_config, open_rig
+from pipeline.record.segments import Message, Parts, merge
+from pipeline.rig.board import Faults
+
+__all__ = ["record", "RecordResult", "effective_params", "PARAM_TABLES"]
+
+PARAM_TABLES = ("rig", "cameras", "serial", "record")  # what a recording depends on, and records
+
+
+@dataclass(frozen=True)
+class RecordResult:
+    """What a ``record`` run did.
+
+    Attributes:
+        out: The recording.
+        samples: Samples in the plan.
+        recorded: Samples recorded in this run.
+        resumed: Samples found already recorded (from an interrupted run).
+        up_to_date: True if the recording existed with the same parameters (nothing done).
+        seconds: Wall time of the run [s].
+        size: Size of the recording [bytes].
+        retried: Serial commands re-sent after line faults.
+    """
+
+    out: Path
+    samples: int
+    recorded: int
+    resumed: int
+    up_to_date: bool
+    seconds: float
+    size: int
+    retried: int = 0
+
+
+def effective_params(params: dict[str, Any], cameras: int | None) -> dict[str, Any]:
+    """The tables a recording depends on, with ``--cameras`` applied to ``[cameras] count``."""
+    eff = {k: copy.deepcopy(params[k]) for k in PARAM_TABLES if k in params}
+    if cameras is not None:
+        section(eff, "cameras")["count"] = int(cameras)
+    return eff
+
+
+def _timeline(plan: Plan, cfg: RecordConfig, params: dict[str, Any]) -> Schedule:
+    board = board_config(params)
+    fps = float(section(params, "cameras").get("fps", 30))
+    return schedule(plan, board.max_speed, board.acceleration, cfg.settle_time, cfg.frames, fps)
+
+
+class _Clock:
+    """Log times: the plan's schedule on the virtual rig, the wall clock on a real one."""
+
+    def __init__(self, sched: Schedule, virtual: bool) -> None:
+        self.sched, self.virtual = sched, virtual
+
+    def __call__(self, what: str, k: int, f: int = 0) -> int:
+        if not self.virtual:
+            return time.time_ns()
+        return int(self.sched.frames[k, f] if what == "frames" else getattr(self.sched, what)[k])
+
+
+def _sample_messages(
+    rig: Rig, plan: Plan, k: int, cfg: RecordConfig, clock: _Clock
+) -> list[Message]:
+    """Move to sample k, capture it, and return its messages in log order."""
+    alpha = plan.alpha[k].tolist()
+    event = {"sample": k, "alpha": alpha, "split": plan.split[k], "frames": cfg.frames}
+    n_json = len(layout.JSON_SCHEMAS)
+    t0 = clock("start", k)
+    msgs = [
+        Message(0, t0, k, layout.json_message({"event": "start", **event})),
+        Message(1, t0, k, layout.json_message({"sample": k, "target": alpha})),
+    ]
+    rig.board.move_to(plan.alpha[k])
+    positions = rig.board.wait_settled()
+    msgs.append(
+        Message(
+            2,
+            clock("settled", k),
+            k,
+            layout.json_message({"sample": k, "positions": positions.tolist(), "moving": False}),
+        )
+    )
+    if not rig.virtual:
+        time.sleep(cfg.settle_time)
+    rig.observe(k * cfg.frames)
+    for f in range(cfg.frames):
+        seq = k * cfg.frames + f
+        for i, cam in enumerate(rig.cameras):
+            frame = cam.capture()
+            t = clock("frames", k, f)
+            base = n_json + 3 * i
+            msgs += [
+                Message(
+                    base,
+                    t,
+                    seq,
+                    layout.encode_color(frame.color, i, t, cfg.color_format, cfg.jpeg_quality),
+                ),
+                Message(base + 1, t, seq, layout.encode_depth(frame.depth, i, t, cfg.depth_format)),
+                Message(base + 2, t, seq, layout.calibration(frame.intrinsics, i, t)),
+            ]
+    msgs.append(Message(0, clock("end", k), k, layout.json_message({"event": "end", **event})))
+    return msgs
+
+
+def _metadata(manifest: dict[str, Any], rig_desc: dict[str, Any]) -> dict[str, dict[str, str]]:
+    cams = rig_desc["cameras"]
+    return {
+        layout.METADATA_NAME: {
+            "layout_version": str(layout.LAYOUT_VERSION),
+            "software_version": f"softik {__version__}",
+            "spec_sha256": manifest["spec_sha256"],
+            "rig": canonical_json(rig_desc),
+            "params": canonical_json(manifest["params"]),
+            "plan": canonical_json(manifest["plan"]),
+            "record": canonical_json(manifest["record"]),
+            "depth_scales": canonical_json({c["name"]: c["depth_scale"] for c in cams}),
+            "serials": canonical_json({c["name"]: c["serial"] for c in cams}),
+            "topics": canonical_json([c[0] for c in manifest_channels(manifest)]),
+        }
+    }
+
+
+def manifest_channels(manifest: dict[str, Any]) -> list[tuple[str, str, str, str, bytes]]:
+    """The channel list of a recording described by ``manifest``."""
+    r = manifest["record"]
+    return layout.channel_specs(manifest["cameras"], r["color_format"], r["depth_format"])
+
+
+def record(
+    params: dict[str, Any],
+    out: str | Path,
+    grid: int | None = None,
+    random: int | None = None,
+    cameras: int | None = None,
+    seed: int | None = None,
+    force: bool = False,
+    quiet: bool = True,
+    faults: Faults | None = None,
+    rig_factory: Callable[..., Rig] = open_rig,
+) -> RecordResult:
+    """Record the plan into ``out`` (resuming an interrupted run of the same parameters).
+
+    Args:
+        params: The parsed ``params.toml``.
+        out: The recording to write, ``data/raw/NAME.mcap``.
+        grid: Levels per motor (overrides ``[record] grid``).
+        random: Random validation samples (overrides ``[record] random``).
+        cameras: Number of cameras (overrides ``[cameras] count``).
+        seed: Rig instance (robot perturbation and sensor noise); None: from params.
+        force: Replace a finished recording, or discard an unfinished one of other parameters.
+        quiet: No progress bar.
+        faults: Faults to inject on the virtual board's line (tests).
+        rig_factory: Connects the rig, ``(params, seed, faults) -> Rig``.
+
+    Raises:
+        MotorLimitError: The plan leaves the motor limits (before anything moves).
+        RecordingError: ``out`` is a finished recording of other parameters, or the segments are.
+        SerialError: The board failed; every finished sample is kept for a resume.
+    """
+    t_start = time.monotonic()
+    out = Path(out)
+    eff = effective_params(params, cameras)
+    cfg = RecordConfig.from_table(section(eff, "record"), grid=grid, random=random)
+    board = board_config(eff)
+    lo = np.array(cfg.sweep_min) if cfg.sweep_min else board.min_steps
+    hi = np.array(cfg.sweep_max) if cfg.sweep_max else board.max_steps
+    plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed)
+    plan.check_limits(board.min_steps, board.max_steps)
+    n_cams = int(section(eff, "cameras").get("count", 1))
+    content_params = copy.deepcopy(eff)
+    for volatile in (
+        "port",
+        "timeout",
+        "retries",
+        "ready_timeout",
+        "move_timeout",
+        "poll_interval",
+        "virtual",
+    ):
+        content_params.get("serial", {}).pop(
+            volatile, None
+        )  # how the line is driven, not what is recorded
+    manifest: dict[str, Any] = {
+        "layout_version": layout.LAYOUT_VERSION,
+        "params": content_params,
+        "record": cfg.as_dict(),
+        "cameras": n_cams,
+        "seed": seed,
+        "plan": {
+            "samples": len(plan),
+            "grid": plan.grid,
+            "random": plan.random,
+            "plan_seed": plan.seed,
+            "motors": plan.motors,
+            "sha256": plan.sha256(),
+        },
+    }
+    manifest["spec_sha256"] = params_hash(manifest)
+    parts = Parts(out)
+
+    def result(recorded: int, resumed: int, up_to_date: bool, retried: int = 0) -> RecordResult:
+        return RecordResult(
+            out,
+            len(plan),
+            recorded,
+            resumed,
+            up_to_date,
+            time.monotonic() - t_start,
+            out.stat().st_size,
+            retried,
+        )
+
+    if out.exists() and not force:
+        if read_spec_hash(out) == manifest["spec_sha256"]:
+            if parts.exists():
+                parts.remove()  # leftovers of a crash between the merge and the clean-up
+            return result(0, 0, True)
+        raise RecordingError(
+            f"{out} is a finished recording of other parameters; raw recordings are immutable: "
+            "choose another --out, or pass --force to replace it"
+        )
+    if force:
+        parts.remove()
+    done = parts.open(manifest)
+    todo = [k for k in range(len(plan)) if k not in done]
+    channels = manifest_channels(manifest)
+    retried = 0
+    with _Progress(quiet) as progress:
+        try:
+            rig_desc = _load_rig_description(parts)
+            if todo:
+                task = progress.add("recording", len(plan), len(done))
+                rig = rig_factory(eff, seed=seed, faults=faults)
+                try:
+                    rig_desc = _check_rig(parts, rig.description(), rig_desc)
+                    clock = _Clock(_timeline(plan, cfg, eff), rig.virtual)
+                    for k in todo:
+                        parts.write(k, channels, _sample_messages(rig, plan, k, cfg, clock))
+                        progress.advance(task)
+                finally:
+                    retried = rig.board.retried
+                    rig.close()
+            if rig_desc is None:
+                raise RecordingError(
+                    f"{parts.folder} has every sample but no rig.json; pass --force to record again"
+                )
+            task = progress.add("merging", len(plan), 0)
+            merge(
+                parts,
+                len(plan),
+                channels,
+                _metadata(manifest, rig_desc),
+                cfg.chunk_size,
+                lambda k: progress.advance(task),
+            )
+        except SoftIKError as e:
+            kept = len(list(parts.folder.glob("sample-*.mcap")))
+            parts.close()
+            if isinstance(e, RecordingError):
+                raise
+            raise type(e)(
+                f"{e} [{kept} of {len(plan)} samples are kept in {parts.folder}; run the same command again to resume]"
+            ) from e
+    parts.remove()
+    return result(len(todo), len(done), False, retried)
+
+
+def _load_rig_description(parts: Parts) -> dict[str, Any] | None:
+    path = parts.folder / "rig.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _check_rig(parts: Parts, now: dict[str, Any], before: dict[str, Any] | None) -> dict[str, Any]:
+    """Store the rig description on the first run; later runs must find the same rig."""
+    now = json.loads(canonical_json(now))
+    if before is None:
+        atomic_write_text(parts.folder / "rig.json", canonical_json(now) + "\n")
+        return now
+    if before != now:
+        raise RecordingError(
+            f"the rig differs from the one {parts.folder} was started with (cameras, serials or firmware); "
+            "reconnect the same rig, or pass --force to start over"
+        )
+    return before
+
+
+class _Progress:
+    """A rich progress bar with ETA, or nothing when quiet."""
+
+    def __init__(self, quiet: bool) -> None:
+        self._bar = None
+        if not quiet:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self._bar = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+                transient=False,
+            )
+
+    def __enter__(self) -> _Progress:
+        if self._bar is not None:
+            self._bar.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+
+    def add(self, name: str, total: int, completed: int) -> int | None:
+        return (
+            self._bar.add_task(name, total=total, completed=completed)
+            if self._bar is not None
+            else None
+        )
+
+    def advance(self, task: int | None) -> None:
+        if self._bar is not None and task is not None:
+            self._bar.advance(task)

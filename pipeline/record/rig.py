@@ -1,0 +1,164 @@
+"""The rig a recording drives: a connected motor board, the cameras, and on the virtual rig the
+simulated world between them.
+
+On a real cube the motors move the robot and the cameras see it. On the virtual rig the same
+host driver moves the virtual board's motors over a pseudo-terminal; before frames are captured
+the simulated finger is solved at the motors' *physical* positions (what the board's motion
+produced, not what was commanded) and handed to the virtual cameras, whose noise is seeded by
+frame number, so frame n is the same whether or not the recording was resumed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from pipeline.params import section
+from pipeline.record import layout
+from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
+
+__all__ = ["Rig", "open_rig", "board_config"]
+
+
+class Rig:
+    """A connected learning cube.
+
+    Args:
+        board: A connected host driver.
+        cameras: Objects with ``serial``, ``intrinsics``, ``depth_scale``, ``capture()`` and
+            ``close()`` (virtual cameras also have ``set_finger_state`` and ``seek``).
+        config: The board's configuration.
+        virtual_board: The emulated board (virtual rig only).
+        solve: The simulated robot: motor positions [steps] to a finger state (virtual rig only).
+    """
+
+    def __init__(
+        self,
+        board: SoftikBoard | CubeBoard,
+        cameras: Sequence[Any],
+        config: BoardConfig,
+        virtual_board: VirtualBoard | None = None,
+        solve: Callable[[np.ndarray], Any] | None = None,
+    ) -> None:
+        self.board = board
+        self.cameras = list(cameras)
+        self.config = config
+        self.virtual_board = virtual_board
+        self.solve = solve
+
+    @property
+    def virtual(self) -> bool:
+        """True on the virtual rig (timestamps then come from the simulation clock)."""
+        return self.virtual_board is not None
+
+    def observe(self, first_frame: int) -> None:
+        """Make the cameras see the robot as it stands now; their next frame is ``first_frame``."""
+        if self.virtual_board is not None and self.solve is not None:
+            state = self.solve(self.virtual_board.physical_positions())
+            for cam in self.cameras:
+                cam.set_finger_state(state)
+        for cam in self.cameras:
+            if hasattr(cam, "seek"):
+                cam.seek(first_frame)
+
+    def description(self) -> dict[str, Any]:
+        """What the metadata records about the rig (nothing that changes between runs)."""
+        c = self.config
+        info = self.board.info
+        board: dict[str, Any] = {
+            "protocol": c.protocol,
+            "backend": c.backend,
+            "firmware": list(info.firmware) if info else None,
+        }
+        if c.backend == "port":
+            board["port"] = c.port
+        cams = []
+        for i, cam in enumerate(self.cameras):
+            intr = cam.intrinsics
+            cams.append(
+                {
+                    "name": f"cam{i}",
+                    "serial": str(cam.serial),
+                    "depth_scale": float(cam.depth_scale),
+                    "intrinsics": intr.to_dict() if hasattr(intr, "to_dict") else dict(vars(intr)),
+                    "frame_id": layout.frame_id(i),
+                    "topics": {
+                        "color": layout.color_topic(i),
+                        "depth": layout.depth_topic(i),
+                        "camera_info": layout.info_topic(i),
+                    },
+                }
+            )
+        motors = {
+            "count": c.n_motors,
+            "min_steps": c.min_steps.tolist(),
+            "max_steps": c.max_steps.tolist(),
+            "max_speed": c.max_speed.tolist(),
+            "acceleration": c.acceleration.tolist(),
+        }
+        return {"virtual": self.virtual, "board": board, "motors": motors, "cameras": cams}
+
+    def close(self) -> None:
+        """Close the board's port, the cameras and the virtual board."""
+        try:
+            self.board.close()
+            for cam in self.cameras:
+                cam.close()
+        finally:
+            if self.virtual_board is not None:
+                self.virtual_board.close()
+
+
+def board_config(params: dict[str, Any]) -> BoardConfig:
+    """The board configuration: ``[serial]`` with the robot's limits from ``[rig.motors]``."""
+    motors = section(params, "rig.motors")
+    return BoardConfig.from_params(
+        section(params, "serial"), motors["min_steps"], motors["max_steps"]
+    )
+
+
+def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | None = None) -> Rig:
+    """Connect the configured rig (virtual by default).
+
+    Args:
+        params: The effective parameters (``--cameras`` already applied to ``[cameras] count``).
+        seed: Rig instance: the robot's perturbation and the sensor noise; None: from params.
+        faults: Faults to inject on the virtual board's line (tests).
+
+    Raises:
+        SerialError, CameraError, ConfigError: The board or a camera cannot be set up.
+    """
+    from pipeline.rig.camera_factory import build_cameras
+    from pipeline.rig.finger import load_finger
+
+    config = board_config(params)
+    virtual_board = None
+    if config.backend == "virtual":
+        v = config.extra.get("virtual", {})
+        virtual_board = VirtualBoard(
+            config.n_motors,
+            protocol=config.protocol,
+            max_speed=config.max_speed,
+            acceleration=config.acceleration,
+            time_scale=float(v.get("time_scale", 100.0)),
+            boot_delay=float(v.get("boot_delay", 0.5)),
+            faults=faults,
+        )
+        virtual_board.start()
+    try:
+        board = open_board(config, virtual_board.path if virtual_board else None)
+    except BaseException:
+        if virtual_board is not None:
+            virtual_board.close()
+        raise
+    try:
+        finger = load_finger(params, seed=seed) if virtual_board else None
+        cameras = build_cameras(params, finger=finger, seed=seed)
+    except BaseException:
+        board.close()
+        if virtual_board is not None:
+            virtual_board.close()
+        raise
+    return Rig(board, cameras, config, virtual_board, finger.solve if finger is not None else None)

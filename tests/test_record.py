@@ -1,0 +1,249 @@
+"""The record stage on the virtual board with tiny cameras: layout, faults, crash safety, resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from recording_rig import tiny_params, tiny_rig
+
+from pipeline.errors import BoardTimeoutError, MotorLimitError, RecordingError
+from pipeline.params import load_params
+from pipeline.record import decode_image, message_counts, read_metadata, record
+from pipeline.record.layout import color_topic, depth_topic, info_topic
+from pipeline.rig.board import Faults
+
+TESTS = Path(__file__).resolve().parent
+
+
+@pytest.fixture(scope="module")
+def params(params_file):
+    """Tiny plan: 3x3 grid plus 2 random samples, one 32x24 camera."""
+    return tiny_params(load_params(params_file))
+
+
+@pytest.fixture(scope="module")
+def reference(params, tmp_path_factory):
+    """An uninterrupted, fault-free recording of the tiny plan, and the frames it captured."""
+    cams: list = []
+    out = tmp_path_factory.mktemp("ref") / "ref.mcap"
+    record(
+        params, out, rig_factory=lambda p, seed=None, faults=None: tiny_rig(p, seed, faults, cams)
+    )
+    return out, cams
+
+
+def _messages(path: Path) -> list[tuple[str, str, int, bytes]]:
+    with open(path, "rb") as fh:
+        return [
+            (ch.topic, s.name, m.log_time, m.data)
+            for s, ch, m in make_reader(fh).iter_messages(log_time_order=False)
+        ]
+
+
+def _starts(path: Path) -> list[dict]:
+    return [
+        json.loads(d)
+        for t, _, _, d in _messages(path)
+        if t == "/softik/sample" and json.loads(d)["event"] == "start"
+    ]
+
+
+def test_tiny_recording_reads_back_with_the_mcap_reader(reference):
+    """Topics, schema names, message counts and zstd chunks are as specified; depth decodes exactly."""
+    out, cams = reference
+    counts = message_counts(out)
+    assert counts == {
+        "/softik/sample": 22,
+        "/softik/motors/command": 11,
+        "/softik/motors/state": 11,
+        color_topic(0): 11,
+        depth_topic(0): 11,
+        info_topic(0): 11,
+    }
+    msgs = _messages(out)
+    schemas = {t: s for t, s, _, _ in msgs}
+    assert schemas[color_topic(0)] == "foxglove.CompressedImage"
+    assert schemas[depth_topic(0)] == "foxglove.CompressedImage"
+    assert schemas[info_topic(0)] == "foxglove.CameraCalibration"
+    assert schemas["/softik/sample"] == "softik.SampleEvent"
+    depths = [d for t, _, _, d in msgs if t == depth_topic(0)]
+    got = decode_image("foxglove.CompressedImage", depths[4])
+    assert got.dtype == np.uint16 and np.array_equal(got, cams[0].captured[4].depth)
+    colors = [d for t, _, _, d in msgs if t == color_topic(0)]
+    assert np.array_equal(
+        decode_image("foxglove.CompressedImage", colors[4]), cams[0].captured[4].color
+    )
+    with open(out, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    times = [t for _, _, t, _ in msgs]
+    assert times == sorted(times)
+
+
+def test_events_follow_the_serpentine_plan_and_mark_the_split(reference):
+    """Start events list every sample once, in serpentine order, grid then random."""
+    starts = _starts(reference[0])
+    assert [s["sample"] for s in starts] == list(range(11))
+    assert [s["alpha"] for s in starts[:9]] == [
+        [-1000, -1000],
+        [-1000, 0],
+        [-1000, 1000],
+        [0, 1000],
+        [0, 0],
+        [0, -1000],
+        [1000, -1000],
+        [1000, 0],
+        [1000, 1000],
+    ]
+    assert [s["split"] for s in starts] == ["grid"] * 9 + ["random"] * 2
+
+
+def test_metadata_names_the_rig_the_plan_and_the_versions(reference):
+    """The softik.recording metadata holds rig, params, depth scales, serials and the software version."""
+    meta = read_metadata(reference[0])
+    assert meta["software_version"].startswith("softik ")
+    assert meta["depth_scales"] == {"cam0": 1e-4} and meta["serials"] == {"cam0": "tiny-0"}
+    assert (
+        meta["rig"]["motors"]["min_steps"] == [-1000, -1000]
+        and meta["rig"]["board"]["protocol"] == "softik"
+    )
+    assert meta["plan"]["samples"] == 11 and meta["params"]["record"]["grid"] == 3
+
+
+def test_same_params_give_a_byte_identical_file_and_a_rerun_does_nothing(
+    params, reference, tmp_path
+):
+    """Recording again gives the same bytes; re-running on a finished file reports it up to date."""
+    out = tmp_path / "again.mcap"
+    record(params, out, rig_factory=tiny_rig)
+    assert out.read_bytes() == reference[0].read_bytes()
+    before = out.stat().st_mtime_ns
+    r = record(params, out, rig_factory=lambda *a, **k: pytest.fail("the rig must not be opened"))
+    assert r.up_to_date and out.stat().st_mtime_ns == before
+
+
+def test_faults_on_the_line_still_give_the_complete_recording(params, reference, tmp_path):
+    """Corrupted, dropped and late frames are retried: every sample exactly once, file equal to a clean run."""
+    faults = Faults(
+        drop_reply=0.1,
+        drop_byte=0.05,
+        corrupt_reply=0.1,
+        corrupt_command=0.1,
+        delay_reply=0.05,
+        delay=0.05,
+        seed=5,
+    )
+    out = tmp_path / "faulty.mcap"
+    r = record(params, out, faults=faults, rig_factory=tiny_rig)
+    assert r.retried > 0
+    assert [s["sample"] for s in _starts(out)] == list(range(11))
+    assert out.read_bytes() == reference[0].read_bytes()
+
+
+_KILL_SCRIPT = """
+import sys, time
+sys.path.insert(0, {tests!r})
+from recording_rig import tiny_params, tiny_rig
+from pipeline.params import load_params
+from pipeline.record import record
+import pipeline.record.segments as seg
+write = seg.Parts.write
+def slow_write(self, *a, **k):
+    write(self, *a, **k)
+    time.sleep(0.15)  # widen the window so the kill lands mid-run
+seg.Parts.write = slow_write
+record(tiny_params(load_params({params!r})), {out!r}, rig_factory=tiny_rig)
+"""
+
+
+def test_sigkill_mid_run_then_resume_equals_an_uninterrupted_recording(
+    params_file, reference, tmp_path
+):
+    """A recorder killed with SIGKILL keeps its finished samples; re-running resumes and ends identical."""
+    out = tmp_path / "killed.mcap"
+    script = _KILL_SCRIPT.format(tests=str(TESTS), params=str(params_file), out=str(out))
+    env = {**os.environ, "PYTHONPATH": str(TESTS.parent)}
+    proc = subprocess.Popen([sys.executable, "-c", script], env=env)
+    parts = out.with_name(out.name + ".parts")
+    deadline = time.monotonic() + 60
+    while (
+        len(list(parts.glob("sample-*.mcap"))) < 4
+        and time.monotonic() < deadline
+        and proc.poll() is None
+    ):
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    kept = len(list(parts.glob("sample-*.mcap")))
+    assert 4 <= kept < 11 and not out.exists()
+    r = record(tiny_params(load_params(params_file)), out, rig_factory=tiny_rig)
+    assert r.resumed == kept and r.recorded == 11 - kept
+    assert out.read_bytes() == reference[0].read_bytes()
+    assert not parts.exists()
+
+
+def test_out_of_limit_plan_is_refused_before_any_motion(params, tmp_path):
+    """A sweep range beyond the motor limits raises MotorLimitError without opening the rig."""
+    p = {**params, "record": {**params["record"], "sweep_max": [1000, 1200]}}
+    with pytest.raises(MotorLimitError, match="motor 1 at 1200 steps, outside its limits"):
+        record(p, tmp_path / "x.mcap", rig_factory=lambda *a, **k: pytest.fail("nothing may move"))
+    assert not list(tmp_path.iterdir())
+
+
+def test_dead_board_times_out_and_keeps_the_partial_recording(params, reference, tmp_path):
+    """A board that dies mid-run raises BoardTimeoutError naming the kept samples; a re-run completes the file."""
+    out = tmp_path / "dead.mcap"
+    with pytest.raises(
+        BoardTimeoutError,
+        match=r"did not answer .* samples are kept in .*dead\.mcap\.parts; run the same command again",
+    ):
+        record(params, out, faults=Faults(die_at=30), rig_factory=tiny_rig)
+    kept = len(list(out.with_name("dead.mcap.parts").glob("sample-*.mcap")))
+    assert 0 < kept < 11 and not out.exists()
+    record(params, out, rig_factory=tiny_rig)
+    assert out.read_bytes() == reference[0].read_bytes()
+
+
+def test_learning_cube_protocol_records_the_same_samples(params, reference, tmp_path):
+    """Driving the board with the learning-cube JSON protocol gives the same frames and events."""
+    p = {**params, "serial": {**params["serial"], "protocol": "learning-cube", "baud": 9600}}
+    out = tmp_path / "cube.mcap"
+    record(p, out, rig_factory=tiny_rig)
+    assert read_metadata(out)["rig"]["board"]["protocol"] == "learning-cube"
+    strip = [(t, s, ts, d) for t, s, ts, d in _messages(out)]
+    assert strip == _messages(reference[0])
+
+
+def test_finished_recording_of_other_params_is_never_overwritten_without_force(
+    params, reference, tmp_path
+):
+    """Other parameters on a finished file are refused; --force replaces it."""
+    out = tmp_path / "kept.mcap"
+    out.write_bytes(reference[0].read_bytes())
+    p = {**params, "record": {**params["record"], "grid": 2}}
+    with pytest.raises(
+        RecordingError, match="finished recording of other parameters; raw recordings are immutable"
+    ):
+        record(p, out, rig_factory=tiny_rig)
+    assert out.read_bytes() == reference[0].read_bytes()
+    r = record(p, out, force=True, rig_factory=tiny_rig)
+    assert r.samples == 6 and message_counts(out)["/softik/motors/command"] == 6
+
+
+def test_unfinished_segments_of_other_params_are_refused(params, tmp_path):
+    """A parts folder from another plan is not mixed into this one."""
+    out = tmp_path / "mixed.mcap"
+    with pytest.raises(BoardTimeoutError):
+        record(params, out, faults=Faults(die_at=30), rig_factory=tiny_rig)
+    p = {**params, "record": {**params["record"], "random": 3}}
+    with pytest.raises(RecordingError, match="unfinished recording of other parameters"):
+        record(p, out, rig_factory=tiny_rig)
