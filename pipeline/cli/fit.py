@@ -1,0 +1,56 @@
+"""``softik fit``: a shape table → a local polynomial model (``models/NAME.model.npz``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pipeline.cli import _common, app
+
+
+def parse_regions(text: str) -> tuple[int, tuple[int, ...] | None]:
+    """``"43"`` → (43, None); ``"7x7"`` → (49, (7, 7))."""
+    from pipeline.errors import ConfigError
+
+    try:
+        if "x" in text.lower():
+            shape = tuple(int(v) for v in text.lower().split("x"))
+            if min(shape) < 1:
+                raise ValueError
+            count = 1
+            for v in shape:
+                count *= v
+            return count, shape
+        count = int(text)
+        if count < 1:
+            raise ValueError
+        return count, None
+    except ValueError as e:
+        raise ConfigError(f"--regions must be a count like 43 or a grid like 7x7; got {text!r}") from e
+
+
+@app.command("fit")
+def fit(
+    table: Annotated[Path, typer.Argument(help="Shape table, e.g. data/shapes/finger.parquet.")],
+    out: Annotated[Path, typer.Option("--out", help="Model file to write, e.g. models/finger.model.npz.")],
+    order: Annotated[int, typer.Option("--order", help="Polynomial order k of every region, 1-5.")] = 1,
+    partition: Annotated[str, typer.Option("--partition", help="grid, kmeans or tree.")] = "tree",
+    regions: Annotated[str, typer.Option("--regions", help="Number of regions R, or a grid AxB.")] = "1",
+) -> None:
+    """Fit local polynomial models over a partition of the motor box ([fit] in params.toml)."""
+    from pipeline.models.artifact import config_from_params, fit_file
+    from pipeline.params import section
+
+    fit_params = section(_common.params(), "fit")
+    count, shape = parse_regions(regions)
+    config = config_from_params(fit_params, order=order, partition=partition, regions=count, grid_shape=shape)
+    result = fit_file(table, out, config, fit_params)
+    if result.up_to_date:
+        typer.echo(f"{out} is up to date ({result.regions} regions, order {result.order})")
+        return
+    typer.echo(
+        f"wrote {out}: {partition}, {result.regions} regions, order {result.order}, "
+        f"training RMS {result.train_rms_mm:.3f} mm per marker"
+    )
