@@ -4,6 +4,7 @@ Importing this package loads numpy and the standard library, nothing else (no sc
 OpenCV, Typer or pyarrow); ``tests/test_runtime_import.py`` checks it.
 """
 
+from pipeline.runtime.bundle import IKBundle
 from pipeline.runtime.first_order import (
     FirstOrderProblem,
     FirstOrderSolution,
@@ -18,6 +19,7 @@ from pipeline.runtime.result import BatchIKResult, IKResult, IKStatus
 __all__ = [
     "BatchIKResult",
     "FirstOrderProblem",
+    "IKBundle",
     "FirstOrderSolution",
     "IKResult",
     "IKStatus",

@@ -1,0 +1,199 @@
+"""The export stage: a chosen model → one self-contained IK bundle (``models/ik_bundle.npz``).
+
+The source is either a model artifact (``models/NAME.model.npz``, from ``softik fit``) or the
+selection ``models/selected.json`` written by ``softik validate``, which names the chosen
+configuration and its input table; the configuration is then fitted on the whole table
+(through :func:`pipeline.models.artifact.fit_file`, which skips the fit when its model file is
+up to date) and its validation figures go into the bundle's provenance.
+
+The bundle is written by :func:`pipeline.runtime._npz.write_npz`: deterministic bytes, no
+pickle, the sha256 of every array in the manifest. Its manifest (schema
+:data:`~pipeline.runtime.bundle.BUNDLE_SCHEMA` version
+:data:`~pipeline.runtime.bundle.BUNDLE_SCHEMA_VERSION`) records marker ids and units, motor
+limits, partition, order, normalisation, and provenance: the source's and the input table's
+sha256, the fit configuration and params, the ``[export]`` params and the validation figures.
+The same inputs give a byte-identical bundle; exporting again with unchanged inputs writes
+nothing. The written bundle is loaded back with :class:`~pipeline.runtime.IKBundle` before
+the stage reports success.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pipeline._io import sha256_file
+from pipeline.errors import BundleError, ConfigError
+from pipeline.params import params_hash
+from pipeline.runtime._npz import read_npz, write_npz
+from pipeline.runtime.bundle import (
+    BUNDLE_SCHEMA,
+    BUNDLE_SCHEMA_VERSION,
+    DEFAULT_TOLERANCE_MM,
+    IKBundle,
+)
+from pipeline.runtime.model import LocalPolyModel
+
+__all__ = ["ExportResult", "export_bundle", "read_selection"]
+
+_EXPORT_KEYS = ("reach_tolerance_mm",)
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What :func:`export_bundle` did.
+
+    Attributes:
+        out: The bundle file.
+        up_to_date: True when ``out`` already held this export and nothing was written.
+        regions: Number of regions R.
+        order: Polynomial order k.
+        partition: Partition kind.
+        size_bytes: Size of the bundle file [bytes].
+    """
+
+    out: Path
+    up_to_date: bool
+    regions: int
+    order: int
+    partition: str
+    size_bytes: int
+
+
+def read_selection(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``selected.json``: the table, the fit configuration and the validation figures.
+
+    Returns:
+        ``{"table": Path, "config": dict, "validation": dict}``.
+
+    Raises:
+        ConfigError: The file is missing, not JSON, or lacks the table or configuration.
+    """
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError as e:
+        raise ConfigError(
+            f"{p}: no such file; run softik validate first (it writes the selection)"
+        ) from e
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"{p}: not valid JSON ({e}); re-run softik validate") from e
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{p}: expected a JSON object with 'table' and 'config'; re-run softik validate"
+        )
+    table = data.get("table") or data.get("table_path")
+    config = data.get("config") or data.get("fit") or data.get("configuration")
+    if not isinstance(table, str) or not isinstance(config, dict):
+        raise ConfigError(
+            f"{p}: needs a 'table' path and a 'config' object (found keys {sorted(data)}); re-run softik validate"
+        )
+    table_path = Path(table)
+    if not table_path.is_absolute() and not table_path.is_file():
+        table_path = p.parent.parent / table  # paths relative to the checkout holding models/
+    validation = {
+        k: v
+        for k, v in data.items()
+        if k not in ("table", "table_path", "config", "fit", "configuration")
+    }
+    return {"table": table_path, "config": config, "validation": validation}
+
+
+def _model_source(
+    source: Path, out: Path, fit_params: dict[str, Any]
+) -> tuple[Path, dict[str, Any], dict[str, Any]]:
+    """The model file to export, the source's provenance, and the validation figures."""
+    if source.suffix == ".json":
+        from pipeline.models.artifact import config_from_params, fit_file
+
+        sel = read_selection(source)
+        cfg = dict(sel["config"])
+        if cfg.get("grid_shape") is not None:
+            cfg["grid_shape"] = tuple(cfg["grid_shape"])
+        config = config_from_params({k: v for k, v in fit_params.items() if k not in cfg}, **cfg)
+        model_path = out.parent / f"{out.stem}.model.npz"
+        fit_file(sel["table"], model_path, config, fit_params)
+        prov = {"kind": "selection", "name": source.name, "sha256": sha256_file(source)}
+        return model_path, prov, sel["validation"]
+    if not source.is_file():
+        raise BundleError(
+            f"{source}: no such model; run softik fit (or softik validate for selected.json) first"
+        )
+    return source, {"kind": "model", "name": source.name, "sha256": sha256_file(source)}, {}
+
+
+def export_bundle(
+    source: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    export_params: dict[str, Any] | None = None,
+    fit_params: dict[str, Any] | None = None,
+) -> ExportResult:
+    """Export the model named by ``source`` into the bundle ``out``.
+
+    Args:
+        source: ``models/selected.json`` or a ``models/NAME.model.npz``.
+        out: The bundle to write, e.g. ``models/ik_bundle.npz``.
+        export_params: The ``[export]`` params table (``reach_tolerance_mm``).
+        fit_params: The ``[fit]`` params table (used when fitting a selection).
+
+    Raises:
+        BundleError: The model file is missing, tampered or of an unknown version.
+        ConfigError: Bad ``selected.json`` or unknown ``[export]`` keys.
+    """
+    source, out = Path(source), Path(out)
+    export_params = dict(export_params or {})
+    unknown = sorted(set(export_params) - set(_EXPORT_KEYS))
+    if unknown:
+        raise ConfigError(f"[export] has unknown keys {unknown}; known: {list(_EXPORT_KEYS)}")
+    tolerance = float(export_params.get("reach_tolerance_mm", DEFAULT_TOLERANCE_MM))
+    if not tolerance > 0:
+        raise ConfigError(f"[export] reach_tolerance_mm must be > 0; got {tolerance}")
+    model_path, source_prov, validation = _model_source(source, out, dict(fit_params or {}))
+    model, model_manifest = LocalPolyModel.load(model_path)
+    arrays, fields = model.to_arrays()
+    provenance = {
+        "source": source_prov,
+        "model_sha256": sha256_file(model_path),
+        "table_sha256": model_manifest.get("table_sha256"),
+        "table_name": model_manifest.get("table_name"),
+        "frame": model_manifest.get("frame"),
+        "fit": model_manifest.get("fit"),
+        "fit_params": model_manifest.get("params"),
+        "fit_params_sha256": model_manifest.get("params_sha256"),
+        "export_params": export_params,
+        "export_params_sha256": params_hash(export_params),
+        "train_rms_mm": model_manifest.get("train_rms_mm"),
+        "region_samples": model_manifest.get("region_samples"),
+        "validation": validation,
+    }
+    manifest = {
+        "schema": BUNDLE_SCHEMA,
+        "schema_version": BUNDLE_SCHEMA_VERSION,
+        "model": fields,
+        "marker_ids": fields["marker_ids"],
+        "units": {**fields["units"], "residual": "mm", "objective": "m^2"},
+        "motor_limits": fields["motor_limits"],
+        "partition": fields["partition"],
+        "order": fields["order"],
+        "regions": fields["regions"],
+        "normalisation": fields["normalisation"],
+        "reach_tolerance_mm": tolerance,
+        "provenance": provenance,
+    }
+    if out.is_file():
+        try:
+            _, old = read_npz(out)
+        except BundleError:
+            old = {}
+        if {k: v for k, v in old.items() if k != "arrays"} == json.loads(json.dumps(manifest)):
+            return ExportResult(
+                out, True, model.n_regions, model.order, model.partition.kind, out.stat().st_size
+            )
+    write_npz(out, arrays, manifest)
+    IKBundle.load(out)  # the bundle must load with the runtime alone
+    return ExportResult(
+        out, False, model.n_regions, model.order, model.partition.kind, out.stat().st_size
+    )
