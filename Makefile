@@ -10,6 +10,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 SOFTIK := $(VENV)/bin/softik
 STAMP := $(VENV)/.installed
+RAW := data/raw/default.mcap
 
 .PHONY: help all test bench lint clean clean-venv finger
 
@@ -22,7 +23,13 @@ $(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-all: $(STAMP) ## Bootstrap .venv and run the whole pipeline on the virtual rig
+all: $(STAMP) $(RAW) ## Bootstrap .venv and run the whole pipeline on the virtual rig
+
+# record does nothing when the recording is up to date for its tables; touch keeps make quiet.
+# A finished recording of other [record] parameters is refused (raw data is immutable).
+$(RAW): params.toml $(STAMP) ## Record the default plan on the virtual rig
+	$(SOFTIK) record --out $@
+	touch $@
 
 test: $(STAMP) ## Run the test suite (what CI runs)
 	$(PY) -m pytest -q

@@ -122,4 +122,9 @@ def tiny_rig(
     cams = [TinyCamera(i, seed or 0) for i in range(params["cameras"]["count"])]
     if cameras_out is not None:
         cameras_out.extend(cams)
-    return Rig(board, cams, config, vb, solve=lambda alpha: alpha)
+
+    def show(alpha: np.ndarray) -> None:
+        for cam in cams:
+            cam.set_finger_state(alpha)
+
+    return Rig(board, cams, config, vb, solve=lambda alpha: alpha, show=show)

@@ -206,7 +206,7 @@ def test_dead_board_times_out_and_keeps_the_partial_recording(params, reference,
         BoardTimeoutError,
         match=r"did not answer .* samples are kept in .*dead\.mcap\.parts; run the same command again",
     ):
-        record(params, out, faults=Faults(die_at=30), rig_factory=tiny_rig)
+        record(params, out, faults=Faults(die_at=20), rig_factory=tiny_rig)
     kept = len(list(out.with_name("dead.mcap.parts").glob("sample-*.mcap")))
     assert 0 < kept < 11 and not out.exists()
     record(params, out, rig_factory=tiny_rig)
@@ -243,7 +243,7 @@ def test_unfinished_segments_of_other_params_are_refused(params, tmp_path):
     """A parts folder from another plan is not mixed into this one."""
     out = tmp_path / "mixed.mcap"
     with pytest.raises(BoardTimeoutError):
-        record(params, out, faults=Faults(die_at=30), rig_factory=tiny_rig)
+        record(params, out, faults=Faults(die_at=20), rig_factory=tiny_rig)
     p = {**params, "record": {**params["record"], "random": 3}}
     with pytest.raises(RecordingError, match="unfinished recording of other parameters"):
         record(p, out, rig_factory=tiny_rig)

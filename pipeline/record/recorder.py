@@ -145,12 +145,21 @@ def _metadata(manifest: dict[str, Any], rig_desc: dict[str, Any]) -> dict[str, d
             "rig": canonical_json(rig_desc),
             "params": canonical_json(manifest["params"]),
             "plan": canonical_json(manifest["plan"]),
+            "seed": canonical_json(_seeds(manifest)),
             "record": canonical_json(manifest["record"]),
             "depth_scales": canonical_json({c["name"]: c["depth_scale"] for c in cams}),
             "serials": canonical_json({c["name"]: c["serial"] for c in cams}),
             "topics": canonical_json([c[0] for c in manifest_channels(manifest)]),
         }
     }
+
+
+def _seeds(manifest: dict[str, Any]) -> dict[str, Any]:
+    """The rig instance actually recorded: robot and sensor-noise seeds (``--seed`` or params)."""
+    p, seed = manifest["params"], manifest["seed"]
+    robot = p.get("rig", {}).get("instance", {}).get("seed")
+    noise = p.get("cameras", {}).get("seed")
+    return {"robot": robot if seed is None else seed, "noise": noise if seed is None else seed}
 
 
 def manifest_channels(manifest: dict[str, Any]) -> list[tuple[str, str, str, str, bytes]]:

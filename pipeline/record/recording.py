@@ -18,7 +18,7 @@ from pipeline.record.layout import METADATA_NAME
 
 __all__ = ["read_metadata", "read_spec_hash", "message_counts"]
 
-_JSON_FIELDS = ("rig", "params", "plan", "record", "depth_scales", "serials", "topics")
+_JSON_FIELDS = ("rig", "params", "plan", "seed", "record", "depth_scales", "serials", "topics")
 
 
 def read_metadata(path: str | Path) -> dict[str, Any]:

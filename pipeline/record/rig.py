@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.errors import ConfigError
 from pipeline.params import section
 from pipeline.record import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
@@ -32,6 +33,7 @@ class Rig:
         config: The board's configuration.
         virtual_board: The emulated board (virtual rig only).
         solve: The simulated robot: motor positions [steps] to a finger state (virtual rig only).
+        show: Hands a finger state to the virtual cameras (virtual rig only).
     """
 
     def __init__(
@@ -41,12 +43,14 @@ class Rig:
         config: BoardConfig,
         virtual_board: VirtualBoard | None = None,
         solve: Callable[[np.ndarray], Any] | None = None,
+        show: Callable[[Any], None] | None = None,
     ) -> None:
         self.board = board
         self.cameras = list(cameras)
         self.config = config
         self.virtual_board = virtual_board
         self.solve = solve
+        self.show = show
 
     @property
     def virtual(self) -> bool:
@@ -55,10 +59,8 @@ class Rig:
 
     def observe(self, first_frame: int) -> None:
         """Make the cameras see the robot as it stands now; their next frame is ``first_frame``."""
-        if self.virtual_board is not None and self.solve is not None:
-            state = self.solve(self.virtual_board.physical_positions())
-            for cam in self.cameras:
-                cam.set_finger_state(state)
+        if self.virtual_board is not None and self.solve is not None and self.show is not None:
+            self.show(self.solve(self.virtual_board.physical_positions()))
         for cam in self.cameras:
             if hasattr(cam, "seek"):
                 cam.seek(first_frame)
@@ -130,10 +132,16 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
     Raises:
         SerialError, CameraError, ConfigError: The board or a camera cannot be set up.
     """
-    from pipeline.rig.camera_factory import build_cameras
+    from pipeline.rig.camera_setup import load_cameras, show_finger
     from pipeline.rig.finger import load_finger
 
     config = board_config(params)
+    cam_backend = section(params, "cameras").get("backend", "virtual")
+    if (config.backend == "virtual") != (cam_backend == "virtual"):
+        raise ConfigError(
+            f"[serial] backend {config.backend!r} and [cameras] backend {cam_backend!r} do not match: "
+            "the virtual cameras see the virtual board's finger, real cameras a real robot; make both virtual or both real"
+        )
     virtual_board = None
     if config.backend == "virtual":
         v = config.extra.get("virtual", {})
@@ -155,10 +163,17 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
         raise
     try:
         finger = load_finger(params, seed=seed) if virtual_board else None
-        cameras = build_cameras(params, finger=finger, seed=seed)
+        cameras = load_cameras(params, seed=seed)
     except BaseException:
         board.close()
         if virtual_board is not None:
             virtual_board.close()
         raise
-    return Rig(board, cameras, config, virtual_board, finger.solve if finger is not None else None)
+    return Rig(
+        board,
+        cameras,
+        config,
+        virtual_board,
+        solve=finger.solve if finger is not None else None,
+        show=lambda state: show_finger(cameras, state),
+    )
