@@ -8,6 +8,7 @@ import pytest
 from pipeline.rig._shooting import Shooter
 from pipeline.rig.rod import RodModel, TendonRoute
 from pipeline.rig.statics import Drive, solve_statics
+from tests.reference_rod import reference_tip
 
 # horizontal cantilever: tangent +x, d1 = +z (up), d2 = d3 × d1 = -y
 HORIZONTAL = np.stack([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]], axis=1)
@@ -32,7 +33,9 @@ def _rod(**kw) -> RodModel:
 def _finger_rod(e: float, tendon: TendonRoute, segments: int = 1) -> RodModel:
     """A 100 mm, 15 mm thick weightless silicone rod with one tendon."""
     young = [e * (k + 1) for k in range(segments)]
-    return _rod(length=0.1, radius=0.0075, young=young, shear=[y / 3 for y in young], tendons=(tendon,))
+    return _rod(
+        length=0.1, radius=0.0075, young=young, shear=[y / 3 for y in young], tendons=(tendon,)
+    )
 
 
 def _turning_rate(shooter: Shooter, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -100,3 +103,48 @@ def test_stiffness_segments_keep_the_moment_continuous():
     kappa = tau * r / (e * rod.second_moment)
     assert np.allclose(rate[mid < 0.05], kappa, rtol=5e-3)
     assert np.allclose(rate[mid > 0.05], kappa / 2, rtol=5e-3)
+
+
+def _general_rod() -> RodModel:
+    """A hanging finger with a helical tendon, a short straight one, two stiffness segments and rest curvature."""
+    e = 0.5e6
+    return _rod(
+        length=0.1,
+        radius=0.0075,
+        young=[e, 1.2 * e],
+        shear=[e / 3, 1.2 * e / 3],
+        density=1100.0,
+        base_position=[0.0, 0.0, 0.3],
+        base_rotation=np.diag([1.0, -1.0, -1.0]),
+        rest_curvature=[0.4, -0.3, 0.0],
+        tendons=(
+            TendonRoute([0.005, 0.0], 0.1, twist=np.pi / 0.1),
+            TendonRoute([-0.004, 0.002], 0.06),
+        ),
+    )
+
+
+def test_compiled_kernel_matches_numpy_shooter():
+    """The compiled integrator and the numpy reference integrator agree to round-off."""
+    sh = Shooter(_general_rod(), 24)
+    rng = np.random.default_rng(0)
+    vu0 = sh.wstar + rng.normal(0, [0.01, 0.01, 0.01, 5.0, 5.0, 1.0], (5, 6))
+    tau = rng.uniform(0, 3, (5, 2))
+    fast, ref = sh.run(vu0, tau, keep=True), sh.run_numpy(vu0, tau, keep=True)
+    assert np.allclose(fast.tip_load, ref.tip_load, rtol=1e-10, atol=1e-10)
+    assert np.allclose(fast.positions, ref.positions, atol=1e-13)
+    assert np.allclose(fast.rotations, ref.rotations, atol=1e-12)
+    assert np.allclose(fast.path_lengths, ref.path_lengths, atol=1e-14)
+
+
+def test_shooting_matches_independent_total_load_solver():
+    """Helical routing, an early anchor, segments, rest curvature and gravity match scipy's solve."""
+    rod = _general_rod()
+    tau = np.array([1.5, 0.8])
+    sol = solve_statics(Shooter(rod, 24), Drive(tension=tau))
+    # the reference starts from the rod's weight alone, not from our solution
+    guess = np.concatenate([-rod.weight_per_length() * rod.length, np.zeros(3)])
+    tip, frame = reference_tip(rod, tau, guess)
+    assert np.linalg.norm(sol.positions[-1] - tip) < 1e-6
+    assert np.allclose(sol.rotations[-1], frame, atol=1e-5)
+    assert np.linalg.norm(tip - rod.base_position - [0, 0, -rod.length]) > 0.01  # it did bend

@@ -15,12 +15,13 @@ from pipeline.cli.rig import rig_app
 @rig_app.command("shape")
 def shape(
     alpha: Annotated[
-        str, typer.Option("--alpha", help="Motor positions [steps], comma-separated, e.g. 300,0.")
+        str, typer.Option("--alpha", help="Motor positions in steps, comma-separated, e.g. 300,0.")
     ],
     seed: Annotated[
         int | None,
         typer.Option(
-            "--seed", help="Robot instance (default: [rig.instance] seed, the one record drives)."
+            "--seed",
+            help="Robot instance (default: the seed in rig.instance, the robot that record drives).",
         ),
     ] = None,
     as_json: Annotated[

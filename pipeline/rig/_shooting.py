@@ -13,9 +13,10 @@ load carried by rod and tendons, N = R(n + Σ τ_i h_i) and M = R(m + Σ τ_i r_
 continuous; this also gives the point load of a terminating tendon and the kink forces of
 the tendons that go on. The jump is solved by Newton's method on that algebraic equation.
 
-All B shots of one pass (the nominal guess and its finite-difference perturbations) travel
-through the same fixed-step RK4 loop as one (B, 18 + P) array, so the Python overhead is paid
-once per step, not once per shot.
+All B shots of one pass (the nominal guess and its finite-difference perturbations) go through
+one call: :meth:`Shooter.run` hands them to the compiled kernel (:mod:`pipeline.rig._kernel`);
+:meth:`Shooter.run_numpy` is the readable reference, the same fixed-step RK4 loop on one
+(B, 18 + P) numpy array, which tests compare with the kernel.
 """
 
 from __future__ import annotations
@@ -140,6 +141,23 @@ class Shooter:
         self.steps = tuple(steps_)
         self.wstar = np.concatenate([_E3, rod.rest_curvature])  # (6,) rest strains (v*, u*)
         self.base_k6 = self.steps[0].k6
+        self._tables = self._kernel_tables()
+
+    def _kernel_tables(self) -> dict[str, np.ndarray]:
+        """The per-step tables of :func:`pipeline.rig._kernel.shoot`."""
+        p, steps = self.P, self.steps
+        geo = np.zeros((len(steps), 3, 3, p, 3))
+        for k, (a, b) in enumerate(zip(self.nodes[:-1], self.nodes[1:], strict=True)):
+            for j, s in enumerate((a, 0.5 * (a + b), b)):
+                for i, t in enumerate(self.rod.tendons):
+                    geo[k, j, :, i] = t.geometry(s)
+        return {
+            "hs": np.array([st.h for st in steps]),
+            "k6s": np.stack([st.k6 for st in steps]),
+            "masks": np.stack([st.mask for st in steps]) if p else np.zeros((len(steps), 0)),
+            "junction": np.array([st.junction for st in steps]),
+            "geo": geo,
+        }
 
     def _cross(self, s: float) -> _Cross:
         key = 0.0 if self._straight else float(s)
@@ -236,7 +254,46 @@ class Shooter:
         return x
 
     def run(self, vu0: np.ndarray, tau: np.ndarray, keep: bool = False) -> Shot:
-        """Integrate B shots from the base to the tip.
+        """Integrate B shots from the base to the tip with the compiled kernel.
+
+        Args:
+            vu0: Strains (v, u) at the base, shape (B, 6).
+            tau: Tendon tensions [N], shape (B, P).
+            keep: Also return the centreline and frames of shot 0 at every node.
+        """
+        from pipeline.rig._kernel import shoot
+
+        rod, tb = self.rod, self._tables
+        b = vu0.shape[0]
+        traj = np.empty((len(self.steps) + 1, 12))
+        tip, rot, paths = np.empty((b, 6)), np.empty((b, 9)), np.empty((b, self.P))
+        shoot(
+            np.ascontiguousarray(vu0, dtype=float),
+            np.ascontiguousarray(tau, dtype=float),
+            rod.base_position,
+            np.ascontiguousarray(rod.base_rotation).ravel(),
+            self.wstar,
+            self.weight,
+            tb["hs"],
+            tb["k6s"],
+            tb["masks"],
+            tb["junction"],
+            tb["geo"],
+            traj,
+            tip,
+            rot,
+            paths,
+        )
+        return Shot(
+            tip_load=tip,
+            tip_rotation=rot.reshape(b, 3, 3),
+            path_lengths=paths,
+            positions=traj[:, :3] if keep else None,
+            rotations=traj[:, 3:].reshape(-1, 3, 3) if keep else None,
+        )
+
+    def run_numpy(self, vu0: np.ndarray, tau: np.ndarray, keep: bool = False) -> Shot:
+        """The same integration as :meth:`run`, vectorised over shots in numpy (the reference).
 
         Args:
             vu0: Strains (v, u) at the base, shape (B, 6).

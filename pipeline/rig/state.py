@@ -59,7 +59,9 @@ class MarkerPose:
         """Corners of the black square [m], ArUco order (TL, TR, BR, BL), shape (4, 3)."""
         h = 0.5 * self.size
         x, y = self.x_axis * h, self.y_axis * h
-        return np.stack([self.center - x + y, self.center + x + y, self.center + x - y, self.center - x - y])
+        return np.stack(
+            [self.center - x + y, self.center + x + y, self.center + x - y, self.center - x - y]
+        )
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,11 @@ class FingerState:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         k = self.s.shape[0]
-        if self.positions.shape != (k, 3) or self.rotations.shape != (k, 3, 3) or self.radius.shape != (k,):
+        if (
+            self.positions.shape != (k, 3)
+            or self.rotations.shape != (k, 3, 3)
+            or self.radius.shape != (k,)
+        ):
             raise ValueError(
                 f"FingerState arrays disagree: s {self.s.shape}, positions {self.positions.shape}, "
                 f"rotations {self.rotations.shape}, radius {self.radius.shape}; expected (K,), (K,3), (K,3,3), (K,)"
