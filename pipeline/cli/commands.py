@@ -6,3 +6,4 @@ commands only.
 
 from pipeline.cli import info  # noqa: F401
 from pipeline.cli import rig  # noqa: F401
+from pipeline.cli import rig_snapshot  # noqa: F401

@@ -1,0 +1,265 @@
+"""Build the configured cameras from the ``[cameras]`` tables of ``params.toml``.
+
+``load_cameras(params)`` returns the cameras ``record`` drives: virtual ones (the default)
+sharing one :class:`~pipeline.rig.scene.Scene`, or RealSense devices. Tell virtual cameras
+what the finger looks like with :func:`show_finger` (a no-op for real cameras). The cube's
+reference markers, which ``extract`` needs to register the cameras, come from
+:func:`load_reference_markers`.
+
+Every configuration is checked here, once, with errors that name the table and the fix:
+resolutions and frame rates must be ones a RealSense D400 offers, and every virtual camera
+must see enough reference markers to be registered.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import ConfigError
+from pipeline.params import section
+from pipeline.rig.camera import Camera, Intrinsics
+from pipeline.rig.noise import NoiseModel
+from pipeline.rig.scene import Appearance, CubeGeometry, Scene
+from pipeline.rig.state import FingerState, MarkerPose
+from pipeline.rig.virtual_camera import CameraPose, VirtualCamera, VirtualCameraConfig
+
+__all__ = [
+    "REALSENSE_RESOLUTIONS",
+    "REALSENSE_FPS",
+    "check_stream",
+    "load_reference_markers",
+    "load_scene",
+    "load_noise",
+    "load_cameras",
+    "show_finger",
+]
+
+# colour/depth stream sizes and rates of the D400 family (D405, D415, D435) at 8 or 16 bit
+REALSENSE_RESOLUTIONS = (
+    (320, 180),
+    (320, 240),
+    (424, 240),
+    (480, 270),
+    (640, 360),
+    (640, 480),
+    (848, 480),
+    (960, 540),
+    (1280, 720),
+    (1920, 1080),
+)
+REALSENSE_FPS = (5, 6, 15, 30, 60, 90)
+MAX_CAMERAS = 4
+
+
+def check_stream(width: int, height: int, fps: float) -> None:
+    """Refuse a stream a RealSense D400 camera does not offer.
+
+    Raises:
+        ConfigError: Unknown resolution or frame rate; the message lists the valid ones.
+    """
+    if (int(width), int(height)) not in REALSENSE_RESOLUTIONS:
+        sizes = ", ".join(f"{w}x{h}" for w, h in REALSENSE_RESOLUTIONS)
+        raise ConfigError(
+            f"[cameras] resolution {width}x{height} is not a RealSense stream; use one of {sizes}"
+        )
+    if fps not in REALSENSE_FPS:
+        raise ConfigError(
+            f"[cameras] fps = {fps} is not a RealSense frame rate; use one of {list(REALSENSE_FPS)}"
+        )
+
+
+def _vec(
+    table: dict[str, Any], key: str, where: str, default: Sequence[float] | None = None
+) -> np.ndarray:
+    value = table.get(key, default)
+    arr = np.asarray(value, dtype=float) if value is not None else None
+    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{where}: {key} must be 3 numbers [x, y, z], got {value!r}")
+    return arr
+
+
+def load_reference_markers(params: dict[str, Any]) -> tuple[MarkerPose, ...]:
+    """The cube's reference markers (cube-frame poses) from ``[cameras.reference_markers]``.
+
+    Raises:
+        ConfigError: Missing table, malformed entry or repeated id.
+    """
+    table = section(params, "cameras.reference_markers")
+    size = float(table.get("size", 0.0))
+    entries = table.get("markers", [])
+    if not size > 0 or not entries:
+        raise ConfigError(
+            "[cameras.reference_markers] needs size > 0 [m] and a non-empty markers list"
+        )
+    out = []
+    for i, e in enumerate(entries):
+        where = f"[cameras.reference_markers] markers[{i}]"
+        try:
+            out.append(
+                MarkerPose(
+                    int(e["id"]),
+                    _vec(e, "center", where),
+                    _vec(e, "normal", where),
+                    _vec(e, "x_axis", where),
+                    size,
+                )
+            )
+        except (KeyError, TypeError) as err:
+            raise ConfigError(f"{where}: needs id, center, normal, x_axis; got {e!r}") from err
+        m = out[-1]
+        if (
+            abs(np.linalg.norm(m.normal) - 1) > 1e-6
+            or abs(np.linalg.norm(m.x_axis) - 1) > 1e-6
+            or abs(m.normal @ m.x_axis) > 1e-6
+        ):
+            raise ConfigError(
+                f"{where}: normal and x_axis must be orthogonal unit vectors, got {m.normal.tolist()}, {m.x_axis.tolist()}"
+            )
+    ids = [m.id for m in out]
+    if len(set(ids)) != len(ids):
+        raise ConfigError(f"[cameras.reference_markers] ids must be distinct, got {ids}")
+    return tuple(sorted(out, key=lambda m: m.id))
+
+
+def load_scene(params: dict[str, Any]) -> Scene:
+    """The empty cube with its reference markers, from ``[cameras]`` and ``[cameras.scene]``."""
+    cam = section(params, "cameras")
+    table = cam.get("scene", {})
+    try:
+        appearance = Appearance(
+            finger=tuple(table.get("finger_color", Appearance.finger)),
+            light=tuple(table.get("light", Appearance.light)),
+            ambient=float(table.get("ambient", Appearance.ambient)),
+        )
+        return Scene(
+            cube=CubeGeometry(tuple(table.get("cube_size", CubeGeometry.size))),
+            reference_markers=load_reference_markers(params),
+            dictionary=str(cam.get("dictionary", "DICT_4X4_50")),
+            appearance=appearance,
+        )
+    except ValueError as e:
+        raise ConfigError(f"[cameras.scene]: {e}") from e
+
+
+def load_noise(params: dict[str, Any]) -> NoiseModel:
+    """The sensor noise model from ``[cameras.noise]`` (defaults for missing keys)."""
+    table = dict(section(params, "cameras").get("noise", {}))
+    known = set(NoiseModel.__dataclass_fields__)
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ConfigError(
+            f"[cameras.noise] has unknown keys {unknown}; known keys are {sorted(known)}"
+        )
+    try:
+        return NoiseModel(**table)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"[cameras.noise]: {e}") from e
+
+
+def _intrinsics(cam: dict[str, Any], pose_table: dict[str, Any], where: str) -> Intrinsics:
+    width, height = int(cam.get("width", 640)), int(cam.get("height", 480))
+    fps = cam.get("fps", 30)
+    check_stream(width, height, fps)
+    get = lambda key, default: pose_table.get(key, cam.get(key, default))  # noqa: E731  (per-camera override)
+    scale = width / 640.0  # focal lengths are given for 640 px wide images
+    try:
+        return Intrinsics(
+            width=width,
+            height=height,
+            fx=float(get("fx", 615.0)) * scale,
+            fy=float(get("fy", 615.0)) * scale,
+            ppx=float(get("ppx", (width - 1) / 2)),
+            ppy=float(get("ppy", (height - 1) / 2)),
+            model=str(get("distortion", "none")),
+            coeffs=tuple(get("coeffs", (0.0,) * 5)),
+        )
+    except ValueError as e:
+        raise ConfigError(f"{where}: {e}") from e
+
+
+def _virtual_cameras(
+    params: dict[str, Any], seed: int, count: int, clock: Callable[[], float] | None
+) -> list[Camera]:
+    cam = section(params, "cameras")
+    poses = cam.get("poses", [])
+    if len(poses) < count:
+        raise ConfigError(
+            f"[cameras] count = {count} but only {len(poses)} [[cameras.poses]] are listed; add poses or lower count"
+        )
+    scene, noise = load_scene(params), load_noise(params)
+    need = int(cam.get("min_reference_markers", 1))
+    cameras: list[Camera] = []
+    for i, p in enumerate(poses[:count]):
+        where = f"[[cameras.poses]] #{i}"
+        try:
+            pose = CameraPose.look_at(
+                _vec(p, "position", where),
+                _vec(p, "look_at", where),
+                _vec(p, "up", where, (0.0, 0.0, 1.0)),
+            )
+            config = VirtualCameraConfig(
+                serial=str(p.get("serial", f"virtual-{i}")),
+                intrinsics=_intrinsics(cam, p, where),
+                pose=pose,
+                depth_scale=float(cam.get("depth_scale", 1e-4)),
+                fps=float(cam.get("fps", 30)),
+            )
+        except ValueError as e:
+            raise ConfigError(f"{where}: {e}") from e
+        if not scene.cube.contains(pose.position, margin=0.005):
+            raise ConfigError(
+                f"{where}: position {pose.position.tolist()} must lie inside the cube {list(scene.cube.size)} [m] (5 mm from the walls)"
+            )
+        camera = VirtualCamera(config, scene, noise, seed=seed, index=i, clock=clock)
+        seen = camera.visible_marker_ids(scene.reference_markers)
+        if len(seen) < need:
+            raise ConfigError(
+                f"{where} ({config.serial}) sees {len(seen)} reference marker(s) {seen}, needs {need} to be registered; "
+                "aim it at the markered walls or add [cameras.reference_markers] it can see"
+            )
+        cameras.append(camera)
+    return cameras
+
+
+def load_cameras(
+    params: dict[str, Any],
+    seed: int | None = None,
+    count: int | None = None,
+    clock: Callable[[], float] | None = None,
+) -> list[Camera]:
+    """The cameras of ``[cameras]``: ``backend = "virtual"`` (default) or ``"realsense"``.
+
+    Args:
+        params: Parsed ``params.toml``.
+        seed: Noise seed of the virtual cameras; default ``[cameras] seed``.
+        count: Number of cameras (1-4); default ``[cameras] count``.
+        clock: Virtual cameras' timestamp source [s] (the simulation clock); default frame / fps.
+
+    Raises:
+        ConfigError: Any bad setting (the message names it and the fix).
+        CameraError: A RealSense camera could not be opened.
+    """
+    cam = section(params, "cameras")
+    n = int(count if count is not None else cam.get("count", 2))
+    if not 1 <= n <= MAX_CAMERAS:
+        raise ConfigError(f"[cameras] count must be 1 to {MAX_CAMERAS}, got {n}")
+    backend = str(cam.get("backend", "virtual"))
+    if backend == "virtual":
+        return _virtual_cameras(
+            params, int(seed if seed is not None else cam.get("seed", 0)), n, clock
+        )
+    if backend == "realsense":
+        from pipeline.rig.realsense import open_realsense_cameras
+
+        check_stream(int(cam.get("width", 640)), int(cam.get("height", 480)), cam.get("fps", 30))
+        return list(open_realsense_cameras(cam, n))
+    raise ConfigError(f"[cameras] backend must be 'virtual' or 'realsense', got {backend!r}")
+
+
+def show_finger(cameras: Sequence[Camera], state: FingerState) -> None:
+    """Make every virtual camera among ``cameras`` render the finger in ``state`` (real ones ignore it)."""
+    for scene in {id(c.scene): c.scene for c in cameras if isinstance(c, VirtualCamera)}.values():
+        scene.set_finger_state(state)
