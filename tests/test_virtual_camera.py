@@ -105,8 +105,8 @@ def test_marker_facing_away_is_not_detected() -> None:
     scene = Scene()
     state = arc_state(0.0)
     scene.set_finger_state(state)
-    front = _camera(scene, [0.0, -0.17, 0.25], [0.0, 0.0, 0.25])
-    back = _camera(scene, [0.0, 0.17, 0.25], [0.0, 0.0, 0.25])
+    front = _camera(scene, [0.0, -0.14, 0.25], [0.0, 0.0, 0.25])
+    back = _camera(scene, [0.0, 0.14, 0.25], [0.0, 0.0, 0.25])
     assert set(_detect(front.capture())) == {m.id for m in state.markers}
     assert not set(_detect(back.capture())) & {m.id for m in state.markers}
     assert back.visible_marker_ids(state.markers) == []
@@ -114,9 +114,9 @@ def test_marker_facing_away_is_not_detected() -> None:
 
 def test_marker_hidden_behind_finger_is_not_detected() -> None:
     """A wall marker straight behind the finger is found only once the finger is gone."""
-    hidden = MarkerPose(30, [0.0, 0.2, 0.24], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0], 0.02)
+    hidden = MarkerPose(30, [0.0, 0.15, 0.24], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0], 0.02)
     scene = Scene(reference_markers=(hidden,))
-    cam = _camera(scene, [0.0, -0.17, 0.24], [0.0, 0.0, 0.24])
+    cam = _camera(scene, [0.0, -0.14, 0.24], [0.0, 0.0, 0.24])
     scene.set_finger_state(arc_state(0.0))
     assert 30 not in _detect(cam.capture())
     assert 30 not in cam.visible_marker_ids(scene.reference_markers)
@@ -158,3 +158,33 @@ def test_frames_are_deterministic_for_a_seed(params_file) -> None:
     assert second.frame_number == 1 and not np.array_equal(second.depth, fa.depth)
     b[0].seek(1)
     assert np.array_equal(b[0].capture().depth, second.depth)
+
+
+def test_every_finger_marker_is_seen_over_the_motor_range(exact_params) -> None:
+    """Over a grid of the motor range, every finger marker is visible and detected in some camera."""
+    from pipeline.rig.finger import load_finger
+
+    finger = load_finger(exact_params)
+    cams = load_cameras(exact_params)
+    lo, hi = exact_params["rig"]["motors"]["min_steps"], exact_params["rig"]["motors"]["max_steps"]
+    grid = [np.rint(np.linspace(a, b, 4)).astype(int) for a, b in zip(lo, hi, strict=True)]
+    for a0 in grid[0]:
+        for a1 in grid[1]:
+            state = finger.solve([a0, a1])
+            show_finger(cams, state)
+            seen: set[int] = set()
+            for cam in cams:
+                found = _detect(cam.capture())
+                visible = cam.visible_marker_ids(state.markers)
+                assert set(visible) <= set(found), (
+                    f"alpha {a0, a1}, {cam.serial}: missed {set(visible) - set(found)}"
+                )
+                for i in visible:
+                    err = np.abs(found[i] - cam.project_truth(state.marker(i).corners())).max()
+                    assert err < 0.5, (
+                        f"alpha {a0, a1}, {cam.serial} marker {i}: corner error {err:.2f} px"
+                    )
+                seen |= set(visible)
+            assert seen == {m.id for m in state.markers}, (
+                f"alpha {a0, a1}: markers {set(m.id for m in state.markers) - seen} unseen"
+            )

@@ -194,9 +194,9 @@ def raycast_square(
     """Ray-cast a textured square (camera frame) into its pixel bounding box.
 
     Each pixel centre's ray (from the ray map, so lens distortion is included) meets the
-    square's plane at texture coordinates that are looked up bilinearly in the mipmap level
-    whose texel is closest to the pixel's footprint: the texture is area-filtered, so the
-    edges are anti-aliased and stay where they belong.
+    square's plane at texture coordinates that are looked up bilinearly in the coarsest mipmap
+    level whose texels span at most two pixels: the texture is area-filtered, so the edges are
+    anti-aliased (with about a pixel of blur, like a real lens) and stay where they belong.
 
     Args:
         center: Centre of the square [m], camera frame, shape (3,).
@@ -224,7 +224,8 @@ def raycast_square(
         return None
     side_px = float(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1).min())
     sizes = np.array([m.shape[0] - 2 for m in mipmaps])
-    level = int(np.argmin(np.abs(np.log(sizes / max(side_px, 1e-6)))))
+    fine_enough = np.flatnonzero(sizes >= 0.5 * side_px)  # texels of at most 2 px
+    level = int(fine_enough[-1]) if fine_enough.size else 0
     tex, t = mipmaps[level], float(sizes[level])
     r = rays[v0 : v0 + bh, u0 : u0 + bw]  # rays through the pixel centres
     rx, ry = r[..., 0], r[..., 1]

@@ -125,8 +125,9 @@ def load_reference_markers(params: dict[str, Any]) -> tuple[MarkerPose, ...]:
 
 
 def load_scene(params: dict[str, Any]) -> Scene:
-    """The empty cube with its reference markers, from ``[cameras]`` and ``[cameras.scene]``."""
+    """The empty cube (``[rig.cube]``) with its reference markers, from ``[cameras]`` and ``[cameras.scene]``."""
     cam = section(params, "cameras")
+    side = float(section(params, "rig.cube").get("side", 0.0))
     table = cam.get("scene", {})
     try:
         appearance = Appearance(
@@ -135,13 +136,13 @@ def load_scene(params: dict[str, Any]) -> Scene:
             ambient=float(table.get("ambient", Appearance.ambient)),
         )
         return Scene(
-            cube=CubeGeometry(tuple(table.get("cube_size", CubeGeometry.size))),
+            cube=CubeGeometry((side, side, side)),
             reference_markers=load_reference_markers(params),
             dictionary=str(cam.get("dictionary", "DICT_4X4_50")),
             appearance=appearance,
         )
     except ValueError as e:
-        raise ConfigError(f"[cameras.scene]: {e}") from e
+        raise ConfigError(f"[cameras.scene] or [rig.cube]: {e}") from e
 
 
 def load_noise(params: dict[str, Any]) -> NoiseModel:

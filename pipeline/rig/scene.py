@@ -126,7 +126,7 @@ class CubeGeometry:
         size: Inner extent (X, Y, Z) [m]; floor at z = 0, centred on x = y = 0.
     """
 
-    size: tuple[float, float, float] = (0.40, 0.40, 0.30)
+    size: tuple[float, float, float] = (0.30, 0.30, 0.30)
 
     def __post_init__(self) -> None:
         size = tuple(float(v) for v in self.size)

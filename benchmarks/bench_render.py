@@ -1,0 +1,58 @@
+"""Render time of one virtual camera's colour + depth frame at 640x480, with and without noise.
+
+Target (issue 3): median <= 15 ms on one core with noise. OpenCV is limited to one thread;
+the figure is wall time per ``capture()`` of the default camera 0 looking at the finger at
+several motor commands. The one-off background render (walls and reference markers, cached
+per camera) is reported separately.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline.params import load_params
+from pipeline.rig.camera_setup import load_cameras, show_finger
+from pipeline.rig.finger import load_finger
+
+REPO = Path(__file__).resolve().parent.parent
+FRAMES = 60
+
+
+def _median_ms(cam, states) -> tuple[float, float]:
+    """Median wall and thread time [ms] of capture() cycling through ``states``."""
+    wall, cpu = [], []
+    for i in range(FRAMES):
+        show_finger([cam], states[i % len(states)])
+        t0, c0 = time.perf_counter(), time.thread_time()
+        cam.capture()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    return 1e3 * float(np.median(wall)), 1e3 * float(np.median(cpu))
+
+
+def main() -> None:
+    cv2.setNumThreads(1)
+    params = load_params(REPO / "params.toml")
+    finger = load_finger(params)
+    states = [finger.solve(a) for a in ([300, 0], [900, 0], [0, 700], [-500, 500])]
+    for noise in (True, False):
+        p = copy.deepcopy(params)
+        p["cameras"]["noise"]["enabled"] = noise
+        t0 = time.perf_counter()
+        cam = load_cameras(p, count=1)[0]
+        setup = time.perf_counter() - t0
+        show_finger([cam], states[0])
+        cam.capture()  # warm-up (noise banks)
+        wall, cpu = _median_ms(cam, states)
+        label = "with noise" if noise else "noise off "
+        print(f"render 640x480 colour+depth {label}: median {wall:5.1f} ms wall, {cpu:5.1f} ms CPU   (target <= 15 ms with noise)")
+    print(f"camera set-up incl. cached background render: {setup * 1e3:.0f} ms (once per camera)")
+
+
+if __name__ == "__main__":
+    main()
