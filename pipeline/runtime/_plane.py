@@ -6,10 +6,16 @@ With H = JᵀWJ positive definite, the objective over region r splits as
 
 where u = H⁻¹JᵀW(g − c) is the unconstrained minimiser and φ_r(g) the unconstrained
 objective. If u lies in the box it is the answer. Otherwise the optimum lies on the boundary,
-the union of the four edges; on an edge (one coordinate at a bound) the objective is a convex
-1-D quadratic, so its minimiser is the clipped stationary point. The best of the four clipped
-edge points is exact. This is the fast path of :mod:`pipeline.runtime.first_order`: a handful
-of element-wise operations on (B, R, 2, 2) arrays and one matrix product per batch.
+the union of the four edges; on an edge (coordinate i at a bound β, j free) the objective is a
+convex 1-D quadratic, so its minimiser is the clipped stationary point
+x_j = clip(σ_j, lo_j, hi_j) with σ_j = u_j − (H_ij/H_jj)(β − u_i), and its value is
+
+    ½ S_i (β − u_i)² + ½ H_jj (x_j − σ_j)²,   S_i = H_ii − H_ij²/H_jj > 0.
+
+The best of the four edge points is exact. Every quantity before the clip is affine in the
+goal, so one matrix product gives them all, already scaled by √(S_i/2) and √(H_jj/2); the
+rest is about twenty element-wise operations on (…, 4R) arrays. This is the fast path of
+:mod:`pipeline.runtime.first_order`.
 
 numpy and the standard library only.
 """
@@ -27,35 +33,37 @@ __all__ = ["PlaneTerms", "plane_terms", "solve_plane"]
 class PlaneTerms:
     """Goal-independent terms of the P = 2 closed form, R regions, N shape entries.
 
-    Every goal-linear quantity comes out of one product z = g @ gain + offset, laid out as
-    [u_i per edge (4R) | u_j per edge (4R) | u (2R) | Lᵀu (2R) | −gᵀWc_r (R)], where edges
-    are indexed [r, side (lo, hi), fixed coordinate i] and j is the other coordinate.
+    One product z = g @ gain + offset gives, in blocks of R (edges k = 0..3 are
+    (lo, i=0), (lo, i=1), (hi, i=0), (hi, i=1)):
+
+    * q_k = ±√(S_i/2) (β_k − u_i), the sign making q_k ≤ 0 on the inner side (4R);
+    * t_k = √(H_jj/2) σ_j (4R);
+    * ½‖Lᵀu‖² as the squares of v/√2, two blocks (2R), with H = LLᵀ;
+    * ½ cᵀWc − gᵀWc per region (R).
 
     Attributes:
-        gain: shape (N, 13R).  offset: shape (13R,).
-        half_cwc: ½ cᵀWc per region, shape (R,).
-        lo_tol, hi_tol: Region bounds widened by the inside tolerance [steps], shape (R, 2).
+        gain: shape (N, 11R).  offset: shape (11R,).
+        t_lo, t_hi: Clip bounds of t per edge, √(H_jj/2)·(lo_j, hi_j), shape (4R,).
+        t_unscale: 1/√(H_jj/2) per edge, shape (4R,).
+        u_gain: u = u_offset + u_gain @ g, shape (R, 2, N).  u_offset: shape (R, 2).
         lo, hi: Region bounds [steps], shape (R, 2).
-        bound: Edge bound of the fixed coordinate [steps], shape (R, 2, 2).
-        other_lo, other_hi: Bounds of the free coordinate per edge [steps], shape (R, 2, 2).
-        ratio: H_ij / H_jj per edge, shape (R, 2, 2).
-        h_ii, h_ij, h_jj: ½H_ii, H_ij, ½H_jj per edge, shape (R, 2, 2).
+        bound: β per edge [steps], shape (4, R).
     """
 
     gain: np.ndarray
     offset: np.ndarray
-    half_cwc: np.ndarray
-    lo_tol: np.ndarray
-    hi_tol: np.ndarray
+    t_lo: np.ndarray
+    t_hi: np.ndarray
+    t_unscale: np.ndarray
+    u_gain: np.ndarray
+    u_offset: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
     bound: np.ndarray
-    other_lo: np.ndarray
-    other_hi: np.ndarray
-    ratio: np.ndarray
-    h_ii: np.ndarray
-    h_ij: np.ndarray
-    h_jj: np.ndarray
+
+
+EDGE_SIDE = np.array([0, 0, 1, 1])
+EDGE_AXIS = np.array([0, 1, 0, 1])
 
 
 def plane_terms(
@@ -77,44 +85,41 @@ def plane_terms(
     det = h00 * h11 - h01 * h01
     if not np.all((h00 > 0) & (h11 > 0) & (det > 1e-10 * h00 * h11)):
         return None
-    r, _, n = M.shape
     hinv = np.linalg.inv(H)  # (R, 2, 2)
     gu, ou = hinv @ M, -np.einsum("rpq,rq->rp", hinv, k)  # u = ou + gu g: (R, 2, N), (R, 2)
-    lt = np.swapaxes(np.linalg.cholesky(H), 1, 2)  # Lᵀ, (R, 2, 2)
-    gv, ov = lt @ gu, np.einsum("rpq,rq->rp", lt, ou)
-    edge = (r, 2, 2)
-    gi = np.broadcast_to(gu[:, None, :, :], (r, 2, 2, n))
-    oi = np.broadcast_to(ou[:, None, :], edge)
-    gain = np.concatenate(
-        [
-            gi.reshape(4 * r, n),
-            gi[:, :, ::-1].reshape(4 * r, n),
-            gu.reshape(2 * r, n),
-            gv.reshape(2 * r, n),
-            -wc,
-        ]
-    ).T  # (N, 13R)
-    offset = np.concatenate(
-        [oi.ravel(), oi[:, :, ::-1].ravel(), ou.ravel(), ov.ravel(), np.zeros(r)]
-    )
     diag = np.stack([h00, h11], axis=1)  # (R, 2)
-    tol = 1e-9 * (hi - lo)
-    full = lambda a: np.ascontiguousarray(np.broadcast_to(a, edge))  # noqa: E731
+    gains, offsets, t_lo, t_hi, t_unscale = [], [], [], [], []
+    bounds = np.stack([lo, hi])  # (2, R, 2): side, region, axis
+    for side, i in zip(EDGE_SIDE, EDGE_AXIS, strict=True):  # q_k blocks
+        j = 1 - i
+        sign = 1.0 if side == 0 else -1.0
+        root = np.sqrt(0.5 * (diag[:, i] - h01 * h01 / diag[:, j]))  # √(S_i / 2), (R,)
+        gains.append(-(sign * root)[:, None] * gu[:, i])
+        offsets.append(sign * root * (bounds[side, :, i] - ou[:, i]))
+    for side, i in zip(EDGE_SIDE, EDGE_AXIS, strict=True):  # t_k blocks
+        j = 1 - i
+        ratio = h01 / diag[:, j]
+        root = np.sqrt(0.5 * diag[:, j])
+        gains.append(root[:, None] * (gu[:, j] + ratio[:, None] * gu[:, i]))
+        offsets.append(root * (ou[:, j] - ratio * (bounds[side, :, i] - ou[:, i])))
+        t_lo.append(root * lo[:, j])
+        t_hi.append(root * hi[:, j])
+        t_unscale.append(1.0 / root)
+    lt = np.swapaxes(np.linalg.cholesky(H), 1, 2) / np.sqrt(2.0)  # Lᵀ/√2, (R, 2, 2)
+    gv, ov = lt @ gu, np.einsum("rpq,rq->rp", lt, ou)
+    gains += [gv[:, 0], gv[:, 1], -wc]
+    offsets += [ov[:, 0], ov[:, 1], 0.5 * cwc]
     out = PlaneTerms(
-        gain=np.ascontiguousarray(gain),
-        offset=offset,
-        half_cwc=0.5 * cwc,
-        lo_tol=lo - tol,
-        hi_tol=hi + tol,
+        gain=np.ascontiguousarray(np.concatenate(gains).T),
+        offset=np.concatenate(offsets),
+        t_lo=np.concatenate(t_lo),
+        t_hi=np.concatenate(t_hi),
+        t_unscale=np.concatenate(t_unscale),
+        u_gain=np.ascontiguousarray(gu),
+        u_offset=ou,
         lo=np.array(lo),
         hi=np.array(hi),
-        bound=np.stack([lo, hi], axis=1),
-        other_lo=full(lo[:, None, ::-1]),
-        other_hi=full(hi[:, None, ::-1]),
-        ratio=full((h01[:, None] / diag[:, ::-1])[:, None, :]),
-        h_ii=full(0.5 * diag[:, None, :]),
-        h_ij=full(h01[:, None, None]),
-        h_jj=full(0.5 * diag[:, None, ::-1]),
+        bound=np.stack([bounds[side, :, i] for side, i in zip(EDGE_SIDE, EDGE_AXIS, strict=True)]),
     )
     for a in vars(out).values():
         a.setflags(write=False)
@@ -131,36 +136,44 @@ def solve_plane(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         alpha [steps], shape (2,) or (B, 2), and the winning region, shape () or (B,).
     """
-    r = t.half_cwc.shape[0]
-    lead = g.shape[:-1]
-    z = g @ t.gain + t.offset  # (..., 13R)
-    ui = z[..., : 4 * r].reshape(*lead, r, 2, 2)
-    uj = z[..., 4 * r : 8 * r].reshape(*lead, r, 2, 2)
-    u = z[..., 8 * r : 10 * r].reshape(*lead, r, 2)
-    v = z[..., 10 * r : 12 * r].reshape(*lead, r, 2)
-    phi = z[..., 12 * r :] + t.half_cwc - 0.5 * np.einsum("...i,...i->...", v, v)  # minus ½gᵀWg
-    inside = np.all((u >= t.lo_tol) & (u <= t.hi_tol), axis=-1)  # (..., R)
-    di = t.bound - ui  # (..., R, 2, 2)
-    xj = np.minimum(np.maximum(uj - t.ratio * di, t.other_lo), t.other_hi)
-    dj = xj - uj
-    val = (di * (t.h_ii * di + t.h_ij * dj) + t.h_jj * dj * dj).reshape(*lead, r, 4)
-    box = val.min(axis=-1)
-    total = phi + np.where(inside, 0.0, box)
+    r = t.u_offset.shape[0]
+    z = g @ t.gain + t.offset  # (..., 11R)
+    q = z[..., : 4 * r]
+    tt = z[..., 4 * r : 8 * r]
+    tc = np.minimum(np.maximum(tt, t.t_lo), t.t_hi)
+    ec = tc - tt
+    val = q * q + ec * ec  # (..., 4R): ½(α − u)ᵀH(α − u) at each edge's point
+    box = np.minimum(
+        np.minimum(val[..., :r], val[..., r : 2 * r]),
+        np.minimum(val[..., 2 * r : 3 * r], val[..., 3 * r :]),
+    )
+    qmax = np.maximum(
+        np.maximum(q[..., :r], q[..., r : 2 * r]),
+        np.maximum(q[..., 2 * r : 3 * r], q[..., 3 * r :]),
+    )
+    v0, v1 = z[..., 8 * r : 9 * r], z[..., 9 * r : 10 * r]
+    total = (
+        z[..., 10 * r :] - v0 * v0 - v1 * v1 + np.where(qmax <= 0.0, 0.0, box)
+    )  # objective − ½gᵀWg
     region = np.argmin(total, axis=-1)
-    if not lead:
+    if g.ndim == 1:
         rr = int(region)
-        alpha = u[rr].copy()
-        if not inside[rr]:
-            e = int(np.argmin(val[rr]))
-            side, i = divmod(e, 2)
-            alpha[i] = t.bound[rr, side, i]
-            alpha[1 - i] = xj[rr, side, i]
+        if qmax[rr] <= 0.0:
+            alpha = t.u_gain[rr] @ g + t.u_offset[rr]
+        else:
+            k = int(np.argmin(val[rr::r]))
+            i = int(EDGE_AXIS[k])
+            alpha = np.empty(2)
+            alpha[i] = t.bound[k, rr]
+            alpha[1 - i] = tc[k * r + rr] * t.t_unscale[k * r + rr]
         return np.minimum(np.maximum(alpha, t.lo[rr]), t.hi[rr]), region
     rows = np.arange(g.shape[0])
-    alpha = u[rows, region]
-    e = np.argmin(val[rows, region], axis=-1)
-    side, i = e // 2, e % 2
-    edge = ~inside[rows, region]
-    alpha[edge, i[edge]] = t.bound[region, side, i][edge]
-    alpha[edge, 1 - i[edge]] = xj[rows, region, side, i][edge]
+    alpha = np.einsum("bpn,bn->bp", t.u_gain[region], g) + t.u_offset[region]
+    edge = qmax[rows, region] > 0.0
+    k = np.argmin(val.reshape(-1, 4, r)[rows, :, region], axis=1)
+    flat = k * r + region
+    i = EDGE_AXIS[k]
+    on = np.flatnonzero(edge)
+    alpha[on, i[on]] = t.bound[k[on], region[on]]
+    alpha[on, 1 - i[on]] = tc[on, flat[on]] * t.t_unscale[flat[on]]
     return np.minimum(np.maximum(alpha, t.lo[region]), t.hi[region]), region

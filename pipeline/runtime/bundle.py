@@ -63,8 +63,6 @@ class IKBundle:
         self.tolerance_mm = float(manifest.get("reach_tolerance_mm", DEFAULT_TOLERANCE_MM))
         self._solver = ModelSolver(model, policy=policy)
         self._n = int(model.s0.shape[0])
-        self._ones = np.ones(self._n)
-        self._ones.setflags(write=False)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], *, policy: str = "tree") -> IKBundle:
@@ -142,7 +140,7 @@ class IKBundle:
         res_mm = marker_residual_mm(resid, w)
         if not converged:
             status = IKStatus.MAX_ITER
-        elif np.nanmax(res_mm) <= self.tolerance_mm:
+        elif (res_mm.max() if w is None else np.nanmax(res_mm)) <= self.tolerance_mm:
             status = IKStatus.OPTIMAL
         else:
             status = IKStatus.OUTSIDE_WORKSPACE
@@ -180,5 +178,8 @@ class IKBundle:
     ) -> tuple[np.ndarray, int, np.ndarray, float]:
         a = np.clip(np.rint(alpha), np.ceil(self.lower), np.floor(self.upper))
         region = int(self.model.region_of(a))
-        resid = np.where(w > 0, self.model.predict(a) - g, 0.0)
+        resid = self.model.predict(a) - g
+        if w is None:
+            return a, region, resid, 0.5 * float(resid @ resid)
+        resid = np.where(w > 0, resid, 0.0)
         return a, region, resid, 0.5 * float(resid @ (w * resid))

@@ -36,7 +36,7 @@ __all__ = [
     "solve_regions",
 ]
 
-_CHUNK = 512
+_CHUNK = 128
 """Goals per chunk in batched solves, so the (B, R, K, P) candidates stay in cache."""
 
 

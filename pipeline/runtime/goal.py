@@ -12,6 +12,7 @@ numpy and the standard library only.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -21,8 +22,13 @@ from pipeline.errors import BadGoalError
 __all__ = ["check_goal", "check_goals", "expand_goal"]
 
 
-def check_goal(goal: object, n: int, weights: object = None) -> tuple[np.ndarray, np.ndarray]:
+def check_goal(
+    goal: object, n: int, weights: object = None
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Validate one goal; return it with NaN replaced by 0 and the effective weights.
+
+    A complete goal (every entry finite) without weights, the common case, is returned as is
+    with weights None, so that callers can use their precomputed unweighted problem.
 
     Args:
         goal: Goal shape [m], shape (N,); NaN entries are ignored.
@@ -31,7 +37,7 @@ def check_goal(goal: object, n: int, weights: object = None) -> tuple[np.ndarray
 
     Returns:
         The goal with ignored entries set to 0, shape (N,), and the weights with ignored
-        entries set to 0, shape (N,).
+        entries set to 0, shape (N,) (None for a complete goal without weights).
 
     Raises:
         BadGoalError: See the module docstring.
@@ -44,6 +50,8 @@ def check_goal(goal: object, n: int, weights: object = None) -> tuple[np.ndarray
         ) from e
     if g.shape != (n,):
         raise BadGoalError(f"goal must have {n} entries (3 per marker), got shape {g.shape}")
+    if weights is None and math.isfinite(g.sum()):
+        return g, None
     if np.isinf(g).any():
         raise BadGoalError(
             f"goal has infinite entries at {np.flatnonzero(np.isinf(g)).tolist()}; use NaN to leave a coordinate out"

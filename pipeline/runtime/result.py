@@ -11,6 +11,7 @@ numpy and the standard library only.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,8 @@ def marker_residual_mm(
 
     Args:
         residual: Prediction minus goal [m], shape (..., N) with N = M * dim.
-        weights: Coordinate weights, shape (N,) or (..., N); a zero weight ignores a coordinate.
+        weights: Coordinate weights, shape (N,) or (..., N); a zero weight ignores a
+            coordinate; None counts every coordinate.
         dim: Coordinates per marker (3 for points in space).
         to_mm: Factor from the shape unit to millimetres.
 
@@ -47,6 +49,9 @@ def marker_residual_mm(
     """
     residual = np.asarray(residual, dtype=float)
     n = residual.shape[-1]
+    if weights is None:  # every coordinate counts
+        e = residual.reshape(*residual.shape[:-1], n // dim, dim)
+        return to_mm * np.sqrt(np.einsum("...i,...i->...", e, e))
     if n % dim:
         raise ValueError(f"shape length {n} is not a multiple of the marker dimension {dim}")
     used = np.broadcast_to(np.asarray(weights) > 0, residual.shape)
@@ -85,10 +90,11 @@ class IKResult:
     def __post_init__(self) -> None:
         object.__setattr__(self, "alpha", _frozen(np.asarray(self.alpha, dtype=float)))
         object.__setattr__(self, "residual_mm", _frozen(np.asarray(self.residual_mm, dtype=float)))
-        object.__setattr__(self, "status", IKStatus(self.status))
+        if not isinstance(self.status, IKStatus):
+            object.__setattr__(self, "status", IKStatus(self.status))
         if self.alpha.ndim != 1:
             raise ValueError(f"alpha must have shape (P,), got {self.alpha.shape}")
-        if self.status is not IKStatus.INFEASIBLE and not np.isfinite(self.objective):
+        if self.status is not IKStatus.INFEASIBLE and not math.isfinite(self.objective):
             raise ValueError(
                 f"objective must be finite for status {self.status.value}, got {self.objective}"
             )

@@ -94,6 +94,8 @@ class ModelSolver:
         for a in (self.J, self.c):
             a.setflags(write=False)
         self._full = build_first_order(J, c, self.constraints.lo, self.constraints.hi)
+        self._ones = np.ones(J.shape[1])
+        self._ones.setflags(write=False)
         self._problems: dict[bytes, FirstOrderProblem] = {}
         self._lock = threading.Lock()
 
@@ -102,9 +104,9 @@ class ModelSolver:
         """True when solves are exact (first order, box or polytope regions)."""
         return self.model.order == 1
 
-    def problem(self, weights: np.ndarray) -> FirstOrderProblem:
-        """The first-order problem for coordinate weights (N,) (zeros leave coordinates out)."""
-        if np.all(weights == 1.0):
+    def problem(self, weights: np.ndarray | None) -> FirstOrderProblem:
+        """The first-order problem for coordinate weights (N,) (zeros leave coordinates out; None: all ones)."""
+        if weights is None or np.all(weights == 1.0):
             return self._full
         key = weights.tobytes()
         with self._lock:
@@ -120,13 +122,15 @@ class ModelSolver:
         return hit
 
     def solve_one(
-        self, goal: np.ndarray, weights: np.ndarray
+        self, goal: np.ndarray, weights: np.ndarray | None
     ) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
-        """One checked goal (NaN already replaced, weights (N,)): (α, region, residual, objective, converged)."""
+        """One checked goal (NaN replaced; weights (N,), None for all ones): (α, region, residual, objective, converged)."""
         pb = self.problem(weights)
         if self.model.order == 1 and self.constraints.is_box:
             alpha, region, resid, obj = solve_one(pb, goal)
             return alpha, region, resid, obj, True
+        if weights is None:
+            weights = self._ones
         if self.model.order == 1:
             return self._polytope(goal, weights)
         return self._higher(pb, goal, weights)
@@ -139,6 +143,11 @@ class ModelSolver:
             region = np.empty(b, dtype=np.int64)
             resid = np.empty_like(goals)
             obj = np.empty(b)
+            if np.all(weights == weights[0]):
+                s = solve_first_order(self.problem(weights[0]), goals)
+                return RawSolution(
+                    s.alpha, s.region, s.residual, s.objective, np.ones(b, dtype=bool)
+                )
             rows, inverse = np.unique(weights, axis=0, return_inverse=True)
             for k, w in enumerate(rows):
                 sel = np.flatnonzero(inverse.ravel() == k)
