@@ -276,3 +276,19 @@ def test_levenberg_marquardt_recovers_alpha_on_a_quadratic_model():
         options={"ftol": 1e-15, "gtol": 1e-12},
     )
     assert far.objective <= ref.fun + 1e-9
+
+
+@pytest.mark.parametrize("p", [1, 2, 3, 5])
+def test_positive_definite_box_qp_matches_bvls(p):
+    """The single-problem active-set path used by LM steps gives BVLS's minimiser."""
+    from pipeline.runtime.boxqp import solve_box_qp_pd
+
+    rng = np.random.default_rng(p)
+    for _ in range(20):
+        J = rng.normal(size=(p + 3, p))
+        y = 3.0 * rng.normal(size=p + 3)
+        lo = rng.uniform(-1, 0, p)
+        hi = lo + rng.uniform(0.1, 1, p)
+        x = solve_box_qp_pd(J.T @ J, -J.T @ y, lo, hi)
+        ref = lsq_linear(J, y, bounds=(lo, hi), method="bvls", tol=1e-15)
+        np.testing.assert_allclose(x, ref.x, atol=1e-9)

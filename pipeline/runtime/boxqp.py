@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["BoxQPSolution", "faces", "free_sets", "solve_box_qp", "ENUMERATE_MAX_P"]
+__all__ = ["BoxQPSolution", "faces", "free_sets", "solve_box_qp", "solve_box_qp_pd", "ENUMERATE_MAX_P"]
 
 ENUMERATE_MAX_P = 4
 """Largest P for which ``method="auto"`` enumerates faces."""
@@ -194,3 +194,52 @@ def solve_box_qp(
     if method == "active_set":
         return _active_set(H, f, lo, hi, x0, 10 * p + 20 if max_iter is None else max_iter)
     raise ValueError(f"unknown method {method!r}; use 'auto', 'enumerate' or 'active_set'")
+
+
+def solve_box_qp_pd(
+    H: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int | None = None
+) -> np.ndarray:
+    """One box QP with H positive definite (a damped Gauss–Newton step), by primal active set.
+
+    The latency path for Levenberg–Marquardt: plain ``np.linalg.solve`` on the free block,
+    no stacking. Falls back to the stacked solver if H is singular or the limit is hit.
+
+    Args:
+        H: Positive-definite Hessian, shape (P, P).
+        f: Linear term, shape (P,).
+        lo, hi: Bounds, shape (P,), lo ≤ hi.
+        max_iter: Iteration limit (default 10 P + 20).
+
+    Returns:
+        The minimiser, shape (P,).
+    """
+    p = f.shape[0]
+    x = np.clip(np.zeros(p), lo, hi)
+    fixed = np.zeros(p, dtype=np.int8)  # −1 at lo, +1 at hi, 0 free
+    try:
+        for _ in range(10 * p + 20 if max_iter is None else max_iter):
+            free = fixed == 0
+            target = x.copy()
+            if free.any():
+                hf = H[np.ix_(free, free)]
+                target[free] = np.linalg.solve(hf, -(f[free] + H[np.ix_(free, ~free)] @ x[~free]))
+            d = target - x
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(d < 0, (lo - x) / d, np.where(d > 0, (hi - x) / d, np.inf))
+            ratio = np.where(free, np.maximum(ratio, 0.0), np.inf)
+            j = int(np.argmin(ratio))
+            if ratio[j] < 1.0:
+                x = x + ratio[j] * d
+                fixed[j] = -1 if d[j] < 0 else 1
+                x[j] = lo[j] if d[j] < 0 else hi[j]
+                continue
+            x = target
+            g = H @ x + f
+            lam = np.where(fixed < 0, g, np.where(fixed > 0, -g, np.inf))
+            k = int(np.argmin(lam))
+            if not lam[k] < -1e-12 * (np.abs(H[k]) @ np.abs(x) + abs(f[k]) + 1e-300):
+                return np.clip(x, lo, hi)
+            fixed[k] = 0
+    except np.linalg.LinAlgError:
+        pass
+    return solve_box_qp(H[None], f[None], lo[None], hi[None], method="active_set").x[0]

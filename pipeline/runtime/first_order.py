@@ -244,9 +244,12 @@ def solve_regions(problem: FirstOrderProblem, goal: np.ndarray) -> tuple[np.ndar
     """
     pb = problem
     g = np.where(pb.weights > 0, np.asarray(goal, dtype=float), 0.0)
-    sol = solve_box_qp(pb.H, pb.k - pb.M @ g, pb.lo, pb.hi)
-    e = np.einsum("rnp,rp->rn", pb.J, sol.x) + pb.c - g
-    return sol.x, 0.5 * np.einsum("rn,n,rn->r", e, pb.weights, e)
+    if pb.enumerates:
+        x = _region_candidates(pb, g[None])[0][0]
+    else:
+        x = solve_box_qp(pb.H, pb.k - pb.M @ g, pb.lo, pb.hi).x
+    e = np.einsum("rnp,rp->rn", pb.J, x) + pb.c - g
+    return x, 0.5 * np.einsum("rn,n,rn->r", e, pb.weights, e)
 
 
 def solve_one(
@@ -286,25 +289,29 @@ def _solve_plane(pb: FirstOrderProblem, g: np.ndarray) -> FirstOrderSolution:
     return _finish(pb, g, a, region)
 
 
-def _solve_enumerated(pb: FirstOrderProblem, g: np.ndarray) -> FirstOrderSolution:
-    r, n, p = pb.J.shape
-    b, kf = g.shape[0], pb.cand_a.shape[1]
+def _region_candidates(pb: FirstOrderProblem, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each region's best face candidate: alpha (B, R, P) and objective − ½gᵀWg (B, R)."""
+    b, (r, kf, p) = g.shape[0], pb.cand_a.shape
     alpha = pb.cand_a + np.einsum("rkpn,bn->brkp", pb.cand_G, g)  # (B, R, K, P)
     tol = 1e-9 * (pb.hi - pb.lo)[:, None, :]  # (R, 1, P)
     feasible = np.all(
         (alpha >= pb.lo[:, None, :] - tol) & (alpha <= pb.hi[:, None, :] + tol), axis=-1
     )
     f = pb.k - np.einsum("rpn,bn->brp", pb.M, g)  # (B, R, P)
-    # ½ αᵀHα + fᵀα + ½ cᵀWc − gᵀWc (the common ½ gᵀWg is added back below)
+    # ½ αᵀHα + fᵀα + ½ cᵀWc − gᵀWc (the common ½ gᵀWg is left out)
     ha = np.einsum("rpq,brkq->brkp", pb.H, alpha)
     val = np.einsum("brkp,brkp->brk", alpha, 0.5 * ha + f[:, :, None, :])
     val += (0.5 * pb.cwc - g @ pb.wc.T)[:, :, None]
-    val = np.where(feasible, val, np.inf).reshape(b, r * kf)
-    best = np.argmin(val, axis=1)
-    rows = np.arange(b)
-    region = best // kf
-    a = alpha.reshape(b, r * kf, p)[rows, best]
-    return _finish(pb, g, np.clip(a, pb.lo[region], pb.hi[region]), region)
+    val = np.where(feasible, val, np.inf)  # (B, R, K)
+    k = np.argmin(val, axis=2)  # (B, R)
+    best = np.take_along_axis(alpha, k[:, :, None, None], axis=2)[:, :, 0]  # (B, R, P)
+    return np.clip(best, pb.lo, pb.hi), np.take_along_axis(val, k[:, :, None], axis=2)[:, :, 0]
+
+
+def _solve_enumerated(pb: FirstOrderProblem, g: np.ndarray) -> FirstOrderSolution:
+    alpha, val = _region_candidates(pb, g)
+    region = np.argmin(val, axis=1)
+    return _finish(pb, g, alpha[np.arange(g.shape[0]), region], region)
 
 
 def _solve_active_set(pb: FirstOrderProblem, g: np.ndarray) -> FirstOrderSolution:

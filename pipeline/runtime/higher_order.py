@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.errors import IKError
-from pipeline.runtime.boxqp import solve_box_qp
+from pipeline.runtime.boxqp import solve_box_qp_pd
 from pipeline.runtime.polytope import solve_polytope_qp
 
 __all__ = ["Refinement", "refine", "POLICIES"]
@@ -58,7 +58,7 @@ def _step(H: np.ndarray, grad: np.ndarray, alpha: np.ndarray, box, poly) -> np.n
         A, b = poly
         return solve_polytope_qp(H, grad, A, b - A @ alpha, x0=np.zeros_like(alpha)).x
     lo, hi = box
-    return solve_box_qp(H[None], grad[None], (lo - alpha)[None], (hi - alpha)[None]).x[0]
+    return solve_box_qp_pd(H, grad, lo - alpha, hi - alpha)
 
 
 def refine(

@@ -1,0 +1,270 @@
+"""IK runtime benchmark: latency, throughput and exactness of the bundle, side by side.
+
+Cases: the default bundle (``models/ik_bundle.npz``, from ``make all``) and the model selected
+on the shared finger data (``models/finger_bundle.npz`` from ``make finger``; when that is
+missing, a first-order tree with 40 regions fitted here on the shared data). For each case,
+in one run:
+
+* single-goal latency of ``IKBundle.solve`` (median, p95) — target ≤ 30 µs;
+* a Python loop of OSQP over the same regions (each region's solver set up once, only the
+  goal updated, eps 1e-10, polishing) — target: the bundle ≥ 50× faster;
+* ``scipy.optimize.minimize`` (L-BFGS-B, analytic gradient) on one global fifth-order model
+  of the same table — target: the bundle faster;
+* objective against an exact reference (scipy BVLS in every region) — target ≤ 1e-9 relative;
+* batched throughput of ``solve_batch`` — target ≥ 200,000 goals/s;
+* load time and bundle size;
+* for a third-order tree model: how often the selector tree's region is the best region.
+
+Goals are the model's own predictions at random motor positions plus 1 mm noise per
+coordinate. Usage: ``python benchmarks/bench_ik.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from pipeline.runtime import IKBundle  # noqa: E402
+
+FINGER = ROOT.parent / "shared" / "data" / "learning-cube-finger"
+QUICK = "--quick" in sys.argv
+
+
+def _goals(ik: IKBundle, count: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    alpha = rng.uniform(ik.lower, ik.upper, (count, ik.n_motors))
+    return ik.predict(alpha) + rng.normal(scale=1e-3, size=(count, ik.model.s0.shape[0]))
+
+
+def _median_us(fn, items) -> tuple[float, float]:
+    times = []
+    for x in items:
+        t0 = time.perf_counter()
+        fn(x)
+        times.append(time.perf_counter() - t0)
+    t = np.array(times) * 1e6
+    return float(np.median(t)), float(np.percentile(t, 95))
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence C-level prints (OSQP reports 'Polishing not needed' on stdout even when not verbose)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def _osqp_loop(ik: IKBundle, goals: np.ndarray) -> tuple[float, np.ndarray]:
+    """Per goal: every region's QP by OSQP (set up once per region, q updated), best kept."""
+    import osqp
+    from scipy import sparse
+
+    J, c = ik._solver.J, ik._solver.c
+    lo, hi = ik._solver.constraints.lo, ik._solver.constraints.hi
+    r, n, p = J.shape
+    solvers, scales = [], []
+    for k in range(r):
+        mid, half = 0.5 * (lo[k] + hi[k]), 0.5 * (hi[k] - lo[k])
+        Jz = J[k] * half  # α = mid + half z
+        H = Jz.T @ Jz
+        s = float(np.abs(H).max())
+        prob = osqp.OSQP()
+        prob.setup(
+            P=sparse.triu(sparse.csc_matrix(H / s), format="csc"),
+            q=np.zeros(p),
+            A=sparse.csc_matrix(np.eye(p)),
+            l=-np.ones(p),
+            u=np.ones(p),
+            eps_abs=1e-10,
+            eps_rel=1e-10,
+            polishing=True,
+            verbose=False,
+            max_iter=100_000,
+        )
+        solvers.append(prob)
+        scales.append((mid, half, Jz, s))
+    objs = []
+    t0 = time.perf_counter()
+    for g in goals:
+        best = np.inf
+        for k in range(r):
+            mid, half, Jz, s = scales[k]
+            e0 = J[k] @ mid + c[k] - g
+            solvers[k].update(q=Jz.T @ e0 / s)
+            res = solvers[k].solve(raise_error=False)
+            e = Jz @ res.x + e0
+            best = min(best, 0.5 * float(e @ e))
+        objs.append(best)
+    return (time.perf_counter() - t0) / len(goals) * 1e6, np.array(objs)
+
+
+def _global_fifth_order(table_alpha: np.ndarray, table_shapes: np.ndarray, ik: IKBundle):
+    from pipeline.models.fit import FitConfig, FitData, fit_model
+
+    data = FitData(table_alpha, table_shapes, table_shapes[0], ik.lower.copy(), ik.upper.copy(), ik.marker_ids.copy())
+    return fit_model(data, FitConfig(order=5, partition="grid", regions=1, selector=False))
+
+
+def _scipy_minimize(model, goals: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    from scipy.optimize import minimize
+
+    start = 0.5 * (lower + upper)
+    bounds = list(zip(lower, upper, strict=True))
+
+    def fun(a, g):
+        e = model.predict(a, region=0) - g
+        return 0.5 * float(e @ e), model.jacobian(a, region=0).T @ e
+
+    t0 = time.perf_counter()
+    for g in goals:
+        minimize(fun, start, args=(g,), jac=True, method="L-BFGS-B", bounds=bounds)
+    return (time.perf_counter() - t0) / len(goals) * 1e6
+
+
+def _reference_objectives(ik: IKBundle, goals: np.ndarray) -> np.ndarray:
+    from scipy.optimize import lsq_linear
+
+    J, c = ik._solver.J, ik._solver.c
+    lo, hi = ik._solver.constraints.lo, ik._solver.constraints.hi
+    out = []
+    for g in goals:
+        best = np.inf
+        for k in range(J.shape[0]):
+            res = lsq_linear(J[k], g - c[k], bounds=(lo[k], hi[k]), method="bvls", tol=1e-15)
+            e = J[k] @ res.x + c[k] - g
+            best = min(best, 0.5 * float(e @ e))
+        out.append(best)
+    return np.array(out)
+
+
+def _row(name: str, value: str, target: str) -> None:
+    print(f"  {name:<44} {value:>26}   target {target}")
+
+
+def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | None) -> None:
+    print(f"\n[{label}] {path}")
+    loads = []
+    for _ in range(5 if QUICK else 15):
+        t0 = time.perf_counter()
+        ik = IKBundle.load(path)
+        loads.append(time.perf_counter() - t0)
+    m = ik.manifest
+    print(f"  model: {m['partition']}, {m['regions']} regions, order {m['order']}, P = {ik.n_motors}, N = {ik.model.s0.shape[0]}")
+    n_single = 500 if QUICK else 3000
+    goals = _goals(ik, n_single)
+    for g in goals[:200]:
+        ik.solve(g)  # warm caches
+    med, p95 = _median_us(ik.solve, goals)
+    _row("single-goal latency, IKBundle.solve", f"{med:.1f} µs (p95 {p95:.1f})", "≤ 30 µs median")
+    n_osqp = 10 if QUICK else 40
+    with _quiet_stdout():
+        osqp_us, osqp_obj = _osqp_loop(ik, goals[:n_osqp])
+    _row("OSQP loop over the regions, per goal", f"{osqp_us:.0f} µs", "")
+    _row("  speed-up of the bundle over OSQP", f"{osqp_us / med:.0f}×", "≥ 50×")
+    if table is not None:
+        fifth = _global_fifth_order(*table, ik)
+        n_min = 20 if QUICK else 100
+        min_us = _scipy_minimize(fifth, goals[:n_min], ik.lower, ik.upper)
+        _row("scipy minimize, global 5th-order, per goal", f"{min_us:.0f} µs", "")
+        _row("  speed-up of the bundle over minimize", f"{min_us / med:.0f}×", "> 1×")
+    n_ref = 50 if QUICK else 300
+    ref = _reference_objectives(ik, goals[:n_ref])
+    ours = np.array([ik.solve(g).objective for g in goals[:n_ref]])
+    rel = np.abs(ours - ref) / np.maximum(ref, 1e-300)
+    _row("objective vs BVLS reference, max rel. diff", f"{rel.max():.1e} (abs {np.abs(ours - ref).max():.1e} m²)", "≤ 1e-9")
+    osqp_rel = np.abs(ours[:n_osqp] - osqp_obj) / np.maximum(ref[:n_osqp], 1e-300)
+    _row("objective vs OSQP loop, max rel. diff", f"{osqp_rel.max():.1e}", "(OSQP's own accuracy)")
+    batch = np.tile(goals, (max(1, (50_000 if QUICK else 300_000) // len(goals)), 1))
+    ik.solve_batch(batch[:1000])
+    t0 = time.perf_counter()
+    ik.solve_batch(batch)
+    rate = len(batch) / (time.perf_counter() - t0)
+    _row("batched throughput, solve_batch", f"{rate:,.0f} goals/s", "≥ 200,000 goals/s")
+    _row("load time, IKBundle.load (median)", f"{np.median(loads) * 1e3:.1f} ms", "")
+    _row("bundle size", f"{path.stat().st_size / 1024:.1f} KiB", "")
+
+
+def bench_tree_pick(table: tuple[np.ndarray, np.ndarray]) -> None:
+    """How often the selector's region is the best one, for a third-order tree model."""
+    from pipeline.export import export_bundle
+    from pipeline.models.fit import FitConfig, FitData, fit_model
+
+    alpha, shapes = table
+    data = FitData(alpha, shapes, shapes[0], alpha.min(axis=0), alpha.max(axis=0), np.arange(shapes.shape[1] // 3))
+    model = fit_model(data, FitConfig(order=3, partition="tree", regions=9))
+    with tempfile.TemporaryDirectory() as tmp:
+        model.save(Path(tmp) / "m.model.npz")
+        export_bundle(Path(tmp) / "m.model.npz", Path(tmp) / "m.npz")
+        tree = IKBundle.load(Path(tmp) / "m.npz", policy="tree")
+        first = IKBundle.load(Path(tmp) / "m.npz", policy="first_order")
+        best = IKBundle.load(Path(tmp) / "m.npz", policy="best")
+        best._solver.best_k = model.n_regions
+    rng = np.random.default_rng(1)
+    goals = model.predict(rng.uniform(data.lower, data.upper, (60 if QUICK else 300, 2)))
+    print(f"\n[higher order] finger data, tree partition, 9 regions, order 3, {len(goals)} reachable goals")
+    for name, ik in (("tree", tree), ("first_order", first), ("best (all regions)", best)):
+        med, _ = _median_us(ik.solve, goals)
+        mm = np.median([ik.solve(g).residual_mm.max() for g in goals[:100]])
+        _row(f"policy {name}: latency / median worst residual", f"{med:.0f} µs / {mm:.2e} mm", "")
+    hits = 0
+    for g in goals:
+        rb, rt = best.solve(g), tree.solve(g)
+        hits += rt.objective <= rb.objective + 1e-15
+    _row("tree's pick is the best region", f"{hits / len(goals):.0%} of goals", "(reported)")
+
+
+def main() -> None:
+    print(f"bench_ik: load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (timings are noisy on a busy machine)")
+    finger = None
+    if (FINGER / "alpha.csv").is_file():
+        finger = (np.loadtxt(FINGER / "alpha.csv", delimiter=","), np.loadtxt(FINGER / "shapes.csv", delimiter=","))
+    default = ROOT / "models" / "ik_bundle.npz"
+    if default.is_file():
+        ik = IKBundle.load(default)
+        table = None
+        name = ik.manifest["provenance"].get("table_name")
+        if name and (ROOT / "data" / "shapes" / name).is_file():
+            from pipeline.table import read_table
+
+            t = read_table(ROOT / "data" / "shapes" / name)
+            table = (np.asarray(t.alpha), np.asarray(t.shapes))
+        bench_case("default bundle", default, table)
+    else:
+        print(f"\n[default bundle] {default} not built yet: run `make all` first (skipped)")
+    finger_bundle = ROOT / "models" / "finger_bundle.npz"
+    with tempfile.TemporaryDirectory() as tmp:
+        if not finger_bundle.is_file() and finger is not None:
+            from pipeline.export import export_bundle
+            from pipeline.models.fit import FitConfig, FitData, fit_model
+
+            alpha, shapes = finger
+            data = FitData(alpha, shapes, shapes[0], alpha.min(axis=0), alpha.max(axis=0), np.arange(3))
+            model = fit_model(data, FitConfig(order=1, partition="tree", regions=40))
+            model.save(Path(tmp) / "finger.model.npz")
+            finger_bundle = Path(tmp) / "finger_bundle.npz"
+            export_bundle(Path(tmp) / "finger.model.npz", finger_bundle)
+            print("\n(finger bundle not built by `make finger`; using a first-order tree with 40 regions fitted here)")
+        if finger_bundle.is_file():
+            bench_case("finger data", finger_bundle, finger)
+    if finger is not None:
+        bench_tree_pick(finger)
+
+
+if __name__ == "__main__":
+    main()
