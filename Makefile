@@ -22,7 +22,11 @@ $(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-all: $(STAMP) ## Bootstrap .venv and run the whole pipeline on the virtual rig
+all: $(STAMP) models/ik_bundle.npz ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle
+
+models/ik_bundle.npz: models/selected.json params.toml $(STAMP) ## Export the model validate selected as the IK bundle
+	$(SOFTIK) export --model models/selected.json --out $@
+	@touch $@
 
 test: $(STAMP) ## Run the test suite (what CI runs)
 	$(PY) -m pytest -q

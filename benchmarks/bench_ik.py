@@ -117,7 +117,14 @@ def _osqp_loop(ik: IKBundle, goals: np.ndarray) -> tuple[float, np.ndarray]:
 def _global_fifth_order(table_alpha: np.ndarray, table_shapes: np.ndarray, ik: IKBundle):
     from pipeline.models.fit import FitConfig, FitData, fit_model
 
-    data = FitData(table_alpha, table_shapes, table_shapes[0], ik.lower.copy(), ik.upper.copy(), ik.marker_ids.copy())
+    data = FitData(
+        table_alpha,
+        table_shapes,
+        table_shapes[0],
+        ik.lower.copy(),
+        ik.upper.copy(),
+        ik.marker_ids.copy(),
+    )
     return fit_model(data, FitConfig(order=5, partition="grid", regions=1, selector=False))
 
 
@@ -165,7 +172,9 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
         ik = IKBundle.load(path)
         loads.append(time.perf_counter() - t0)
     m = ik.manifest
-    print(f"  model: {m['partition']}, {m['regions']} regions, order {m['order']}, P = {ik.n_motors}, N = {ik.model.s0.shape[0]}")
+    print(
+        f"  model: {m['partition']}, {m['regions']} regions, order {m['order']}, P = {ik.n_motors}, N = {ik.model.s0.shape[0]}"
+    )
     n_single = 500 if QUICK else 3000
     goals = _goals(ik, n_single)
     for g in goals[:200]:
@@ -187,7 +196,11 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
     ref = _reference_objectives(ik, goals[:n_ref])
     ours = np.array([ik.solve(g).objective for g in goals[:n_ref]])
     rel = np.abs(ours - ref) / np.maximum(ref, 1e-300)
-    _row("objective vs BVLS reference, max rel. diff", f"{rel.max():.1e} (abs {np.abs(ours - ref).max():.1e} m²)", "≤ 1e-9")
+    _row(
+        "objective vs BVLS reference, max rel. diff",
+        f"{rel.max():.1e} (abs {np.abs(ours - ref).max():.1e} m²)",
+        "≤ 1e-9",
+    )
     osqp_rel = np.abs(ours[:n_osqp] - osqp_obj) / np.maximum(ref[:n_osqp], 1e-300)
     _row("objective vs OSQP loop, max rel. diff", f"{osqp_rel.max():.1e}", "(OSQP's own accuracy)")
     batch = np.tile(goals, (max(1, (50_000 if QUICK else 300_000) // len(goals)), 1))
@@ -206,7 +219,14 @@ def bench_tree_pick(table: tuple[np.ndarray, np.ndarray]) -> None:
     from pipeline.models.fit import FitConfig, FitData, fit_model
 
     alpha, shapes = table
-    data = FitData(alpha, shapes, shapes[0], alpha.min(axis=0), alpha.max(axis=0), np.arange(shapes.shape[1] // 3))
+    data = FitData(
+        alpha,
+        shapes,
+        shapes[0],
+        alpha.min(axis=0),
+        alpha.max(axis=0),
+        np.arange(shapes.shape[1] // 3),
+    )
     model = fit_model(data, FitConfig(order=3, partition="tree", regions=9))
     with tempfile.TemporaryDirectory() as tmp:
         model.save(Path(tmp) / "m.model.npz")
@@ -217,7 +237,9 @@ def bench_tree_pick(table: tuple[np.ndarray, np.ndarray]) -> None:
         best._solver.best_k = model.n_regions
     rng = np.random.default_rng(1)
     goals = model.predict(rng.uniform(data.lower, data.upper, (60 if QUICK else 300, 2)))
-    print(f"\n[higher order] finger data, tree partition, 9 regions, order 3, {len(goals)} reachable goals")
+    print(
+        f"\n[higher order] finger data, tree partition, 9 regions, order 3, {len(goals)} reachable goals"
+    )
     for name, ik in (("tree", tree), ("first_order", first), ("best (all regions)", best)):
         med, _ = _median_us(ik.solve, goals)
         mm = np.median([ik.solve(g).residual_mm.max() for g in goals[:100]])
@@ -230,10 +252,15 @@ def bench_tree_pick(table: tuple[np.ndarray, np.ndarray]) -> None:
 
 
 def main() -> None:
-    print(f"bench_ik: load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (timings are noisy on a busy machine)")
+    print(
+        f"bench_ik: load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (timings are noisy on a busy machine)"
+    )
     finger = None
     if (FINGER / "alpha.csv").is_file():
-        finger = (np.loadtxt(FINGER / "alpha.csv", delimiter=","), np.loadtxt(FINGER / "shapes.csv", delimiter=","))
+        finger = (
+            np.loadtxt(FINGER / "alpha.csv", delimiter=","),
+            np.loadtxt(FINGER / "shapes.csv", delimiter=","),
+        )
     default = ROOT / "models" / "ik_bundle.npz"
     if default.is_file():
         ik = IKBundle.load(default)
@@ -254,12 +281,16 @@ def main() -> None:
             from pipeline.models.fit import FitConfig, FitData, fit_model
 
             alpha, shapes = finger
-            data = FitData(alpha, shapes, shapes[0], alpha.min(axis=0), alpha.max(axis=0), np.arange(3))
+            data = FitData(
+                alpha, shapes, shapes[0], alpha.min(axis=0), alpha.max(axis=0), np.arange(3)
+            )
             model = fit_model(data, FitConfig(order=1, partition="tree", regions=40))
             model.save(Path(tmp) / "finger.model.npz")
             finger_bundle = Path(tmp) / "finger_bundle.npz"
             export_bundle(Path(tmp) / "finger.model.npz", finger_bundle)
-            print("\n(finger bundle not built by `make finger`; using a first-order tree with 40 regions fitted here)")
+            print(
+                "\n(finger bundle not built by `make finger`; using a first-order tree with 40 regions fitted here)"
+            )
         if finger_bundle.is_file():
             bench_case("finger data", finger_bundle, finger)
     if finger is not None:

@@ -37,7 +37,7 @@ from pipeline.runtime.bundle import (
 )
 from pipeline.runtime.model import LocalPolyModel
 
-__all__ = ["ExportResult", "export_bundle", "read_selection"]
+__all__ = ["SELECTION_SCHEMA", "ExportResult", "export_bundle", "read_selection"]
 
 _EXPORT_KEYS = ("reach_tolerance_mm",)
 
@@ -63,14 +63,23 @@ class ExportResult:
     size_bytes: int
 
 
+SELECTION_SCHEMA = "softik.selected"
+_SELECTION_KEYS = ("schema", "schema_version", "table", "table_sha256", "fit")
+
+
 def read_selection(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read ``selected.json``: the table, the fit configuration and the validation figures.
+    """Read ``selected.json`` (schema ``softik.selected``, written by ``softik validate``).
+
+    Its ``table`` and ``table_sha256`` name the input table, ``fit`` the full fit
+    configuration; every other field (``cv``, ``select_by``, the chosen ``partition``,
+    ``order`` and ``regions``, the study's ``provenance``) is kept as the validation figures.
 
     Returns:
-        ``{"table": Path, "config": dict, "validation": dict}``.
+        ``{"table": Path, "table_sha256": str | None, "config": dict, "validation": dict}``.
 
     Raises:
-        ConfigError: The file is missing, not JSON, or lacks the table or configuration.
+        ConfigError: The file is missing, not JSON, of another schema, or lacks the table or
+            the configuration.
     """
     p = Path(path)
     try:
@@ -81,25 +90,31 @@ def read_selection(path: str | os.PathLike[str]) -> dict[str, Any]:
         ) from e
     except (OSError, ValueError) as e:
         raise ConfigError(f"{p}: not valid JSON ({e}); re-run softik validate") from e
-    if not isinstance(data, dict):
+    if not isinstance(data, dict) or data.get("schema", SELECTION_SCHEMA) != SELECTION_SCHEMA:
         raise ConfigError(
-            f"{p}: expected a JSON object with 'table' and 'config'; re-run softik validate"
+            f"{p}: not a softik selection (schema {SELECTION_SCHEMA!r}); re-run softik validate"
         )
-    table = data.get("table") or data.get("table_path")
-    config = data.get("config") or data.get("fit") or data.get("configuration")
+    if data.get("schema_version", 1) != 1:
+        raise ConfigError(
+            f"{p}: selection schema version {data.get('schema_version')!r} is not supported; re-run softik validate"
+        )
+    table, config = data.get("table"), data.get("fit")
     if not isinstance(table, str) or not isinstance(config, dict):
         raise ConfigError(
-            f"{p}: needs a 'table' path and a 'config' object (found keys {sorted(data)}); re-run softik validate"
+            f"{p}: needs a 'table' path and a 'fit' configuration (found keys {sorted(data)}); re-run softik validate"
         )
     table_path = Path(table)
     if not table_path.is_absolute() and not table_path.is_file():
-        table_path = p.parent.parent / table  # paths relative to the checkout holding models/
-    validation = {
-        k: v
-        for k, v in data.items()
-        if k not in ("table", "table_path", "config", "fit", "configuration")
+        table_path = (
+            p.resolve().parent.parent / table
+        )  # relative to the checkout that holds models/
+    validation = {k: v for k, v in data.items() if k not in _SELECTION_KEYS}
+    return {
+        "table": table_path,
+        "table_sha256": data.get("table_sha256"),
+        "config": config,
+        "validation": validation,
     }
-    return {"table": table_path, "config": config, "validation": validation}
 
 
 def _model_source(
@@ -110,6 +125,14 @@ def _model_source(
         from pipeline.models.artifact import config_from_params, fit_file
 
         sel = read_selection(source)
+        if not sel["table"].is_file():
+            raise ConfigError(
+                f"{source}: its table {sel['table']} does not exist; re-run the pipeline (make all)"
+            )
+        if sel["table_sha256"] and sha256_file(sel["table"]) != sel["table_sha256"]:
+            raise ConfigError(
+                f"{source}: the table {sel['table']} changed since validate chose this model; re-run softik validate"
+            )
         cfg = dict(sel["config"])
         if cfg.get("grid_shape") is not None:
             cfg["grid_shape"] = tuple(cfg["grid_shape"])

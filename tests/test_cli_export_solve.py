@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from pipeline._io import sha256_file
 from pipeline.cli import run
 
 
@@ -33,9 +34,12 @@ def finger_bundle(tmp_path_factory, finger_data, params_file):
     selected.write_text(
         json.dumps(
             {
+                "schema": "softik.selected",
+                "schema_version": 1,
                 "table": str(table),
-                "config": {"order": 1, "partition": "tree", "regions": 20},
-                "forward_mean_mm": 1.5,
+                "table_sha256": sha256_file(table),
+                "fit": {"order": 1, "partition": "tree", "regions": 20},
+                "cv": {"mean": 1.5},
             }
         )
     )
@@ -69,7 +73,7 @@ def test_export_from_selection_then_up_to_date(finger_bundle, params_file, tmp_p
     from pipeline.runtime import IKBundle
 
     prov = IKBundle.load(finger_bundle).manifest["provenance"]
-    assert prov["validation"] == {"forward_mean_mm": 1.5} and prov["source"]["kind"] == "selection"
+    assert prov["validation"] == {"cv": {"mean": 1.5}} and prov["source"]["kind"] == "selection"
 
 
 def test_solve_tip_prints_alpha_and_residual(finger_bundle, capsys):
@@ -104,3 +108,29 @@ def test_solve_refuses_a_broken_bundle(tmp_path, capsys):
     assert run(["solve", str(bad), "--tip", "0,0,0.5"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a valid .npz" in err[0]
+
+
+def test_export_refuses_a_selection_whose_table_changed(
+    finger_bundle, params_file, tmp_path, capsys
+):
+    """A selection whose table no longer matches its recorded sha256 is one error line."""
+    doc = json.loads((finger_bundle.parent / "selected.json").read_text())
+    doc["table_sha256"] = "0" * 64
+    sel = tmp_path / "models" / "selected.json"
+    sel.parent.mkdir()
+    sel.write_text(json.dumps(doc))
+    assert (
+        run(
+            [
+                "--params",
+                str(params_file),
+                "export",
+                "--model",
+                str(sel),
+                "--out",
+                str(tmp_path / "b.npz"),
+            ]
+        )
+        == 1
+    )
+    assert "changed since validate" in capsys.readouterr().err

@@ -136,44 +136,76 @@ def solve_plane(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         alpha [steps], shape (2,) or (B, 2), and the winning region, shape () or (B,).
     """
+    if g.ndim == 2:
+        return _solve_batch(t, g)
     r = t.u_offset.shape[0]
-    z = g @ t.gain + t.offset  # (..., 11R)
-    q = z[..., : 4 * r]
-    tt = z[..., 4 * r : 8 * r]
+    z = g @ t.gain + t.offset  # (11R,)
+    q = z[: 4 * r]
+    tt = z[4 * r : 8 * r]
     tc = np.minimum(np.maximum(tt, t.t_lo), t.t_hi)
     ec = tc - tt
-    val = q * q + ec * ec  # (..., 4R): ½(α − u)ᵀH(α − u) at each edge's point
+    val = q * q + ec * ec  # (4R,): ½(α − u)ᵀH(α − u) at each edge's point
     box = np.minimum(
-        np.minimum(val[..., :r], val[..., r : 2 * r]),
-        np.minimum(val[..., 2 * r : 3 * r], val[..., 3 * r :]),
+        np.minimum(val[:r], val[r : 2 * r]), np.minimum(val[2 * r : 3 * r], val[3 * r :])
     )
+    qmax = np.maximum(np.maximum(q[:r], q[r : 2 * r]), np.maximum(q[2 * r : 3 * r], q[3 * r :]))
+    v0, v1 = z[8 * r : 9 * r], z[9 * r : 10 * r]
+    total = z[10 * r :] - v0 * v0 - v1 * v1 + np.where(qmax <= 0.0, 0.0, box)  # objective − ½gᵀWg
+    region = np.argmin(total)
+    rr = int(region)
+    if qmax[rr] <= 0.0:
+        alpha = t.u_gain[rr] @ g + t.u_offset[rr]
+    else:
+        k = int(np.argmin(val[rr::r]))
+        i = int(EDGE_AXIS[k])
+        alpha = np.empty(2)
+        alpha[i] = t.bound[k, rr]
+        alpha[1 - i] = tc[k * r + rr] * t.t_unscale[k * r + rr]
+    return np.minimum(np.maximum(alpha, t.lo[rr]), t.hi[rr]), region
+
+
+def _solve_batch(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batch path with pruning: edges are evaluated only where they could win.
+
+    A region whose unconstrained minimiser u lies in its box is solved exactly by u; its value
+    φ_r bounds the goal's optimum from above. Any other region's value is at least its φ_r,
+    so only regions with φ_r below that bound need their four edges. The result is the same
+    exact optimum as the full evaluation, at a fraction of the work for reachable goals.
+    """
+    r = t.u_offset.shape[0]
+    b = g.shape[0]
+    z = g @ t.gain + t.offset  # (B, 11R)
+    q = z[:, : 4 * r]
     qmax = np.maximum(
-        np.maximum(q[..., :r], q[..., r : 2 * r]),
-        np.maximum(q[..., 2 * r : 3 * r], q[..., 3 * r :]),
+        np.maximum(q[:, :r], q[:, r : 2 * r]), np.maximum(q[:, 2 * r : 3 * r], q[:, 3 * r : 4 * r])
     )
-    v0, v1 = z[..., 8 * r : 9 * r], z[..., 9 * r : 10 * r]
-    total = (
-        z[..., 10 * r :] - v0 * v0 - v1 * v1 + np.where(qmax <= 0.0, 0.0, box)
-    )  # objective − ½gᵀWg
-    region = np.argmin(total, axis=-1)
-    if g.ndim == 1:
-        rr = int(region)
-        if qmax[rr] <= 0.0:
-            alpha = t.u_gain[rr] @ g + t.u_offset[rr]
-        else:
-            k = int(np.argmin(val[rr::r]))
-            i = int(EDGE_AXIS[k])
-            alpha = np.empty(2)
-            alpha[i] = t.bound[k, rr]
-            alpha[1 - i] = tc[k * r + rr] * t.t_unscale[k * r + rr]
-        return np.minimum(np.maximum(alpha, t.lo[rr]), t.hi[rr]), region
-    rows = np.arange(g.shape[0])
+    v0, v1 = z[:, 8 * r : 9 * r], z[:, 9 * r : 10 * r]
+    phi = z[:, 10 * r :] - v0 * v0 - v1 * v1  # (B, R): unconstrained objective − ½gᵀWg
+    inside = qmax <= 0.0
+    total = np.where(inside, phi, np.inf)
+    bound = total.min(axis=1)  # (B,)
+    bi, ri = np.nonzero(~inside & (phi < bound[:, None]))
+    edge_k = np.zeros((b, r), dtype=np.int64)
+    edge_x = np.zeros((b, r))
+    if bi.size:
+        cols = ri[:, None] + r * np.arange(4)  # (C, 4)
+        qc = q[bi[:, None], cols]
+        tt = z[bi[:, None], 4 * r + cols]
+        tc = np.minimum(np.maximum(tt, t.t_lo[cols]), t.t_hi[cols])
+        ec = tc - tt
+        val = qc * qc + ec * ec  # (C, 4)
+        k = np.argmin(val, axis=1)
+        c = np.arange(bi.size)
+        total[bi, ri] = phi[bi, ri] + val[c, k]
+        edge_k[bi, ri] = k
+        edge_x[bi, ri] = tc[c, k] * t.t_unscale[cols[c, k]]
+    region = np.argmin(total, axis=1)
+    rows = np.arange(b)
     alpha = np.einsum("bpn,bn->bp", t.u_gain[region], g) + t.u_offset[region]
-    edge = qmax[rows, region] > 0.0
-    k = np.argmin(val.reshape(-1, 4, r)[rows, :, region], axis=1)
-    flat = k * r + region
-    i = EDGE_AXIS[k]
-    on = np.flatnonzero(edge)
-    alpha[on, i[on]] = t.bound[k[on], region[on]]
-    alpha[on, 1 - i[on]] = tc[on, flat[on]] * t.t_unscale[flat[on]]
+    on = np.flatnonzero(~inside[rows, region])
+    if on.size:
+        k = edge_k[on, region[on]]
+        i = EDGE_AXIS[k]
+        alpha[on, i] = t.bound[k, region[on]]
+        alpha[on, 1 - i] = edge_x[on, region[on]]
     return np.minimum(np.maximum(alpha, t.lo[region]), t.hi[region]), region

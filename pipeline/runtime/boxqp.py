@@ -25,7 +25,14 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["BoxQPSolution", "faces", "free_sets", "solve_box_qp", "solve_box_qp_pd", "ENUMERATE_MAX_P"]
+__all__ = [
+    "BoxQPSolution",
+    "faces",
+    "free_sets",
+    "solve_box_qp",
+    "solve_box_qp_pd",
+    "ENUMERATE_MAX_P",
+]
 
 ENUMERATE_MAX_P = 4
 """Largest P for which ``method="auto"`` enumerates faces."""

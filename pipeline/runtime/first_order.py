@@ -291,7 +291,6 @@ def _solve_plane(pb: FirstOrderProblem, g: np.ndarray) -> FirstOrderSolution:
 
 def _region_candidates(pb: FirstOrderProblem, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each region's best face candidate: alpha (B, R, P) and objective − ½gᵀWg (B, R)."""
-    b, (r, kf, p) = g.shape[0], pb.cand_a.shape
     alpha = pb.cand_a + np.einsum("rkpn,bn->brkp", pb.cand_G, g)  # (B, R, K, P)
     tol = 1e-9 * (pb.hi - pb.lo)[:, None, :]  # (R, 1, P)
     feasible = np.all(
