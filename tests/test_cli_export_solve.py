@@ -10,6 +10,11 @@ from pipeline._io import sha256_file
 from pipeline.cli import run
 
 
+def export(params_file, selection, out) -> int:
+    """Run `softik export --model SELECTION --out OUT` and return its exit code."""
+    return run(["--params", str(params_file), "export", "--model", str(selection), "--out", str(out)])
+
+
 @pytest.fixture(scope="module")
 def finger_bundle(tmp_path_factory, finger_data, params_file):
     """A bundle exported through the CLI from selected.json naming the finger table."""
@@ -44,10 +49,7 @@ def finger_bundle(tmp_path_factory, finger_data, params_file):
         )
     )
     out = root / "models" / "ik_bundle.npz"
-    assert (
-        run(["--params", str(params_file), "export", "--model", str(selected), "--out", str(out)])
-        == 0
-    )
+    assert export(params_file, selected, out) == 0
     return out
 
 
@@ -55,20 +57,7 @@ def test_export_from_selection_then_up_to_date(finger_bundle, params_file, tmp_p
     """Exporting the same selection again reports it is up to date and keeps the validation figures."""
     selected = finger_bundle.parent / "selected.json"
     capsys.readouterr()
-    assert (
-        run(
-            [
-                "--params",
-                str(params_file),
-                "export",
-                "--model",
-                str(selected),
-                "--out",
-                str(finger_bundle),
-            ]
-        )
-        == 0
-    )
+    assert export(params_file, selected, finger_bundle) == 0
     assert "up to date" in capsys.readouterr().out
     from pipeline.runtime import IKBundle
 
@@ -119,18 +108,5 @@ def test_export_refuses_a_selection_whose_table_changed(
     sel = tmp_path / "models" / "selected.json"
     sel.parent.mkdir()
     sel.write_text(json.dumps(doc))
-    assert (
-        run(
-            [
-                "--params",
-                str(params_file),
-                "export",
-                "--model",
-                str(sel),
-                "--out",
-                str(tmp_path / "b.npz"),
-            ]
-        )
-        == 1
-    )
+    assert export(params_file, sel, tmp_path / "b.npz") == 1
     assert "changed since validate" in capsys.readouterr().err
