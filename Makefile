@@ -23,13 +23,17 @@ $(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-all: $(STAMP) $(RAW) ## Bootstrap .venv and run the whole pipeline on the virtual rig
+all: $(STAMP) $(RAW) models/ik_bundle.npz ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle
 
 # record does nothing when the recording is up to date for its tables; touch keeps make quiet.
 # A finished recording of other [record] parameters is refused (raw data is immutable).
 $(RAW): params.toml $(STAMP) ## Record the default plan on the virtual rig
 	$(SOFTIK) record --out $@
-	touch $@
+	@touch $@
+
+models/ik_bundle.npz: models/selected.json params.toml $(STAMP) ## Export the model validate selected as the IK bundle
+	$(SOFTIK) export --model models/selected.json --out $@
+	@touch $@
 
 test: $(STAMP) ## Run the test suite (what CI runs)
 	$(PY) -m pytest -q
