@@ -17,9 +17,12 @@ import numpy as np  # noqa: E402
 
 from pipeline.params import load_params  # noqa: E402
 from pipeline.rig.finger import VirtualFinger, load_finger  # noqa: E402
+from pipeline.rig.shape_plot import plot_shapes  # noqa: E402
 from pipeline.rig.spec import SolverSettings  # noqa: E402
 
-PARAMS = Path(__file__).resolve().parent.parent / "params.toml"
+ROOT = Path(__file__).resolve().parent.parent
+PARAMS = ROOT / "params.toml"
+FIGURE = ROOT / "reports" / "virtual-finger.png"
 
 
 def _grid(lo: list[int], hi: list[int], n: int) -> list[tuple[int, int]]:
@@ -89,6 +92,20 @@ def main() -> None:
         for a in [(hi[0], lo[1]), (lo[0], hi[1]), (hi[0], hi[1]), (hi[0] // 2, 0)]
     )
 
+    fan = [(a, -a) for a in (-hi[0], -600, -300, 0, 300, 600, hi[0])]
+    states = [finger.solve(a) for a in fan] + [
+        finger.solve((hi[0], 0)),
+        finger.solve((hi[0], hi[1])),
+    ]
+    weightless = VirtualFinger(finger.spec.with_(gravity=0.0), finger.solver).solve((hi[0], lo[1]))
+    labels = [f"α = {a}" for a in fan]
+    labels += [f"α = {(hi[0], 0)}, antagonist held", f"α = {(hi[0], hi[1])}, both pulled"]
+    labels += [f"α = {(hi[0], lo[1])} without gravity"]
+    title = f"virtual finger (instance seed {finger.ground_truth.seed}) over its motor range"
+    plot_shapes(
+        [*states, weightless], FIGURE, title=title, cube_side=finger.spec.cube_side, labels=labels
+    )
+
     print(
         f"virtual finger: {len(shooter.steps)} RK4 steps, {shooter.P} tendons, grid sweep {len(grid)} points"
     )
@@ -106,6 +123,7 @@ def main() -> None:
     print(
         f"  one batched pass of 9 shots: compiled {compiled:.2f} ms, numpy reference {reference:.1f} ms"
     )
+    print(f"  shapes over the motor range: {FIGURE.relative_to(ROOT)}")
     print(
         f"  discretisation error vs 192 steps (max marker)   {err * 1e6:8.3f} um   target << 0.1 mm"
     )

@@ -153,3 +153,32 @@ def test_state_fills_every_field(nominal):
     assert np.allclose(state.rotations.transpose(0, 2, 1) @ state.rotations, np.eye(3), atol=1e-12)
     assert state.residual < 1e-9 and state.iterations >= 0
     assert state.alpha.tolist() == [300, 0]
+
+
+def test_mount_pose_is_configurable(params):
+    """A finger mounted horizontally on a wall sags under its own weight with both tendons slack."""
+    side = {**params, "rig": {**params["rig"], "finger": {**params["rig"]["finger"]}}}
+    side["rig"]["finger"].update(
+        mount_position=[-0.15, 0.0, 0.15], mount_d3=[1.0, 0.0, 0.0], mount_d1=[0.0, 0.0, 1.0]
+    )
+    state = load_finger(side, nominal=True).solve([-1000, -1000])
+    assert np.allclose(state.positions[0], [-0.15, 0.0, 0.15])
+    assert state.tip_position[0] > -0.15 + 0.05  # it points along +x
+    assert state.tip_position[2] < 0.15 - 0.01  # and droops under gravity
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "value", "message"),
+    [
+        ("finger", "mount_d1", [0.0, 0.0, 1.0], "perpendicular"),
+        ("tendons", "offsets", [[0.009, 0.0], [-0.005, 0.0]], "inside the finger"),
+        ("motors", "max_steps", [-2000, 1000], "min < max"),
+        ("markers", "ids", [0, 1, 2, 3, 4, 4], "distinct"),
+        ("finger", "young", "soft", "malformed"),
+    ],
+)
+def test_bad_rig_parameters_raise_config_error(params, table, key, value, message):
+    """A malformed [rig.*] value is a ConfigError that names the problem."""
+    bad = {**params, "rig": {**params["rig"], table: {**params["rig"][table], key: value}}}
+    with pytest.raises(ConfigError, match=message):
+        load_finger(bad)

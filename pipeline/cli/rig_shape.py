@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -27,6 +28,10 @@ def shape(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print one JSON object instead of a table.")
     ] = False,
+    plot: Annotated[
+        Path | None,
+        typer.Option("--plot", help="Also draw the shape (side and front view) to this PNG."),
+    ] = None,
 ) -> None:
     """Solve the virtual finger's shape at motor positions ALPHA and print markers, tip and tensions."""
     from pipeline.rig.finger import load_finger
@@ -35,6 +40,16 @@ def shape(
     finger = load_finger(_common.params(), seed=seed)
     state = finger.solve(values)
     tip = state.tip_position
+    if plot is not None:
+        from pipeline.rig.shape_plot import plot_shapes
+
+        plot_shapes(
+            [state],
+            plot,
+            title=f"virtual finger, instance seed {finger.ground_truth.seed}",
+            cube_side=finger.spec.cube_side,
+        )
+        typer.echo(f"wrote {plot}", err=True)
     if as_json:
         out = {
             "alpha": [int(a) for a in state.alpha],

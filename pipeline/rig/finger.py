@@ -105,7 +105,11 @@ class VirtualFinger:
             )
         except NonConvergenceError as e:
             if depth >= 8 or np.max(np.abs(b - a)) <= 1:
-                raise NonConvergenceError(str(e), alpha=b.copy(), residual=e.residual) from e
+                msg = (
+                    f"finger shape at alpha = {b.astype(int).tolist()} steps: {e}; "
+                    "try more [rig.solver] steps or a larger max_iter"
+                )
+                raise NonConvergenceError(msg, alpha=b.copy(), residual=e.residual) from e
         mid = np.round(0.5 * (a + b))
         first = self._solve_path(start, a, mid, depth + 1)
         return self._solve_path(first, mid, b, depth + 1)
