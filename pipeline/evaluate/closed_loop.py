@@ -1,0 +1,244 @@
+"""Closed loop on the virtual rig: solve IK from a model, drive the simulated robot, measure.
+
+For T held-out reachable targets (:mod:`pipeline.evaluate.targets`), three IK solvers each
+produce a whole-step motor command, which is applied to the *perturbed* simulator; the error
+is between the shape the robot then really takes and the target:
+
+* **bundle** – the exported IK bundle (local first-order models, exact box solver);
+* **global** – one polynomial of order ``global_order`` (5) over the whole motor box, fitted
+  with :mod:`pipeline.models` on the same shape table and solved by the runtime's
+  higher-order solver (first-order start, projected Levenberg–Marquardt);
+* **oracle** – IK on the simulator itself (:mod:`pipeline.evaluate.oracle`), warm-started
+  from the bundle's answer: the accuracy limit of the robot at whole steps.
+
+Per target, the *shape error* is the mean distance over the model's markers and the *tip
+error* the distance of the model's tip marker (its last), both in mm. Everything between the
+recording and the robot shows up here: measurement error in the table and model error; the
+oracle's column is what remains when neither exists.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline._io import sha256_file
+from pipeline.errors import BundleError, NonConvergenceError
+from pipeline.evaluate._progress import progress_bar
+from pipeline.evaluate.config import EvaluateConfig
+from pipeline.evaluate.oracle import solve_oracle
+from pipeline.evaluate.targets import Targets, check_bundle_matches, draw_targets, shape_vector
+from pipeline.params import params_hash
+from pipeline.rig.finger import VirtualFinger
+from pipeline.runtime.bundle import IKBundle
+from pipeline.table import ShapeTable
+
+__all__ = [
+    "METHODS",
+    "MethodErrors",
+    "ClosedLoop",
+    "global_model",
+    "inputs_provenance",
+    "run_closed_loop",
+    "stats",
+]
+
+METHODS = ("bundle", "global", "oracle")
+
+
+def stats(values: np.ndarray) -> dict[str, float]:
+    """Mean, median, 95th percentile and maximum of the finite ``values``."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return {k: float("nan") for k in ("mean", "median", "p95", "max")}
+    return {
+        "mean": float(v.mean()),
+        "median": float(np.median(v)),
+        "p95": float(np.percentile(v, 95)),
+        "max": float(v.max()),
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class MethodErrors:
+    """One solver's closed-loop errors over the targets.
+
+    Attributes:
+        name: ``bundle``, ``global`` or ``oracle``.
+        label: What the method is, for tables.
+        alpha: Commands it sent [steps], shape (T, P); NaN rows where it failed.
+        shape_mm: Mean marker distance per target [mm], shape (T,); NaN where the simulator failed.
+        tip_mm: Tip marker distance per target [mm], shape (T,).
+        simulations: Simulator solves the method itself needed (the oracle's search), total.
+    """
+
+    name: str
+    label: str
+    alpha: np.ndarray
+    shape_mm: np.ndarray
+    tip_mm: np.ndarray
+    simulations: int = 0
+
+    @property
+    def failed(self) -> int:
+        """Targets where the simulator did not converge at the method's command."""
+        return int(np.count_nonzero(~np.isfinite(self.shape_mm)))
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready statistics."""
+        return {
+            "label": self.label,
+            "shape_mm": stats(self.shape_mm),
+            "tip_mm": stats(self.tip_mm),
+            "failed": self.failed,
+            "simulations": self.simulations,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """A closed-loop evaluation.
+
+    Attributes:
+        targets: The held-out targets.
+        methods: Errors per method, in :data:`METHODS` order.
+        marker_ids: The model's marker ids.
+    """
+
+    targets: Targets
+    methods: tuple[MethodErrors, ...]
+    marker_ids: tuple[int, ...]
+
+    def method(self, name: str) -> MethodErrors:
+        """The errors of method ``name``."""
+        for m in self.methods:
+            if m.name == name:
+                return m
+        raise KeyError(f"no method {name!r}; have {[m.name for m in self.methods]}")
+
+
+def global_model(table: ShapeTable, order: int, fit_params: dict[str, Any]) -> IKBundle:
+    """A single polynomial of ``order`` over the whole motor box, fitted on ``table``, as a solver."""
+    from pipeline.models.artifact import config_from_params
+    from pipeline.models.fit import FitData, fit_model
+
+    config = config_from_params(
+        fit_params, order=order, partition="grid", regions=1, grid_shape=None, selector=False
+    )
+    model = fit_model(FitData.from_table(table), config)
+    return IKBundle(model, {"reach_tolerance_mm": 1.0})
+
+
+def _apply(
+    finger: VirtualFinger, alpha: np.ndarray, targets: Targets, i: int, ids: list[int]
+) -> tuple[float, float]:
+    """Drive the simulator to ``alpha``; (shape error, tip error) against target i [mm]."""
+    try:
+        state = finger.solve(alpha)
+    except NonConvergenceError:
+        return float("nan"), float("nan")
+    d = np.linalg.norm((shape_vector(state, ids) - targets.shapes[i]).reshape(-1, 3), axis=1) * 1e3
+    return float(d.mean()), float(d[-1])
+
+
+def _command(finger: VirtualFinger, alpha: np.ndarray) -> np.ndarray:
+    """Whole steps within the motor limits."""
+    lo, hi = np.array(finger.motors.min_steps), np.array(finger.motors.max_steps)
+    return np.clip(np.rint(alpha), lo, hi)
+
+
+def run_closed_loop(
+    bundle: IKBundle,
+    table: ShapeTable,
+    finger: VirtualFinger,
+    config: EvaluateConfig,
+    fit_params: dict[str, Any] | None = None,
+    *,
+    name: str = "bundle",
+    quiet: bool = True,
+) -> ClosedLoop:
+    """Evaluate ``bundle`` in closed loop on ``finger`` (see the module docstring).
+
+    Args:
+        bundle: The exported IK bundle.
+        table: The shape table the bundle was fitted on (the global model is fitted on it too).
+        finger: The perturbed simulator.
+        config: Number of targets, seed, global order, oracle settings.
+        fit_params: The ``[fit]`` table (ridge) for the global model.
+        name: The bundle's name, for messages.
+        quiet: No progress bar.
+
+    Raises:
+        BundleError: The bundle describes another robot, frame or table.
+    """
+    ids = [int(i) for i in bundle.marker_ids]
+    check_bundle_matches(finger, ids, bundle.manifest, name)
+    if [int(i) for i in table.marker_ids] != ids:
+        raise BundleError(
+            f"{name}: marker ids {ids} differ from the shape table's {list(table.marker_ids)}; "
+            "pass the table the bundle was exported from"
+        )
+    solver = global_model(table, config.global_order, dict(fit_params or {}))
+    box = (bundle.lower, bundle.upper)
+    t = config.targets
+    with progress_bar(quiet) as bar:
+        targets = draw_targets(
+            finger, ids, t, config.seed, box, table.alpha, bar.task("targets", t)
+        )
+        step = bar.task("closed loop", t)
+        cols: dict[str, list[Any]] = {m: [] for m in METHODS}
+        sims = 0
+        for i in range(t):
+            goal = targets.shapes[i]
+            a_bundle = _command(finger, bundle.solve(goal, round_steps=True).alpha)
+            a_global = _command(finger, solver.solve(goal, round_steps=True).alpha)
+            oracle = solve_oracle(
+                finger, ids, goal, a_bundle, step=config.oracle_step,
+                iterations=config.oracle_iterations, polish=config.oracle_polish, box=box,
+            )  # fmt: skip
+            sims += oracle.simulations
+            for m, a in zip(METHODS, (a_bundle, a_global, oracle.alpha), strict=True):
+                cols[m].append((a, *_apply(finger, a, targets, i, ids)))
+            step()
+    manifest = bundle.manifest
+    labels = {
+        "bundle": f"bundle ({manifest.get('partition', '?')}, {manifest.get('regions', '?')} regions, order {manifest.get('order', '?')})",
+        "global": f"global order {config.global_order} (1 region)",
+        "oracle": "oracle (IK on the simulator)",
+    }
+    methods = tuple(
+        MethodErrors(
+            m,
+            labels[m],
+            np.array([c[0] for c in cols[m]]),
+            np.array([c[1] for c in cols[m]]),
+            np.array([c[2] for c in cols[m]]),
+            sims if m == "oracle" else 0,
+        )
+        for m in METHODS
+    )
+    return ClosedLoop(targets, methods, tuple(ids))
+
+
+def inputs_provenance(
+    bundle_path: str | os.PathLike[str],
+    table_path: str | os.PathLike[str],
+    config: EvaluateConfig,
+    rig_params: dict[str, Any],
+    fit_params: dict[str, Any],
+) -> dict[str, Any]:
+    """What decides whether a closed-loop report is up to date."""
+    return {
+        "bundle": Path(bundle_path).name,
+        "bundle_sha256": sha256_file(bundle_path),
+        "table": Path(table_path).name,
+        "table_sha256": sha256_file(table_path),
+        "evaluate": config.to_json(),
+        "rig_params_sha256": params_hash(rig_params),
+        "fit_params_sha256": params_hash(fit_params),
+    }

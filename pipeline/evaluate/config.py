@@ -1,0 +1,68 @@
+"""The ``[evaluate]`` params table: how the closed-loop evaluation draws targets and searches.
+
+Held-out targets are motor commands drawn uniformly (whole steps, within the motor limits) with
+their own seed, so they are independent of the sampling plan the model was fitted on; the
+oracle's settings bound its search on the simulator (see :mod:`pipeline.evaluate.oracle`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from pipeline.errors import ConfigError
+
+__all__ = ["EvaluateConfig", "evaluate_config"]
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """Closed-loop evaluation settings.
+
+    Attributes:
+        targets: Number of held-out targets T.
+        seed: Seed of the targets' motor commands.
+        global_order: Order of the global polynomial model compared with the bundle.
+        oracle_step: Finite-difference step of the oracle's Jacobian [steps], >= 1.
+        oracle_iterations: Gauss-Newton iterations of the oracle before its integer polish.
+        oracle_polish: Rounds of the oracle's ±1-step neighbour search at most.
+    """
+
+    targets: int = 200
+    seed: int = 0
+    global_order: int = 5
+    oracle_step: int = 8
+    oracle_iterations: int = 6
+    oracle_polish: int = 20
+
+    def __post_init__(self) -> None:
+        if self.targets < 1:
+            raise ConfigError(f"[evaluate] targets must be >= 1; got {self.targets}")
+        if not 1 <= self.global_order <= 8:
+            raise ConfigError(f"[evaluate] global_order must be 1..8; got {self.global_order}")
+        if self.oracle_step < 1 or self.oracle_iterations < 0 or self.oracle_polish < 0:
+            raise ConfigError(
+                "[evaluate] oracle_step must be >= 1 and oracle_iterations, oracle_polish >= 0; "
+                f"got {self.oracle_step}, {self.oracle_iterations}, {self.oracle_polish}"
+            )
+
+    def to_json(self) -> dict[str, Any]:
+        """The settings as JSON-ready values."""
+        return asdict(self)
+
+
+def evaluate_config(table: dict[str, Any], **overrides: Any) -> EvaluateConfig:
+    """An :class:`EvaluateConfig` from the ``[evaluate]`` table, with command-line overrides.
+
+    Raises:
+        ConfigError: Unknown keys or bad values.
+    """
+    known = set(EvaluateConfig.__dataclass_fields__)
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ConfigError(f"[evaluate] has unknown keys {unknown}; known: {sorted(known)}")
+    values = {**table, **{k: v for k, v in overrides.items() if v is not None}}
+    try:
+        return EvaluateConfig(**{k: int(v) for k, v in values.items()})
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"[evaluate] values must be integers ({e})") from e

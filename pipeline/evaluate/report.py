@@ -1,0 +1,150 @@
+"""The closed-loop report: a markdown table, a histogram PNG and the numbers as JSON.
+
+``closed_loop.md`` holds one row per method (mean, median, 95th percentile and maximum of the
+shape and tip errors [mm]) and links ``closed_loop.png`` (histograms of both errors);
+``closed_loop.json`` holds the same statistics, the per-target errors and the provenance that
+decides whether the report is up to date. When the folder holds validate's ``report.md``, a
+section linking the closed-loop report is appended to it once (never rewriting the rest).
+Every file is written atomically; the PNG carries no timestamp or version metadata, so the
+same evaluation gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline._io import atomic_write_bytes, atomic_write_text, canonical_json
+from pipeline.evaluate.closed_loop import ClosedLoop
+
+__all__ = [
+    "LINK_MARKER",
+    "closed_loop_json",
+    "closed_loop_markdown",
+    "closed_loop_png",
+    "link_from_report",
+    "write_report",
+]
+
+LINK_MARKER = "<!-- softik evaluate: closed loop -->"
+_STATS = ("mean", "median", "p95", "max")
+
+
+def closed_loop_json(result: ClosedLoop, provenance: dict[str, Any]) -> dict[str, Any]:
+    """The report's numbers: statistics, per-target errors and the provenance."""
+    return {
+        "schema": "softik.closed_loop",
+        "schema_version": 1,
+        "provenance": provenance,
+        "marker_ids": list(result.marker_ids),
+        "targets": {
+            "count": len(result.targets),
+            "redrawn": result.targets.redrawn,
+            "alpha": result.targets.alpha.tolist(),
+        },
+        "methods": {m.name: m.summary() for m in result.methods},
+        "per_target": {
+            m.name: {
+                "alpha": m.alpha.tolist(),
+                "shape_mm": m.shape_mm.tolist(),
+                "tip_mm": m.tip_mm.tolist(),
+            }
+            for m in result.methods
+        },
+    }
+
+
+def _row(label: str, summary: dict[str, Any]) -> str:
+    cells = [f"{summary['shape_mm'][k]:.3f}" for k in _STATS] + [
+        f"{summary['tip_mm'][k]:.3f}" for k in _STATS
+    ]
+    failed = f" ({summary['failed']} failed)" if summary["failed"] else ""
+    return f"| {label}{failed} | " + " | ".join(cells) + " |"
+
+
+def closed_loop_markdown(data: dict[str, Any], describe: str) -> str:
+    """The markdown report from :func:`closed_loop_json` output; ``describe`` says what was evaluated."""
+    ids = data["marker_ids"]
+    oracle = data["methods"]["oracle"]
+    lines = [
+        "# Closed-loop evaluation",
+        "",
+        describe,
+        "",
+        f"{data['targets']['count']} held-out targets: random whole-step motor commands on the perturbed "
+        "virtual finger. Each method solves IK for the target's shape, the command is applied to the "
+        "simulator, and the shape it reaches is compared with the target: **shape** error = mean "
+        f"distance over markers {ids}, **tip** error = distance of marker {ids[-1]}, in mm.",
+        "",
+        "| method | shape mean | shape median | shape p95 | shape max | tip mean | tip median | tip p95 | tip max |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    lines += [_row(m["label"], m) for m in data["methods"].values()]
+    sims = oracle["simulations"] / max(1, data["targets"]["count"])
+    lines += [
+        "",
+        f"The oracle searches the simulator itself ({sims:.1f} simulations per target), warm-started "
+        "from the bundle's answer: it is the accuracy limit of the robot at whole motor steps.",
+        "",
+        "![closed-loop error histograms](closed_loop.png)",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def closed_loop_png(data: dict[str, Any]) -> bytes:
+    """Histograms of the shape and tip errors of every method, as PNG bytes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    per = data["per_target"]
+    for ax, key, title in zip(
+        axes, ("shape_mm", "tip_mm"), ("shape error (mean over markers)", "tip error"), strict=True
+    ):
+        values = {m: np.asarray(per[m][key], dtype=float) for m in per}
+        finite = np.concatenate([v[np.isfinite(v)] for v in values.values()])
+        top = float(np.percentile(finite, 99.5)) if finite.size else 1.0
+        bins = np.linspace(0.0, max(top, 1e-3), 41)
+        for m, v in values.items():
+            ax.hist(np.clip(v[np.isfinite(v)], 0, bins[-1]), bins=bins, histtype="step", linewidth=1.6,
+                    label=data["methods"][m]["label"])  # fmt: skip
+        ax.set_xlabel(f"{title} [mm]")
+        ax.set_ylabel("targets")
+        ax.legend(fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_report(out_dir: Path, data: dict[str, Any], describe: str) -> list[Path]:
+    """Write ``closed_loop.{json,md,png}`` into ``out_dir``; returns the paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / "closed_loop.png", out_dir / "closed_loop.md", out_dir / "closed_loop.json"]
+    atomic_write_bytes(paths[0], closed_loop_png(data))
+    atomic_write_text(paths[1], closed_loop_markdown(data, describe))
+    atomic_write_text(paths[2], canonical_json(data) + "\n")  # last: it marks the report complete
+    return paths
+
+
+def link_from_report(out_dir: Path) -> bool:
+    """Append a section linking ``closed_loop.md`` to ``out_dir/report.md`` once; True if appended."""
+    report = out_dir / "report.md"
+    if not report.is_file():
+        return False
+    text = report.read_text(encoding="utf-8")
+    if LINK_MARKER in text:
+        return False
+    section = (
+        f"\n{LINK_MARKER}\n## Closed loop on the virtual rig\n\n"
+        "IK from the exported bundle, a global fifth-order model and an oracle, applied to the simulated "
+        "robot: [closed_loop.md](closed_loop.md).\n\n![closed-loop errors](closed_loop.png)\n"
+    )
+    atomic_write_text(report, text.rstrip("\n") + "\n" + section)
+    return True

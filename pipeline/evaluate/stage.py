@@ -1,0 +1,139 @@
+"""The ``softik evaluate`` stage: a bundle and its shape table → the closed-loop report.
+
+Reads the bundle (``models/ik_bundle.npz``), the shape table it was exported from (by default
+``data/shapes/<the table named in the bundle's provenance>``, and it must be that very table:
+its sha256 is checked against the bundle's), the ``[rig.*]`` tables (the perturbed robot),
+``[fit]`` (for the global model) and ``[evaluate]``. Writes ``closed_loop.{md,png,json}`` into
+the report folder and links them from validate's ``report.md`` there. When neither the bundle,
+the table nor those params changed, it does nothing and says so.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import BundleError, ConfigError
+from pipeline.evaluate.closed_loop import inputs_provenance, run_closed_loop
+from pipeline.evaluate.config import evaluate_config
+from pipeline.evaluate.report import closed_loop_json, link_from_report, write_report
+
+__all__ = ["EvaluateResult", "evaluate", "table_of"]
+
+
+@dataclass(frozen=True)
+class EvaluateResult:
+    """What :func:`evaluate` did.
+
+    Attributes:
+        report: The markdown report.
+        up_to_date: True when the report was current and nothing ran.
+        methods: Statistics per method (``bundle``, ``global``, ``oracle``), as in the JSON.
+        targets: Number of targets.
+    """
+
+    report: Path
+    up_to_date: bool
+    methods: dict[str, Any]
+    targets: int
+
+
+def table_of(bundle_path: Path, manifest: dict[str, Any]) -> Path:
+    """The shape table the bundle names, looked for in ``data/shapes`` beside ``models``.
+
+    Raises:
+        ConfigError: The bundle names no table, or it is not there.
+    """
+    name = (manifest.get("provenance") or {}).get("table_name")
+    if not name:
+        raise ConfigError(f"{bundle_path}: the bundle names no shape table; pass --table")
+    for root in (Path("data/shapes"), bundle_path.resolve().parent.parent / "data" / "shapes"):
+        if (root / name).is_file():
+            return root / name
+    raise ConfigError(
+        f"{bundle_path}: its shape table {name!r} is not in data/shapes; pass --table"
+    )
+
+
+def _current(path: Path, provenance: dict[str, Any]) -> dict[str, Any] | None:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    same = isinstance(data, dict) and data.get("provenance") == json.loads(json.dumps(provenance))
+    return data if same else None
+
+
+def evaluate(
+    bundle_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    params: dict[str, Any],
+    *,
+    table_path: str | os.PathLike[str] | None = None,
+    targets: int | None = None,
+    seed: int | None = None,
+    quiet: bool = True,
+) -> EvaluateResult:
+    """Run the closed-loop evaluation of ``bundle_path`` and write its report into ``out_dir``.
+
+    Args:
+        bundle_path: The IK bundle.
+        out_dir: Report folder, e.g. ``reports/default``.
+        params: Parsed params.toml.
+        table_path: The bundle's shape table; default: the one its provenance names.
+        targets: Override ``[evaluate] targets``.
+        seed: Override ``[evaluate] seed``.
+        quiet: No progress bar.
+
+    Raises:
+        BundleError: Missing or tampered bundle; a bundle of another robot, frame or table.
+        ConfigError: Bad ``[evaluate]`` or ``[rig.*]`` params; the table cannot be found.
+        TableError: The table is unreadable.
+    """
+    from pipeline._io import sha256_file
+    from pipeline.rig.finger import load_finger
+    from pipeline.runtime.bundle import IKBundle
+    from pipeline.table import read_table
+
+    bundle_path, out_dir = Path(bundle_path), Path(out_dir)
+    bundle = IKBundle.load(bundle_path)
+    table_path = (
+        Path(table_path) if table_path is not None else table_of(bundle_path, bundle.manifest)
+    )
+    if not table_path.is_file():
+        raise ConfigError(
+            f"{table_path}: no such shape table; pass the table the bundle was exported from"
+        )
+    expected = (bundle.manifest.get("provenance") or {}).get("table_sha256")
+    if expected and sha256_file(table_path) != expected:
+        raise BundleError(
+            f"{bundle_path} was not fitted on {table_path} (sha256 differs); pass the table it was "
+            "exported from, or re-export the bundle"
+        )
+    config = evaluate_config(dict(params.get("evaluate", {})), targets=targets, seed=seed)
+    fit_params = dict(params.get("fit", {}))
+    rig = dict(params.get("rig", {}))
+    provenance = inputs_provenance(bundle_path, table_path, config, rig, fit_params)
+    report = out_dir / "closed_loop.md"
+    current = _current(out_dir / "closed_loop.json", provenance)
+    if current is not None and report.is_file() and (out_dir / "closed_loop.png").is_file():
+        link_from_report(out_dir)
+        return EvaluateResult(report, True, current["methods"], config.targets)
+    finger = load_finger(params)
+    table = read_table(table_path)
+    result = run_closed_loop(
+        bundle, table, finger, config, fit_params, name=str(bundle_path), quiet=quiet
+    )
+    data = closed_loop_json(result, provenance)
+    m = bundle.manifest
+    describe = (
+        f"Bundle `{bundle_path.name}` ({m.get('partition')}, {m.get('regions')} regions, order {m.get('order')}), "
+        f"fitted on `{table_path.name}` ({table.n_samples} samples); robot instance "
+        f"{finger.ground_truth.seed}, target seed {config.seed}."
+    )
+    write_report(out_dir, data, describe)
+    link_from_report(out_dir)
+    return EvaluateResult(report, False, data["methods"], config.targets)

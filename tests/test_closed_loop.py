@@ -1,0 +1,181 @@
+"""Closed-loop evaluation on the virtual rig: targets, oracle, the three methods, the stage."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from evaluate_problems import small_rig
+
+from pipeline.cli import run
+from pipeline.errors import BundleError, ConfigError
+from pipeline.evaluate import (
+    EvaluateConfig,
+    draw_targets,
+    run_closed_loop,
+    shape_vector,
+    solve_oracle,
+)
+from pipeline.evaluate.report import LINK_MARKER
+from pipeline.evaluate.truth_table import truth_table
+from pipeline.export import export_bundle
+from pipeline.models.artifact import config_from_params, fit_file
+from pipeline.runtime import IKBundle
+from pipeline.table import make_table, read_table, write_table
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return small_rig()
+
+
+@pytest.fixture(scope="module")
+def loop(rig):
+    """Four targets through all three methods."""
+    bundle = IKBundle.load(rig.bundle)
+    return run_closed_loop(
+        bundle, read_table(rig.table), rig.finger, EvaluateConfig(targets=4, seed=3)
+    )
+
+
+def test_targets_are_reachable_held_out_and_seeded(rig):
+    """Targets are whole-step commands inside the motor box, not training commands, same for the same seed."""
+    ids = list(rig.finger.spec.markers.ids)
+    table = read_table(rig.table)
+    a = draw_targets(rig.finger, ids, 3, seed=11, exclude=table.alpha)
+    b = draw_targets(rig.finger, ids, 3, seed=11, exclude=table.alpha)
+    np.testing.assert_array_equal(a.alpha, b.alpha)
+    np.testing.assert_array_equal(a.shapes, b.shapes)
+    assert np.all(a.alpha == np.rint(a.alpha)) and np.all(np.abs(a.alpha) <= 1000)
+    train = {tuple(r) for r in table.alpha.tolist()}
+    assert not any(tuple(r) in train for r in a.alpha.tolist())
+    np.testing.assert_allclose(a.shapes[0], shape_vector(rig.finger.solve(a.alpha[0]), ids))
+    np.testing.assert_allclose(a.tips, a.shapes[:, -3:])
+
+
+def test_oracle_recovers_a_reachable_command_from_a_nearby_start(rig):
+    """Started 40 steps away, the oracle finds the command that produced the target (both tendons taut)."""
+    ids = list(rig.finger.spec.markers.ids)
+    alpha = np.array([437.0, 300.0])
+    state = rig.finger.solve(alpha)
+    assert np.all(state.tensions > 0)  # a slack tendon would make many commands equivalent
+    out = solve_oracle(rig.finger, ids, shape_vector(state, ids), alpha + [40.0, -30.0])
+    np.testing.assert_array_equal(out.alpha, alpha)
+    assert out.objective < 1e-20 and out.simulations < 40
+
+
+def test_oracle_is_never_worse_than_the_bundle(loop):
+    """The oracle starts from the bundle's answer and only improves: its errors stay below it."""
+    bundle, oracle = loop.method("bundle"), loop.method("oracle")
+    assert np.all(oracle.shape_mm <= bundle.shape_mm + 1e-9)
+    assert oracle.shape_mm.max() < 0.05  # targets are reachable at whole steps
+
+
+def test_bundle_error_is_within_its_fit_error_bound(loop, rig):
+    """A noise-free 16-region first-order fit misses by less than 2 mm per marker in closed loop.
+
+    The model's worst training residual on the grid is the scale of its error anywhere in the
+    box; the closed loop adds the IK's choice of α and rounding to whole steps (20 um of tendon),
+    so 2 mm (about 3x the model's largest training residual per marker on this grid) bounds it.
+    """
+    bundle = IKBundle.load(rig.bundle)
+    table = read_table(rig.table)
+    train = (
+        np.linalg.norm((bundle.predict(table.alpha) - table.shapes).reshape(-1, 3), axis=1).max()
+        * 1e3
+    )
+    errors = loop.method("bundle")
+    assert errors.failed == 0
+    assert errors.shape_mm.mean() < min(2.0, 3 * train + 0.1)
+    assert np.all(np.isfinite(loop.method("global").shape_mm))
+
+
+def test_evaluate_cli_writes_the_report_then_is_up_to_date(rig, tmp_path, capsys):
+    """softik evaluate writes md, png and json, links validate's report once, then does nothing."""
+    out = tmp_path / "reports" / "default"
+    out.mkdir(parents=True)
+    (out / "report.md").write_text("# Validation\n\nfigures\n")
+    argv = ["--params", str(rig.params), "evaluate", str(rig.bundle), "--table", str(rig.table),
+            "--out", str(out), "--targets", "3", "--quiet"]  # fmt: skip
+    assert run(argv) == 0
+    text = (out / "closed_loop.md").read_text()
+    assert "| oracle (IK on the simulator) |" in text and "closed_loop.png" in text
+    assert (out / "closed_loop.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    data = json.loads((out / "closed_loop.json").read_text())
+    assert set(data["methods"]) == {"bundle", "global", "oracle"} and data["targets"]["count"] == 3
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    assert run(argv) == 0
+    assert "is up to date" in capsys.readouterr().out
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert (out / "report.md").read_text().count(LINK_MARKER) == 1
+    assert (out / "report.md").read_text().startswith("# Validation\n\nfigures\n")
+
+
+def test_missing_bundle_is_a_clear_error(rig, tmp_path, capsys):
+    """A bundle that does not exist exits 1 with one line naming it."""
+    assert (
+        run(
+            [
+                "--params",
+                str(rig.params),
+                "evaluate",
+                str(tmp_path / "none.npz"),
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 1
+    )
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and "none.npz" in err and "\n" not in err
+
+
+def test_bundle_of_another_robot_is_refused(rig, tmp_path):
+    """A bundle whose marker ids the virtual robot does not carry is refused before any solve."""
+    table = read_table(rig.table)
+    other = make_table(table.alpha, table.shapes, [10 + i for i in table.marker_ids], frame="cube",
+                       motor_limits=table.motor_limits)  # fmt: skip
+    write_table(tmp_path / "other.parquet", other)
+    fit_file(
+        tmp_path / "other.parquet", tmp_path / "other.model.npz", config_from_params({}, regions=1)
+    )
+    export_bundle(tmp_path / "other.model.npz", tmp_path / "other.npz")
+    from pipeline.evaluate import evaluate
+    from pipeline.params import load_params
+
+    with pytest.raises(BundleError, match=r"marker ids \[10, 11, 12, 13, 14, 15\] do not match"):
+        evaluate(
+            tmp_path / "other.npz",
+            tmp_path / "r",
+            load_params(rig.params),
+            table_path=tmp_path / "other.parquet",
+        )
+
+
+def test_table_the_bundle_was_not_fitted_on_is_refused(rig, tmp_path):
+    """Passing a different shape table than the bundle's is an error naming both files."""
+    from pipeline.evaluate import evaluate
+    from pipeline.params import load_params
+
+    table = read_table(rig.table)
+    write_table(tmp_path / "sub.parquet", table.subset(np.arange(60)))
+    with pytest.raises(BundleError, match="was not fitted on"):
+        evaluate(
+            rig.bundle, tmp_path / "r", load_params(rig.params), table_path=tmp_path / "sub.parquet"
+        )
+    with pytest.raises(ConfigError, match="unknown keys"):
+        evaluate(rig.bundle, tmp_path / "r", {**load_params(rig.params), "evaluate": {"n": 3}})
+
+
+def test_truth_table_adds_seeded_noise(rig):
+    """The truth table's noise is seeded and of the requested size."""
+    a = np.array([[0.0, 0.0], [200.0, 0.0]] * 50)
+    clean = truth_table(rig.finger, a)
+    noisy = truth_table(rig.finger, a, noise_m=1e-3, seed=1)
+    d = np.asarray(noisy.shapes) - np.asarray(clean.shapes)
+    assert 0.8e-3 < d.std() < 1.2e-3
+    np.testing.assert_array_equal(
+        noisy.shapes, truth_table(rig.finger, a, noise_m=1e-3, seed=1).shapes
+    )
