@@ -11,4 +11,5 @@ from pipeline.cli import import_csv  # noqa: F401
 from pipeline.cli import info  # noqa: F401
 from pipeline.cli import rig  # noqa: F401
 from pipeline.cli import rig_shape  # noqa: F401
+from pipeline.cli import rig_snapshot  # noqa: F401
 from pipeline.cli import solve  # noqa: F401
