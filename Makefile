@@ -22,10 +22,14 @@ $(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-all: $(STAMP) models/ik_bundle.npz ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle
+all: $(STAMP) models/ik_bundle.npz reports/default/closed_loop.md ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle and its closed-loop report
 
 models/ik_bundle.npz: models/selected.json params.toml $(STAMP) ## Export the model validate selected as the IK bundle
 	$(SOFTIK) export --model models/selected.json --out $@
+	@touch $@
+
+reports/default/closed_loop.md: models/ik_bundle.npz params.toml $(STAMP) ## Closed-loop evaluation of the bundle on the virtual rig
+	$(SOFTIK) evaluate $< --out $(@D) --quiet
 	@touch $@
 
 test: $(STAMP) ## Run the test suite (what CI runs)

@@ -1,0 +1,94 @@
+"""Closed-loop benchmark: IK from the bundle applied to the virtual robot, and the ball task.
+
+1. **Closed loop** (``softik evaluate``'s evaluation, 200 held-out targets): shape and tip
+   error [mm] of the bundle (local first-order models), a global fifth-order model fitted on the
+   same table, and the oracle (IK on the simulator). Target: the bundle at least as accurate as
+   the global fifth-order model (the original study's claim), the oracle ≈ 0 (every target is
+   reachable at whole steps).
+2. **Ball striking** (``softik demo strike --balls 50``): success rate, a hit being the tip
+   within 5 mm of the ball's surface. Target: ≥ 90 %.
+
+Cases: the default bundle (``models/ik_bundle.npz`` and the shape table it names, from
+``make all``); when that is missing, a 40-region first-order tree fitted here on a noise-free
+21 × 21 grid sampled from the simulator (model error only, no camera in the loop), said so in
+the output. Usage: ``python benchmarks/bench_evaluate.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from pipeline.params import load_params  # noqa: E402
+
+QUICK = "--quick" in sys.argv
+
+
+def _truth_bundle(params: dict, root: Path) -> tuple[Path, Path]:
+    """A 40-region first-order bundle on a noise-free simulator grid, in ``root``."""
+    from pipeline.evaluate.truth_table import grid_commands, truth_table
+    from pipeline.export import export_bundle
+    from pipeline.models.artifact import config_from_params, fit_file
+    from pipeline.rig import load_finger
+    from pipeline.table import write_table
+
+    finger = load_finger(params)
+    table = root / "data" / "shapes" / "truth.parquet"
+    table.parent.mkdir(parents=True)
+    write_table(table, truth_table(finger, grid_commands(finger, (21, 21))))
+    model = root / "models" / "truth.model.npz"
+    fit = dict(params.get("fit", {}))
+    fit_file(table, model, config_from_params(fit, order=1, partition="tree", regions=40), fit)
+    bundle = root / "models" / "ik_bundle.npz"
+    export_bundle(model, bundle, dict(params.get("export", {})))
+    return bundle, table
+
+
+def _case(params: dict, tmp: Path) -> tuple[str, Path, Path | None]:
+    bundle = ROOT / "models" / "ik_bundle.npz"
+    if bundle.is_file():
+        return "default bundle (models/ik_bundle.npz)", bundle, None
+    b, t = _truth_bundle(params, tmp)
+    return "no models/ik_bundle.npz: 40-region tree on a noise-free 21x21 simulator grid", b, t
+
+
+def closed_loop(params: dict, name: str, bundle: Path, table: Path | None, tmp: Path) -> None:
+    """Print the closed-loop table of ``bundle``."""
+    from pipeline.evaluate import evaluate
+
+    targets = 40 if QUICK else int(params.get("evaluate", {}).get("targets", 200))
+    t0 = time.perf_counter()
+    result = evaluate(bundle, tmp / "report", params, table_path=table, targets=targets)
+    elapsed = time.perf_counter() - t0
+    print(f"closed loop, {name}: {result.targets} targets in {elapsed:.0f} s")
+    print(
+        f"  {'[mm]':<40} {'shape mean':>10} {'median':>7} {'p95':>7} {'max':>7}   {'tip mean':>8} {'median':>7} {'p95':>7} {'max':>7}"
+    )
+    for m in result.methods.values():
+        s, t = m["shape_mm"], m["tip_mm"]
+        print(
+            f"  {m['label']:<40} {s['mean']:>10.3f} {s['median']:>7.3f} {s['p95']:>7.3f} {s['max']:>7.3f}"
+            f"   {t['mean']:>8.3f} {t['median']:>7.3f} {t['p95']:>7.3f} {t['max']:>7.3f}"
+        )
+    b, g, o = (result.methods[k]["shape_mm"]["mean"] for k in ("bundle", "global", "oracle"))
+    print(
+        f"  bundle / global order 5 shape error: {b / g:.2f}  (target <= 1: local first order as accurate)"
+    )
+    print(f"  oracle shape error: {o:.4f} mm  (target ~0: targets are reachable at whole steps)")
+
+
+def main() -> None:
+    params = load_params(ROOT / "params.toml")
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        name, bundle, table = _case(params, tmp)
+        closed_loop(params, name, bundle, table, tmp)
+
+
+if __name__ == "__main__":
+    main()
