@@ -47,6 +47,44 @@ def _pixel_boxes(uv: np.ndarray, width: int, height: int, margin: int) -> tuple[
     return u0, v0, np.maximum(u1 - u0 + 1, 0), np.maximum(v1 - v0 + 1, 0)
 
 
+def _scanline_pixels(
+    uv: np.ndarray, good: np.ndarray, width: int, height: int, margin: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate pixel centres of triangles, row by row between their edges.
+
+    Args:
+        uv: Projected vertices [px], shape (T, 3, 2).
+        good: Triangles to rasterise, shape (T,).
+        width: Image width [px].
+        height: Image height [px].
+        margin: Widening of each row's span [px] (curved edges under lens distortion).
+
+    Returns:
+        Triangle index and flat pixel index of every candidate, shapes (N,).
+    """
+    _, v0, _, bh = _pixel_boxes(uv, width, height, margin=int(np.ceil(margin)))
+    bh = np.where(good, bh, 0)
+    tri = np.repeat(np.arange(uv.shape[0], dtype=np.int32), bh)
+    row = v0[tri] + np.arange(tri.size) - np.repeat(np.cumsum(bh) - bh, bh)  # (R,)
+    p, q = uv[tri], np.roll(uv, -1, axis=1)[tri]  # edges p -> q, (R, 3, 2)
+    y = row[:, None].astype(float)
+    dy = q[..., 1] - p[..., 1]
+    lo, hi = np.minimum(p[..., 1], q[..., 1]), np.maximum(p[..., 1], q[..., 1])
+    crosses = (dy != 0) & (y >= lo - margin) & (y <= hi + margin)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip((y - p[..., 1]) / dy, 0.0, 1.0)
+    x = p[..., 0] + t * (q[..., 0] - p[..., 0])
+    lo_x, hi_x = np.where(crosses, x, np.inf), np.where(crosses, x, -np.inf)
+    x_min = np.minimum(np.minimum(lo_x[:, 0], lo_x[:, 1]), lo_x[:, 2]) - margin
+    x_max = np.maximum(np.maximum(hi_x[:, 0], hi_x[:, 1]), hi_x[:, 2]) + margin
+    u_start = np.clip(np.ceil(x_min), 0, width).astype(np.int64)
+    u_end = np.clip(np.floor(x_max), -1, width - 1).astype(np.int64)
+    n = np.maximum(u_end - u_start + 1, 0)
+    r_id = np.repeat(np.arange(row.size), n)
+    u = u_start[r_id] + np.arange(r_id.size) - np.repeat(np.cumsum(n) - n, n)
+    return tri[r_id], row[r_id] * width + u
+
+
 def rasterise_triangles(
     verts: np.ndarray,
     normals: np.ndarray,
@@ -98,26 +136,16 @@ def rasterise_triangles(
             (cx * ay - cy * ax) / area,
         ]
     ).astype(np.float32)  # (T, 6)
-    plane = (face * inv_d[:, None]).astype(np.float32)  # (T, 3): 1/z = plane . (rx, ry, 1)
+    # per triangle: 1/z = plane . (rx, ry, 1), then attributes a2, a0 - a2, a1 - a2
+    att = attributes[tris]  # (T, 3, A)
+    shade = np.column_stack(
+        [face * inv_d[:, None], att[:, 2], att[:, 0] - att[:, 2], att[:, 1] - att[:, 2]]
+    )
+    shade = shade.astype(np.float32)  # (T, 3 + 3A)
     uv = intr.project(tv.reshape(-1, 3)).reshape(-1, 3, 2)
-    u0, v0, bw, bh = _pixel_boxes(uv, w_img, h_img, margin=1 if intr.distorted else 0)
-    count = np.where(good, bw * bh, 0)
-    total = int(count.sum())
-    if total == 0:
+    t_id, pix = _scanline_pixels(uv, good, w_img, h_img, margin=1.0 if intr.distorted else 0.0)
+    if t_id.size == 0:
         return empty
-    t_id = np.repeat(np.arange(tris.shape[0], dtype=np.int32), count)
-    local = np.arange(total, dtype=np.int32) - np.repeat(
-        (np.cumsum(count) - count).astype(np.int32), count
-    )
-    inv_w = (1.0 / np.maximum(bw, 1)).astype(np.float32)[t_id]
-    dv = ((local + np.float32(0.5)) * inv_w).astype(
-        np.int32
-    )  # local // width, exact for small boxes
-    pix = (
-        (v0.astype(np.int32)[t_id] + dv) * w_img
-        + u0.astype(np.int32)[t_id]
-        + (local - dv * bw.astype(np.int32)[t_id])
-    )
     r = rays.reshape(-1, 2)[pix]
     rx, ry = r[:, 0], r[:, 1]
     c = bary[t_id]
@@ -126,13 +154,13 @@ def rasterise_triangles(
     eps = np.float32(1e-6)
     keep = np.flatnonzero((w0 >= -eps) & (w1 >= -eps) & (w0 + w1 <= 1 + eps))
     t_id, pix, rx, ry, w0, w1 = t_id[keep], pix[keep], rx[keep], ry[keep], w0[keep], w1[keep]
-    pl = plane[t_id]
-    z = 1.0 / (pl[:, 0] * rx + pl[:, 1] * ry + pl[:, 2])
+    sh = shade[t_id]
+    z = 1.0 / (sh[:, 0] * rx + sh[:, 1] * ry + sh[:, 2])
     np.minimum.at(depth, pix, z)
     won = np.flatnonzero(z <= depth[pix])
-    t_id, pix, z, w0, w1 = t_id[won], pix[won], z[won], w0[won], w1[won]
-    a = attributes[tris[t_id]]  # (F, 3, A)
-    values = w0[:, None] * a[:, 0] + w1[:, None] * a[:, 1] + (1.0 - w0 - w1)[:, None] * a[:, 2]
+    sh, pix, z, w0, w1 = sh[won], pix[won], z[won], w0[won, None], w1[won, None]
+    k = attributes.shape[1]
+    values = sh[:, 3 : 3 + k] + w0 * sh[:, 3 + k : 3 + 2 * k] + w1 * sh[:, 3 + 2 * k :]
     return Fragments(pixel=pix, depth=z, values=values)
 
 

@@ -165,7 +165,9 @@ def _intrinsics(cam: dict[str, Any], pose_table: dict[str, Any], where: str) -> 
     fps = cam.get("fps", 30)
     check_stream(width, height, fps)
     get = lambda key, default: pose_table.get(key, cam.get(key, default))  # noqa: E731  (per-camera override)
-    scale = width / 640.0  # focal lengths are given for 640 px wide images
+    scale = (
+        height / 480.0
+    )  # focal lengths are given for 480 rows (the vertical field of view is kept)
     try:
         return Intrinsics(
             width=width,

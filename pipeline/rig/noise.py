@@ -119,63 +119,61 @@ class NoiseModel:
         rng: np.random.Generator,
         bank_seed: int,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Degrade an exact frame in place and return it.
+        """Degrade an exact frame; the inputs may be overwritten.
 
         Args:
-            color: Linear RGB [DN], float32, shape (H, W, 3).
+            color: RGB [DN], uint8, shape (H, W, 3).
             depth: Camera depth [m], float32, shape (H, W); 0 where there is no surface.
             cos_incidence: |cos| of the angle between ray and surface normal, shape (H, W).
             rng: This frame's generator.
-            bank_seed: Seed of the shared Gaussian bank.
+            bank_seed: Seed of the shared sample banks.
 
         Returns:
-            The noisy colour [DN] and depth [m] (0 = invalid), float32.
+            The colour, uint8 (H, W, 3), and the depth [m], float32 (H, W), 0 = invalid.
         """
         if not self.enabled:
             return color, depth
         normal, uniform = _banks(bank_seed)
         h, w = depth.shape
         if self.jitter_px > 0:
-            dx, dy = rng.normal(0.0, self.jitter_px, 2)
-            shift = np.float32([[1, 0, dx], [0, 1, dy]])
-            color = cv2.warpAffine(
-                color, shift, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-            )
-            depth = cv2.warpAffine(
-                depth, shift, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
-            )
-            cos_incidence = cv2.warpAffine(
-                cos_incidence,
-                shift,
-                (w, h),
-                flags=cv2.INTER_NEAREST,
-                borderMode=cv2.BORDER_REPLICATE,
-            )
+            shift = np.float32([[1, 0, 0], [0, 1, 0]])
+            shift[:, 2] = rng.normal(0.0, self.jitter_px, 2)
+            keep = {"dsize": (w, h), "borderMode": cv2.BORDER_REPLICATE}
+            color = cv2.warpAffine(color, shift, flags=cv2.INTER_LINEAR, **keep)
+            depth = cv2.warpAffine(depth, shift, flags=cv2.INTER_NEAREST, **keep)
+            cos_incidence = cv2.warpAffine(cos_incidence, shift, flags=cv2.INTER_NEAREST, **keep)
         # depth: edges from the 3x3 min/max, then z^2 noise, flying and invalid pixels
-        near = cv2.erode(depth, None)
-        far = cv2.dilate(depth, None)
+        near, far = cv2.erode(depth, None), cv2.dilate(depth, None)
         edge = (far - near) > self.edge_threshold
-        noisy = depth + _draw(rng, normal, (h, w)) * (np.float32(self.depth_k) * depth * depth)
+        sigma = cv2.multiply(depth, depth, scale=self.depth_k)
+        noisy = cv2.add(depth, cv2.multiply(_draw(rng, normal, (h, w)), sigma, dst=sigma))
         u = _draw(rng, uniform, (h, w))
         flying = edge & (u < self.flying)
         if flying.any():
             mix = rng.random(int(flying.sum()), dtype=np.float32)
             noisy[flying] = near[flying] + mix * (far[flying] - near[flying])
+        drop_edge = self.flying + self.invalid_edge * (1.0 - self.flying)
         invalid = (cos_incidence < np.cos(np.radians(self.grazing_deg))) | (
             u > 1.0 - self.invalid_random
         )
-        invalid |= (
-            edge & (u >= self.flying) & (u < self.flying + self.invalid_edge * (1.0 - self.flying))
-        )
-        noisy[invalid | (depth <= 0)] = 0.0
-        # colour: blur, exposure, shot and read noise
-        if self.blur_sigma > 0:
-            k = 2 * int(np.ceil(2.5 * self.blur_sigma)) + 1
-            color = cv2.GaussianBlur(color, (k, k), self.blur_sigma)
+        invalid |= edge & (u >= self.flying) & (u < drop_edge)
+        invalid |= depth <= 0
+        noisy[invalid] = 0.0
+        # colour: blur and exposure gain g in one pass, then shot and read noise N sqrt(shot I + read^2)
         gain = 1.0 + self.exposure_sigma * float(rng.standard_normal())
-        color = cv2.multiply(color, gain)
-        variance = cv2.max(
-            cv2.multiply(color, self.shot_gain) + np.float32(self.read_noise**2), 0.0
-        )
-        color = cv2.add(color, cv2.multiply(_draw(rng, normal, color.shape), cv2.sqrt(variance)))
-        return color, noisy
+        if self.blur_sigma > 0:
+            kernel = cv2.getGaussianKernel(
+                2 * int(np.ceil(2.0 * self.blur_sigma)) + 1, self.blur_sigma
+            )
+            color = cv2.sepFilter2D(
+                color, -1, kernel * gain, kernel, borderType=cv2.BORDER_REPLICATE
+            )
+        else:
+            color = cv2.multiply(color, gain)
+        spread = cv2.LUT(color, self._shot_sigma())  # float32, (H, W, 3)
+        cv2.multiply(_draw(rng, normal, color.shape), spread, dst=spread)
+        return cv2.add(color, spread, dtype=cv2.CV_8U), noisy  # rounds and saturates
+
+    def _shot_sigma(self) -> np.ndarray:
+        """Colour noise standard deviation [DN] for each 8-bit signal level, shape (256,)."""
+        return np.sqrt(self.shot_gain * np.arange(256) + self.read_noise**2).astype(np.float32)

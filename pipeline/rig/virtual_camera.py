@@ -22,6 +22,7 @@ import numpy as np
 
 from pipeline.rig._raster import box_inside, rasterise_triangles, raycast_square
 from pipeline.rig.camera import Intrinsics, RGBDFrame
+from pipeline.rig.camera_pose import CameraPose
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import Scene, border_ratio, marker_mipmaps
 from pipeline.rig.state import MarkerPose
@@ -29,69 +30,6 @@ from pipeline.rig.state import MarkerPose
 __all__ = ["CameraPose", "VirtualCameraConfig", "VirtualCamera"]
 
 _MARKER_DEPTH_TOLERANCE = 3e-4  # a marker wins over the finger surface up to this far behind it [m]
-
-
-@dataclass(frozen=True)
-class CameraPose:
-    """Pose of a camera's optical frame in the cube frame.
-
-    Attributes:
-        rotation: Cube-from-camera rotation, columns = camera x (right), y (down), z (forward)
-            in the cube frame, shape (3, 3).
-        position: Optical centre [m], cube frame, shape (3,).
-    """
-
-    rotation: np.ndarray
-    position: np.ndarray
-
-    def __post_init__(self) -> None:
-        r = np.array(self.rotation, dtype=float)
-        p = np.array(self.position, dtype=float)
-        if (
-            r.shape != (3, 3)
-            or not np.allclose(r.T @ r, np.eye(3), atol=1e-9)
-            or np.linalg.det(r) < 0
-        ):
-            raise ValueError(
-                f"CameraPose.rotation must be a proper rotation matrix, got {r.tolist()}"
-            )
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise ValueError(f"CameraPose.position must be 3 finite numbers [m], got {p.tolist()}")
-        r.setflags(write=False)
-        p.setflags(write=False)
-        object.__setattr__(self, "rotation", r)
-        object.__setattr__(self, "position", p)
-
-    @classmethod
-    def look_at(
-        cls,
-        position: Iterable[float],
-        target: Iterable[float],
-        up: Iterable[float] = (0.0, 0.0, 1.0),
-    ) -> CameraPose:
-        """The pose of a camera at ``position`` [m] looking at ``target`` [m], image top towards ``up``."""
-        p, t, u = (np.asarray(list(v), dtype=float) for v in (position, target, up))
-        z = t - p
-        if not np.linalg.norm(z) > 0:
-            raise ValueError(f"camera position and look_at target coincide at {p.tolist()}")
-        z /= np.linalg.norm(z)
-        x = np.cross(z, u)
-        if not np.linalg.norm(x) > 1e-9:
-            raise ValueError(
-                f"camera 'up' {u.tolist()} is parallel to the viewing direction {z.tolist()}"
-            )
-        x /= np.linalg.norm(x)
-        return cls(rotation=np.stack([x, np.cross(z, x), z], axis=1), position=p)
-
-    def to_camera(self, points: np.ndarray) -> np.ndarray:
-        """Cube-frame points [m] in the camera frame, shape (..., 3)."""
-        return (np.asarray(points, dtype=float) - self.position) @ self.rotation
-
-    def matrix(self) -> np.ndarray:
-        """Homogeneous cube-from-camera transform, shape (4, 4)."""
-        m = np.eye(4)
-        m[:3, :3], m[:3, 3] = self.rotation, self.position
-        return m
 
 
 @dataclass(frozen=True)
@@ -121,7 +59,7 @@ class VirtualCameraConfig:
 
 @dataclass
 class _Background:
-    color: np.ndarray  # (H, W, 3) float32 [DN]
+    color: np.ndarray  # (H, W, 3) uint8 [DN]
     depth: np.ndarray  # (H, W) float32 [m]
     cos: np.ndarray  # (H, W) float32
 
@@ -267,7 +205,8 @@ class VirtualCamera:
             return
         brightness = np.float32(255.0 * self.scene.appearance.shade(shade_normal))
         alpha = np.where(front, hit.coverage, np.float32(0.0))[..., None]
-        color[win] = color[win] * (1.0 - alpha) + (hit.value * brightness)[..., None] * alpha
+        blend = color[win] * (1.0 - alpha) + (hit.value * brightness)[..., None] * alpha
+        color[win] = (blend + 0.5).astype(np.uint8)  # a convex blend of values in [0, 255]
         take = front & (hit.coverage >= 0.5)
         depth[win] = np.where(take, hit.depth, z_under)
         cos[win] = np.where(take, hit.cos, cos[win])
@@ -294,7 +233,7 @@ class VirtualCamera:
         cos = np.abs(np.einsum("ij,ij->i", dirs, normals[face])) / np.linalg.norm(dirs, axis=1)
         shape = (intr.height, intr.width)
         bg = _Background(
-            color=color.reshape(*shape, 3).astype(np.float32),
+            color=(color.reshape(*shape, 3) + 0.5).astype(np.uint8),
             depth=z.reshape(shape).astype(np.float32),
             cos=cos.reshape(shape).astype(np.float32),
         )
@@ -306,7 +245,7 @@ class VirtualCamera:
         return bg
 
     def render_exact(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The noise-free frame: linear RGB [DN] (H, W, 3), depth z [m] (H, W), |cos incidence| (H, W), float32."""
+        """The noise-free frame: RGB uint8 (H, W, 3), depth z [m] and |cos incidence|, float32 (H, W)."""
         bg = self.background()
         color, depth, cos = bg.color.copy(), bg.depth.copy(), bg.cos.copy()
         mesh, state = self.scene.finger_mesh, self.scene.finger_state
@@ -330,7 +269,7 @@ class VirtualCamera:
         )
         if frags.pixel.size:
             albedo = np.asarray(self.scene.appearance.finger, dtype=np.float32)
-            flat_c[frags.pixel] = albedo[None, :] * frags.values[:, :1].astype(np.float32)
+            flat_c[frags.pixel] = (albedo[None, :] * frags.values[:, :1] + 0.5).astype(np.uint8)
             flat_cos[frags.pixel] = frags.values[:, 1]
         for m in state.markers:
             self._draw_square(color, depth, cos, m, m.normal, on_surface=False)
@@ -341,11 +280,10 @@ class VirtualCamera:
         n = self._frame_number
         color, depth, cos = self.render_exact()
         rng = np.random.default_rng((self.seed, self.index, n))
-        color, depth = self.noise.apply(color, depth, cos, rng, bank_seed=self.seed)
+        rgb, depth = self.noise.apply(color, depth, cos, rng, bank_seed=self.seed)
         units = cv2.multiply(
             depth, 1.0 / self.depth_scale, dtype=cv2.CV_16U
         )  # rounds and saturates
-        rgb = cv2.add(color, 0.0, dtype=cv2.CV_8U)
         stamp = self.clock() if self.clock is not None else n / self.config.fps
         self._frame_number = n + 1
         return RGBDFrame(
