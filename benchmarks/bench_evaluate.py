@@ -82,12 +82,33 @@ def closed_loop(params: dict, name: str, bundle: Path, table: Path | None, tmp: 
     print(f"  oracle shape error: {o:.4f} mm  (target ~0: targets are reachable at whole steps)")
 
 
+def strike(params: dict, name: str, bundle: Path, tmp: Path) -> None:
+    """Print the ball-striking success rate of ``bundle``."""
+    from pipeline.demo.strike import run_strikes
+
+    balls = 10 if QUICK else 50
+    t0 = time.perf_counter()
+    run = run_strikes(bundle, tmp / "strike.mcap", params, balls)
+    elapsed = time.perf_counter() - t0
+    m = run.summary()
+    print(f"ball striking, {name}: {balls} balls in {elapsed:.0f} s")
+    print(
+        f"  success rate {100 * m['success_rate']:.0f} % ({m['hits']}/{m['balls']}, hit = tip within "
+        f"{run.hit_mm:g} mm of the ball's surface)  (target >= 90 %)"
+    )
+    print(
+        f"  miss median {m['miss_median_mm']:.2f} mm, max {m['miss_max_mm']:.2f} mm; ball detection error "
+        f"median {m['detection_median_mm']:.2f} mm, max {m['detection_max_mm']:.2f} mm"
+    )
+
+
 def main() -> None:
     params = load_params(ROOT / "params.toml")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         name, bundle, table = _case(params, tmp)
         closed_loop(params, name, bundle, table, tmp)
+        strike(params, name, bundle, tmp)
 
 
 if __name__ == "__main__":

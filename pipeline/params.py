@@ -8,16 +8,19 @@ can skip its work.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from pipeline._io import canonical_json
 from pipeline.errors import ConfigError
 
-__all__ = ["find_params_file", "load_params", "section", "params_hash"]
+T = TypeVar("T")
+
+__all__ = ["find_params_file", "from_table", "load_params", "section", "params_hash"]
 
 
 def find_params_file(path: str | os.PathLike[str] | None = None) -> Path:
@@ -68,3 +71,26 @@ def section(params: dict[str, Any], dotted: str) -> dict[str, Any]:
 def params_hash(obj: Any) -> str:
     """sha256 of the canonical JSON of ``obj``: equal parameters give equal hashes."""
     return hashlib.sha256(canonical_json(obj).encode("utf-8")).hexdigest()
+
+
+def from_table(cls: type[T], table: dict[str, Any], where: str, **overrides: Any) -> T:
+    """Build the config dataclass ``cls`` from the params table ``[where]``.
+
+    Args:
+        cls: A dataclass whose fields are the table's keys.
+        table: The table's values.
+        where: The table's name for messages, e.g. ``"evaluate"``.
+        overrides: Values that replace the table's (command-line options); None is ignored.
+
+    Raises:
+        ConfigError: Unknown keys, or values the dataclass refuses.
+    """
+    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ConfigError(f"[{where}] has unknown keys {unknown}; known: {sorted(known)}")
+    values = {**table, **{k: v for k, v in overrides.items() if v is not None}}
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"[{where}]: {e}") from e

@@ -4,6 +4,7 @@ One line per module; keep them sorted. Each module imports heavy libraries insid
 commands only.
 """
 
+from pipeline.cli import demo  # noqa: F401
 from pipeline.cli import evaluate  # noqa: F401
 from pipeline.cli import export  # noqa: F401
 from pipeline.cli import fit  # noqa: F401

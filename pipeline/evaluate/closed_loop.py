@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from pipeline._io import sha256_file
+from pipeline._progress import progress_bar
 from pipeline.errors import BundleError, NonConvergenceError
-from pipeline.evaluate._progress import progress_bar
 from pipeline.evaluate.config import EvaluateConfig
 from pipeline.evaluate.oracle import solve_oracle
 from pipeline.evaluate.targets import Targets, check_bundle_matches, draw_targets, shape_vector

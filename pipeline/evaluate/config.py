@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from pipeline.errors import ConfigError
+from pipeline.params import from_table
 
 __all__ = ["EvaluateConfig", "evaluate_config"]
 
@@ -57,12 +58,4 @@ def evaluate_config(table: dict[str, Any], **overrides: Any) -> EvaluateConfig:
     Raises:
         ConfigError: Unknown keys or bad values.
     """
-    known = set(EvaluateConfig.__dataclass_fields__)
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ConfigError(f"[evaluate] has unknown keys {unknown}; known: {sorted(known)}")
-    values = {**table, **{k: v for k, v in overrides.items() if v is not None}}
-    try:
-        return EvaluateConfig(**{k: int(v) for k, v in values.items()})
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"[evaluate] values must be integers ({e})") from e
+    return from_table(EvaluateConfig, table, "evaluate", **overrides)

@@ -1,4 +1,4 @@
-"""What the virtual cameras see: the cube's walls, its reference markers and the finger.
+"""What the virtual cameras see: the cube's walls, its reference markers, the finger and a ball.
 
 The cube is an axis-aligned box in the cube frame (metres, origin at the centre of the floor,
 +z up): x in [-X/2, X/2], y in [-Y/2, Y/2], z in [0, Z]. The cameras sit inside it. Its walls,
@@ -10,6 +10,8 @@ The finger is the canal surface of its backbone: rings of radius ``FingerState.r
 (d1, d2) plane of the material frame at every station, joined into triangles, closed at both
 ends. Its markers are flat squares at their :class:`~pipeline.rig.state.MarkerPose`, drawn
 with their real bitmaps (``cv2.aruco.generateImageMarker``) and a white border one cell wide.
+An optional :class:`Ball` (the ball-striking demo's target) is a matte sphere of one colour,
+triangulated finely enough that its silhouette and depth stay within 0.1 mm of the sphere.
 Lighting is one directional light plus ambient light.
 """
 
@@ -27,6 +29,7 @@ __all__ = [
     "CubeGeometry",
     "Appearance",
     "TubeMesh",
+    "Ball",
     "Scene",
     "marker_texture",
     "marker_mipmaps",
@@ -34,6 +37,7 @@ __all__ = [
     "aruco_detector",
     "border_ratio",
     "tube_mesh",
+    "sphere_mesh",
 ]
 
 _RING = 20  # vertices per ring of the finger's tube surface
@@ -241,12 +245,66 @@ def tube_mesh(state: FingerState, ring: int = _RING) -> TubeMesh:
     return TubeMesh(vertices=vertices, normals=normals, triangles=triangles)
 
 
+@dataclass(frozen=True, eq=False)
+class Ball:
+    """A matte coloured ball in the cube.
+
+    Attributes:
+        center: Centre [m], cube frame, shape (3,).
+        radius: Radius [m].
+        color: Linear RGB albedo in [0, 255].
+    """
+
+    center: np.ndarray
+    radius: float
+    color: tuple[float, float, float] = (40.0, 190.0, 70.0)
+
+    def __post_init__(self) -> None:
+        c = np.array(self.center, dtype=float)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"Ball.center must be 3 finite numbers [m], got {self.center!r}")
+        c.setflags(write=False)
+        object.__setattr__(self, "center", c)
+        if not self.radius > 0:
+            raise ValueError(f"Ball.radius must be positive [m], got {self.radius}")
+        color = tuple(float(v) for v in self.color)
+        if len(color) != 3 or not all(0.0 <= v <= 255.0 for v in color):
+            raise ValueError(f"Ball.color must be 3 values in [0, 255], got {self.color}")
+        object.__setattr__(self, "color", color)
+
+
+def sphere_mesh(ball: Ball, rings: int = 32, segments: int = 64) -> TubeMesh:
+    """Triangulate a ball: ``rings`` latitude bands of ``segments`` quads, poles closed by fans.
+
+    The chord sag r (1 - cos(pi / segments)) is below 0.13 % of the radius at the defaults.
+    """
+    theta = np.pi * np.arange(1, rings) / rings  # latitudes, poles excluded
+    phi = 2.0 * np.pi * np.arange(segments) / segments
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    dirs = np.stack([st * np.cos(phi), st * np.sin(phi), ct * np.ones_like(phi)], -1)
+    dirs = np.concatenate([dirs.reshape(-1, 3), [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])  # (V, 3)
+    idx = np.arange((rings - 1) * segments).reshape(rings - 1, segments)
+    a, b = idx[:-1], idx[1:]
+    a1, b1 = np.roll(a, -1, axis=1), np.roll(b, -1, axis=1)
+    north, south = dirs.shape[0] - 2, dirs.shape[0] - 1
+    j = np.arange(segments)
+    tris = np.concatenate(
+        [
+            np.stack([a, b, b1], -1).reshape(-1, 3),
+            np.stack([a, b1, a1], -1).reshape(-1, 3),
+            np.stack([np.full(segments, north), idx[0, j], idx[0, (j + 1) % segments]], -1),
+            np.stack([np.full(segments, south), idx[-1, (j + 1) % segments], idx[-1, j]], -1),
+        ]
+    ).astype(np.int64)
+    return TubeMesh(vertices=ball.center + ball.radius * dirs, normals=dirs, triangles=tris)
+
+
 @dataclass
 class Scene:
     """The cube, its reference markers and the finger's current state, shared by the cameras.
 
     The recorder calls :meth:`set_finger_state` after each move; every virtual camera that
-    shares this scene then renders the new shape.
+    shares this scene then renders the new shape. :meth:`set_ball` places a ball (or removes it).
 
     Attributes:
         cube: The cube's inside.
@@ -261,6 +319,8 @@ class Scene:
     appearance: Appearance = field(default_factory=Appearance)
     _state: FingerState | None = field(default=None, init=False, repr=False)
     _mesh: TubeMesh | None = field(default=None, init=False, repr=False)
+    _ball: Ball | None = field(default=None, init=False, repr=False)
+    _ball_mesh: TubeMesh | None = field(default=None, init=False, repr=False)
     _version: int = field(default=0, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -291,7 +351,23 @@ class Scene:
         """The finger's triangulated surface, if a state is shown."""
         return self._mesh
 
+    def set_ball(self, ball: Ball | None) -> None:
+        """Show ``ball`` from now on (``None`` removes it)."""
+        self._ball = ball
+        self._ball_mesh = sphere_mesh(ball) if ball is not None else None
+        self._version += 1
+
+    @property
+    def ball(self) -> Ball | None:
+        """The ball being shown, if any."""
+        return self._ball
+
+    @property
+    def ball_mesh(self) -> TubeMesh | None:
+        """The ball's triangulated surface, if one is shown."""
+        return self._ball_mesh
+
     @property
     def version(self) -> int:
-        """Incremented on every :meth:`set_finger_state` (cameras cache against it)."""
+        """Incremented on every :meth:`set_finger_state` and :meth:`set_ball` (cameras cache against it)."""
         return self._version

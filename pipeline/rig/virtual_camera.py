@@ -24,7 +24,7 @@ from pipeline.rig._raster import box_inside, rasterise_triangles, raycast_square
 from pipeline.rig.camera import Intrinsics, RGBDFrame
 from pipeline.rig.camera_pose import CameraPose
 from pipeline.rig.noise import NoiseModel
-from pipeline.rig.scene import Scene, border_ratio, marker_mipmaps
+from pipeline.rig.scene import Scene, TubeMesh, border_ratio, marker_mipmaps
 from pipeline.rig.state import MarkerPose
 
 __all__ = ["CameraPose", "VirtualCameraConfig", "VirtualCamera"]
@@ -244,13 +244,8 @@ class VirtualCamera:
         self._background = bg
         return bg
 
-    def render_exact(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The noise-free frame: RGB uint8 (H, W, 3), depth z [m] and |cos incidence|, float32 (H, W)."""
-        bg = self.background()
-        color, depth, cos = bg.color.copy(), bg.depth.copy(), bg.cos.copy()
-        mesh, state = self.scene.finger_mesh, self.scene.finger_state
-        if mesh is None or state is None:
-            return color, depth, cos
+    def _draw_mesh(self, color, depth, cos, mesh: TubeMesh, albedo: tuple[float, ...]) -> None:
+        """Z-buffer a matte mesh of one albedo into the frame."""
         pose, intr = self.pose, self.intrinsics
         verts = pose.to_camera(mesh.vertices)
         normals = mesh.normals @ pose.rotation
@@ -268,11 +263,22 @@ class VirtualCamera:
             np.column_stack([bright, cos_v]),
         )
         if frags.pixel.size:
-            albedo = np.asarray(self.scene.appearance.finger, dtype=np.float32)
-            flat_c[frags.pixel] = (albedo[None, :] * frags.values[:, :1] + 0.5).astype(np.uint8)
+            rgb = np.asarray(albedo, dtype=np.float32)
+            flat_c[frags.pixel] = (rgb[None, :] * frags.values[:, :1] + 0.5).astype(np.uint8)
             flat_cos[frags.pixel] = frags.values[:, 1]
-        for m in state.markers:
-            self._draw_square(color, depth, cos, m, m.normal, on_surface=False)
+
+    def render_exact(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The noise-free frame: RGB uint8 (H, W, 3), depth z [m] and |cos incidence|, float32 (H, W)."""
+        bg = self.background()
+        color, depth, cos = bg.color.copy(), bg.depth.copy(), bg.cos.copy()
+        mesh, state, ball = self.scene.finger_mesh, self.scene.finger_state, self.scene.ball
+        if mesh is not None and state is not None:
+            self._draw_mesh(color, depth, cos, mesh, self.scene.appearance.finger)
+        if ball is not None and self.scene.ball_mesh is not None:
+            self._draw_mesh(color, depth, cos, self.scene.ball_mesh, ball.color)
+        if mesh is not None and state is not None:
+            for m in state.markers:
+                self._draw_square(color, depth, cos, m, m.normal, on_surface=False)
         return color, depth, cos
 
     def capture(self) -> RGBDFrame:

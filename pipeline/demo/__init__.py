@@ -1,0 +1,24 @@
+"""Demonstrations on the virtual rig: the ball-striking task (``softik demo strike``).
+
+The controller side (registration, ball detection, tip IK, motor commands) sees only camera
+frames, the rig's build facts and the bundle; the simulator places the ball and measures the
+miss.
+"""
+
+from pipeline.demo.ball import BallDetection, BallLook, detect_ball, segment_ball
+from pipeline.demo.registration import CameraExtrinsics, register_camera
+from pipeline.demo.strike import Strike, StrikeConfig, StrikeRun, run_strikes, strike_config
+
+__all__ = [
+    "BallDetection",
+    "BallLook",
+    "CameraExtrinsics",
+    "Strike",
+    "StrikeConfig",
+    "StrikeRun",
+    "detect_ball",
+    "register_camera",
+    "run_strikes",
+    "segment_ball",
+    "strike_config",
+]
