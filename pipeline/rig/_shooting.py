@@ -268,8 +268,8 @@ class Shooter:
         traj = np.empty((len(self.steps) + 1, 12))
         tip, rot, paths = np.empty((b, 6)), np.empty((b, 9)), np.empty((b, self.P))
         shoot(
-            np.ascontiguousarray(vu0, dtype=float),
-            np.ascontiguousarray(tau, dtype=float),
+            np.array(vu0, dtype=float, order="C"),  # fresh writable copies: one compiled signature
+            np.array(tau, dtype=float, order="C"),
             rod.base_position,
             np.ascontiguousarray(rod.base_rotation).ravel(),
             self.wstar,
