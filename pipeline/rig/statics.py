@@ -233,12 +233,17 @@ def solve_statics(
             flip = np.zeros(p, bool)
         else:
             stretch = prob.stretch(shot)
-            flip = (active & (tau < 0.0)) | (~active & (stretch > 0.0))
+            # flip only beyond the solve's own accuracy, so a tendon at the slack boundary settles
+            flip = (active & (tau < -10 * tol * prob.f_scale)) | (
+                ~active & (stretch > 10 * tol * prob.l_scale)
+            )
         if not flip.any():
             return StaticSolution(
                 x=x,
                 active=active,
-                tensions=np.where(active, tau, 0.0) if not drive.by_force else np.array(tau),
+                tensions=np.array(tau)
+                if drive.by_force
+                else np.where(active, np.maximum(tau, 0.0), 0.0),
                 positions=shot.positions,
                 rotations=shot.rotations,
                 path_lengths=shot.path_lengths[0],
