@@ -39,13 +39,13 @@ class PlaneTerms:
     * q_k = ±√(S_i/2) (β_k − u_i), the sign making q_k ≤ 0 on the inner side (4R);
     * t_k = √(H_jj/2) σ_j (4R);
     * ½‖Lᵀu‖² as the squares of v/√2, two blocks (2R), with H = LLᵀ;
-    * ½ cᵀWc − gᵀWc per region (R).
+    * ½ cᵀWc − gᵀWc per region (R);
+    * u itself, two blocks (2R).
 
     Attributes:
-        gain: shape (N, 11R).  offset: shape (11R,).
+        gain: shape (N, 13R).  offset: shape (13R,).
         t_lo, t_hi: Clip bounds of t per edge, √(H_jj/2)·(lo_j, hi_j), shape (4R,).
         t_unscale: 1/√(H_jj/2) per edge, shape (4R,).
-        u_gain: u = u_offset + u_gain @ g, shape (R, 2, N).  u_offset: shape (R, 2).
         lo, hi: Region bounds [steps], shape (R, 2).
         bound: β per edge [steps], shape (4, R).
     """
@@ -55,8 +55,6 @@ class PlaneTerms:
     t_lo: np.ndarray
     t_hi: np.ndarray
     t_unscale: np.ndarray
-    u_gain: np.ndarray
-    u_offset: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
     bound: np.ndarray
@@ -107,16 +105,14 @@ def plane_terms(
         t_unscale.append(1.0 / root)
     lt = np.swapaxes(np.linalg.cholesky(H), 1, 2) / np.sqrt(2.0)  # Lᵀ/√2, (R, 2, 2)
     gv, ov = lt @ gu, np.einsum("rpq,rq->rp", lt, ou)
-    gains += [gv[:, 0], gv[:, 1], -wc]
-    offsets += [ov[:, 0], ov[:, 1], 0.5 * cwc]
+    gains += [gv[:, 0], gv[:, 1], -wc, gu[:, 0], gu[:, 1]]
+    offsets += [ov[:, 0], ov[:, 1], 0.5 * cwc, ou[:, 0], ou[:, 1]]
     out = PlaneTerms(
         gain=np.ascontiguousarray(np.concatenate(gains).T),
         offset=np.concatenate(offsets),
         t_lo=np.concatenate(t_lo),
         t_hi=np.concatenate(t_hi),
         t_unscale=np.concatenate(t_unscale),
-        u_gain=np.ascontiguousarray(gu),
-        u_offset=ou,
         lo=np.array(lo),
         hi=np.array(hi),
         bound=np.stack([bounds[side, :, i] for side, i in zip(EDGE_SIDE, EDGE_AXIS, strict=True)]),
@@ -138,30 +134,29 @@ def solve_plane(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     if g.ndim == 2:
         return _solve_batch(t, g)
-    r = t.u_offset.shape[0]
-    z = g @ t.gain + t.offset  # (11R,)
+    r = t.lo.shape[0]
+    z = g @ t.gain + t.offset  # (13R,)
     q = z[: 4 * r]
     tt = z[4 * r : 8 * r]
     tc = np.minimum(np.maximum(tt, t.t_lo), t.t_hi)
     ec = tc - tt
     val = q * q + ec * ec  # (4R,): ½(α − u)ᵀH(α − u) at each edge's point
-    box = np.minimum(
-        np.minimum(val[:r], val[r : 2 * r]), np.minimum(val[2 * r : 3 * r], val[3 * r :])
-    )
-    qmax = np.maximum(np.maximum(q[:r], q[r : 2 * r]), np.maximum(q[2 * r : 3 * r], q[3 * r :]))
-    v0, v1 = z[8 * r : 9 * r], z[9 * r : 10 * r]
-    total = z[10 * r :] - v0 * v0 - v1 * v1 + np.where(qmax <= 0.0, 0.0, box)  # objective − ½gᵀWg
-    region = np.argmin(total)
-    rr = int(region)
-    if qmax[rr] <= 0.0:
-        alpha = t.u_gain[rr] @ g + t.u_offset[rr]
-    else:
+    box = val.reshape(4, r).min(axis=0)
+    outside = q.reshape(4, r).max(axis=0) > 0.0
+    v = z[8 * r : 10 * r]
+    total = (
+        z[10 * r : 11 * r] - (v * v).reshape(2, r).sum(axis=0) + box * outside
+    )  # objective − ½gᵀWg
+    rr = int(np.argmin(total))
+    if outside[rr]:
         k = int(np.argmin(val[rr::r]))
         i = int(EDGE_AXIS[k])
         alpha = np.empty(2)
         alpha[i] = t.bound[k, rr]
         alpha[1 - i] = tc[k * r + rr] * t.t_unscale[k * r + rr]
-    return np.minimum(np.maximum(alpha, t.lo[rr]), t.hi[rr]), region
+    else:
+        alpha = z[11 * r + rr :: r]
+    return np.minimum(np.maximum(alpha, t.lo[rr]), t.hi[rr]), rr
 
 
 def _solve_batch(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -172,15 +167,15 @@ def _solve_batch(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     so only regions with φ_r below that bound need their four edges. The result is the same
     exact optimum as the full evaluation, at a fraction of the work for reachable goals.
     """
-    r = t.u_offset.shape[0]
+    r = t.lo.shape[0]
     b = g.shape[0]
-    z = g @ t.gain + t.offset  # (B, 11R)
+    z = g @ t.gain + t.offset  # (B, 13R)
     q = z[:, : 4 * r]
     qmax = np.maximum(
         np.maximum(q[:, :r], q[:, r : 2 * r]), np.maximum(q[:, 2 * r : 3 * r], q[:, 3 * r : 4 * r])
     )
     v0, v1 = z[:, 8 * r : 9 * r], z[:, 9 * r : 10 * r]
-    phi = z[:, 10 * r :] - v0 * v0 - v1 * v1  # (B, R): unconstrained objective − ½gᵀWg
+    phi = z[:, 10 * r : 11 * r] - v0 * v0 - v1 * v1  # (B, R): unconstrained objective − ½gᵀWg
     inside = qmax <= 0.0
     total = np.where(inside, phi, np.inf)
     bound = total.min(axis=1)  # (B,)
@@ -201,7 +196,7 @@ def _solve_batch(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         edge_x[bi, ri] = tc[c, k] * t.t_unscale[cols[c, k]]
     region = np.argmin(total, axis=1)
     rows = np.arange(b)
-    alpha = np.einsum("bpn,bn->bp", t.u_gain[region], g) + t.u_offset[region]
+    alpha = np.stack([z[rows, 11 * r + region], z[rows, 12 * r + region]], axis=1)
     on = np.flatnonzero(~inside[rows, region])
     if on.size:
         k = edge_k[on, region[on]]

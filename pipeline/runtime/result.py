@@ -50,8 +50,10 @@ def marker_residual_mm(
     residual = np.asarray(residual, dtype=float)
     n = residual.shape[-1]
     if weights is None:  # every coordinate counts
-        e = residual.reshape(*residual.shape[:-1], n // dim, dim)
-        return to_mm * np.sqrt(np.einsum("...i,...i->...", e, e))
+        return (
+            np.sqrt((residual * residual).reshape(*residual.shape[:-1], n // dim, dim).sum(axis=-1))
+            * to_mm
+        )
     if n % dim:
         raise ValueError(f"shape length {n} is not a multiple of the marker dimension {dim}")
     used = np.broadcast_to(np.asarray(weights) > 0, residual.shape)
