@@ -292,3 +292,65 @@ def test_positive_definite_box_qp_matches_bvls(p):
         x = solve_box_qp_pd(J.T @ J, -J.T @ y, lo, hi)
         ref = lsq_linear(J, y, bounds=(lo, hi), method="bvls", tol=1e-15)
         np.testing.assert_allclose(x, ref.x, atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", ["exact", "osqp"])
+@pytest.mark.parametrize(
+    "goal, match",
+    [
+        (np.zeros(5), "9 entries"),
+        (np.full(9, np.nan), "no finite entry"),
+        (np.r_[np.zeros(8), -np.inf], "infinite"),
+    ],
+)
+def test_every_backend_refuses_bad_goals(backend, goal, match):
+    """Wrong length, all-NaN and infinite goals raise BadGoalError from every backend."""
+    from pipeline.errors import BadGoalError
+
+    pb = random_regions(0)
+    with pytest.raises(BadGoalError, match=match):
+        solve_region_ik(RegionIK(pb["J"], pb["c"], pb["lo"], pb["hi"]), goal, backend=backend)
+
+
+def test_nan_goal_entries_are_ignored_by_every_backend():
+    """A goal with NaN entries is solved on the remaining coordinates, the same by both backends."""
+    pb = random_regions(4, r=3)
+    goal = pb["goal"].copy()
+    goal[:3] = np.nan
+    problem = RegionIK(pb["J"], pb["c"], pb["lo"], pb["hi"])
+    exact = solve_region_ik(problem, goal, backend="exact")
+    osqp = solve_region_ik(problem, goal, backend="osqp")
+    x, obj, _ = lsq_reference(
+        pb["J"][:, 3:], pb["c"][:, 3:], pb["lo"], pb["hi"], goal[3:], np.ones(6)
+    )
+    np.testing.assert_allclose(exact.alpha, x, atol=1e-8)
+    assert exact.objective == pytest.approx(obj, rel=1e-9) and osqp.objective == pytest.approx(
+        obj, rel=1e-6
+    )
+
+
+def test_kmeans_cell_bounding_boxes_match_linprog():
+    """Each k-means cell's bounding box (exact LPs by the active-set solver) equals scipy linprog's."""
+    from scipy.optimize import linprog
+
+    from pipeline.runtime.partition import Partition, voronoi_cells
+    from pipeline.runtime.regions import region_constraints
+
+    rng = np.random.default_rng(12)
+    lower, upper = np.array([0.0, 0.0]), np.array([450.0, 1500.0])
+    centres = rng.uniform(-0.9, 0.9, (7, 2))
+    cell_a, cell_b, rows = voronoi_cells(centres, lower, upper)
+    boxes = np.broadcast_to(np.stack([lower, upper], axis=1), (7, 2, 2)).copy()
+    part = Partition(
+        "kmeans", lower, upper, boxes, centres=centres, cell_A=cell_a, cell_b=cell_b, cell_rows=rows
+    )
+    k = region_constraints(part)
+    for r in range(7):
+        for i in range(2):
+            cost = np.eye(2)[i]
+            lo = linprog(cost, A_ub=k.A[r], b_ub=k.b[r], bounds=[(None, None)] * 2).fun
+            hi = -linprog(-cost, A_ub=k.A[r], b_ub=k.b[r], bounds=[(None, None)] * 2).fun
+            assert k.lo[r, i] == pytest.approx(lo, abs=1e-7) and k.hi[r, i] == pytest.approx(
+                hi, abs=1e-7
+            )
+        assert np.all(k.A[r] @ k.interior[r] <= k.b[r] + 1e-9)

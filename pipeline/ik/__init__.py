@@ -99,18 +99,18 @@ def solve_region_ik(
 
     Args:
         problem: The regions and their models.
-        goal: Goal shape [m], shape (N,), finite where the weight is non-zero.
+        goal: Goal shape [m], shape (N,); NaN entries are ignored.
         weights: Coordinate weights ≥ 0, shape (N,); default ones.
         backend: A name in :data:`BACKENDS` (``"exact"`` or ``"osqp"``).
 
     Raises:
+        BadGoalError: Wrong length, no finite entry, infinite entries or bad weights.
         IKError: Unknown backend, or no region is feasible.
     """
+    from pipeline.runtime.goal import check_goal
+
     if backend not in BACKENDS:
         raise IKError(f"unknown IK backend {backend!r}; use one of {sorted(BACKENDS)}")
     n = problem.J.shape[1]
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
-    g = np.asarray(goal, dtype=float)
-    if g.shape != (n,) or w.shape != (n,):
-        raise IKError(f"goal and weights must have shape ({n},); got {g.shape} and {w.shape}")
-    return BACKENDS[backend](problem, g, w)
+    g, w = check_goal(goal, n, weights)
+    return BACKENDS[backend](problem, g, np.ones(n) if w is None else w)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.errors import IKError
-from pipeline.runtime.first_order import build_first_order, solve_regions
+from pipeline.runtime.first_order import FirstOrderProblem, build_first_order, solve_regions
 
 __all__ = [
     "PolytopeQPSolution",
@@ -223,7 +223,10 @@ class PolytopeIKSolution:
 
 
 def solve_polytope_regions(
-    regions: PolytopeRegions, goal: np.ndarray, weights: np.ndarray | None = None
+    regions: PolytopeRegions,
+    goal: np.ndarray,
+    weights: np.ndarray | None = None,
+    relaxation: FirstOrderProblem | None = None,
 ) -> PolytopeIKSolution:
     """First-order IK over polytope regions for one goal, exact by branch and bound.
 
@@ -231,11 +234,14 @@ def solve_polytope_regions(
         regions: The models and their regions.
         goal: Goal shape [m], shape (N,), finite where the weight is non-zero.
         weights: Coordinate weights ≥ 0, shape (N,); default ones.
+        relaxation: The same models over the regions' bounding boxes with these weights,
+            from :func:`~pipeline.runtime.first_order.build_first_order` (built here if None;
+            pass it to keep repeated solves fast).
     """
     r, n, p = regions.J.shape
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
     g = np.where(w > 0, np.asarray(goal, dtype=float), 0.0)
-    relax = build_first_order(regions.J, regions.c, regions.lo, regions.hi, w)
+    relax = relaxation or build_first_order(regions.J, regions.c, regions.lo, regions.hi, w)
     _, lower = solve_regions(relax, g)  # (R,): each region's box relaxation bounds it below
     best, best_r, best_x, solved, ok = np.inf, -1, np.full(p, np.nan), 0, True
     for k in np.argsort(lower, kind="stable"):

@@ -96,6 +96,10 @@ class ModelSolver:
         self._full = build_first_order(J, c, self.constraints.lo, self.constraints.hi)
         self._ones = np.ones(J.shape[1])
         self._ones.setflags(write=False)
+        k = self.constraints
+        self._regions = (
+            None if k.is_box else PolytopeRegions(J, c, k.A, k.b, k.lo, k.hi, k.interior)
+        )
         self._problems: dict[bytes, FirstOrderProblem] = {}
         self._lock = threading.Lock()
 
@@ -171,9 +175,7 @@ class ModelSolver:
     def _polytope(
         self, goal: np.ndarray, w: np.ndarray
     ) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
-        k = self.constraints
-        regions = PolytopeRegions(self.J, self.c, k.A, k.b, k.lo, k.hi, k.interior)
-        sol = solve_polytope_regions(regions, goal, w)
+        sol = solve_polytope_regions(self._regions, goal, w, self.problem(w))
         resid = self.J[sol.region] @ sol.alpha + self.c[sol.region] - goal
         return sol.alpha, sol.region, np.where(w > 0, resid, 0.0), sol.objective, sol.converged
 
