@@ -2,7 +2,8 @@
 
 Target (issue 3): median <= 15 ms on one core with noise. OpenCV is limited to one thread;
 the figure is wall time per ``capture()`` of the default camera 0 looking at the finger at
-several motor commands. The one-off background render (walls and reference markers, cached
+several motor commands, with the thread's CPU time beside it (what a busy machine does not
+inflate) and the fastest frame. The one-off background render (walls and reference markers, cached
 per camera) is reported separately.
 """
 
@@ -23,8 +24,8 @@ REPO = Path(__file__).resolve().parent.parent
 FRAMES = 60
 
 
-def _median_ms(cam, states) -> tuple[float, float]:
-    """Median wall and thread time [ms] of capture() cycling through ``states``."""
+def _median_ms(cam, states) -> tuple[float, float, float]:
+    """Median wall, median thread and best wall time [ms] of capture() cycling through ``states``."""
     wall, cpu = [], []
     for i in range(FRAMES):
         show_finger([cam], states[i % len(states)])
@@ -32,7 +33,7 @@ def _median_ms(cam, states) -> tuple[float, float]:
         cam.capture()
         wall.append(time.perf_counter() - t0)
         cpu.append(time.thread_time() - c0)
-    return 1e3 * float(np.median(wall)), 1e3 * float(np.median(cpu))
+    return 1e3 * float(np.median(wall)), 1e3 * float(np.median(cpu)), 1e3 * float(np.min(wall))
 
 
 def main() -> None:
@@ -48,9 +49,12 @@ def main() -> None:
         setup = time.perf_counter() - t0
         show_finger([cam], states[0])
         cam.capture()  # warm-up (noise banks)
-        wall, cpu = _median_ms(cam, states)
+        wall, cpu, best = _median_ms(cam, states)
         label = "with noise" if noise else "noise off "
-        print(f"render 640x480 colour+depth {label}: median {wall:5.1f} ms wall, {cpu:5.1f} ms CPU   (target <= 15 ms with noise)")
+        print(
+            f"render 640x480 colour+depth {label}: median {wall:5.1f} ms wall, {cpu:5.1f} ms CPU, "
+            f"best {best:5.1f} ms   (target: median <= 15 ms with noise)"
+        )
     print(f"camera set-up incl. cached background render: {setup * 1e3:.0f} ms (once per camera)")
 
 

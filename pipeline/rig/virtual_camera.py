@@ -25,7 +25,7 @@ from pipeline.rig.camera import Intrinsics, RGBDFrame
 from pipeline.rig.camera_pose import CameraPose
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import Scene, border_ratio, marker_mipmaps
-from pipeline.rig.state import MarkerPose
+from pipeline.rig.state import FingerState, MarkerPose
 
 __all__ = ["CameraPose", "VirtualCameraConfig", "VirtualCamera"]
 
@@ -107,9 +107,9 @@ class VirtualCamera:
         """The true pose in the cube frame (ground truth: tests and evaluation only)."""
         return self.config.pose
 
-    def set_finger_state(self, state: object) -> None:
-        """Show the finger in ``state`` (a FingerState) in this camera's scene, and every camera sharing it."""
-        self.scene.set_finger_state(state)  # type: ignore[arg-type]
+    def set_finger_state(self, state: FingerState | None) -> None:
+        """Show the finger in ``state`` in this camera's scene, and so in every camera sharing it."""
+        self.scene.set_finger_state(state)
 
     def seek(self, frame_number: int) -> None:
         """Make the next :meth:`capture` frame number ``frame_number`` (resuming a recording)."""
@@ -177,7 +177,13 @@ class VirtualCamera:
         return self._rays
 
     def _draw_square(
-        self, color, depth, cos, marker: MarkerPose, shade_normal: np.ndarray, on_surface: bool
+        self,
+        color: np.ndarray,
+        depth: np.ndarray,
+        cos: np.ndarray,
+        marker: MarkerPose,
+        shade_normal: np.ndarray,
+        on_surface: bool,
     ) -> None:
         """Composite one marker (with its white border) into the frame, z-tested."""
         intr, pose, rays = self.intrinsics, self.pose, self._ray_map()
