@@ -191,7 +191,7 @@ class Intrinsics:
         }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RGBDFrame:
     """One colour image and its aligned depth image from one camera.
 

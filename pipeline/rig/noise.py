@@ -43,12 +43,16 @@ def _banks(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return normal, uniform
 
 
-def _draw(rng: np.random.Generator, bank: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+def _draw(
+    rng: np.random.Generator, bank: np.ndarray, shape: tuple[int, ...], normal: bool
+) -> np.ndarray:
     """Samples of ``shape`` read from ``bank`` at a random offset (fresh ones if it is too small)."""
     n = int(np.prod(shape))
     if n > bank.shape[0]:
-        raise ValueError(
-            f"noise bank of {bank.shape[0]} samples is too small for a frame of {shape}"
+        return (
+            rng.standard_normal(shape, dtype=np.float32)
+            if normal
+            else rng.random(shape, dtype=np.float32)
         )
     start = int(rng.integers(0, bank.shape[0] - n + 1))
     return bank[start : start + n].reshape(shape)
@@ -146,8 +150,8 @@ class NoiseModel:
         near, far = cv2.erode(depth, None), cv2.dilate(depth, None)
         edge = (far - near) > self.edge_threshold
         sigma = cv2.multiply(depth, depth, scale=self.depth_k)
-        noisy = cv2.add(depth, cv2.multiply(_draw(rng, normal, (h, w)), sigma, dst=sigma))
-        u = _draw(rng, uniform, (h, w))
+        noisy = cv2.add(depth, cv2.multiply(_draw(rng, normal, (h, w), True), sigma, dst=sigma))
+        u = _draw(rng, uniform, (h, w), False)
         flying = edge & (u < self.flying)
         if flying.any():
             mix = rng.random(int(flying.sum()), dtype=np.float32)
@@ -171,7 +175,7 @@ class NoiseModel:
         else:
             color = cv2.multiply(color, gain)
         spread = cv2.LUT(color, self._shot_sigma())  # float32, (H, W, 3)
-        cv2.multiply(_draw(rng, normal, color.shape), spread, dst=spread)
+        cv2.multiply(_draw(rng, normal, color.shape, True), spread, dst=spread)
         return cv2.add(color, spread, dtype=cv2.CV_8U), noisy  # rounds and saturates
 
     def _shot_sigma(self) -> np.ndarray:
