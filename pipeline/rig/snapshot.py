@@ -3,7 +3,7 @@ depth PNG and the intrinsics (with the depth scale) as JSON.
 
 The 16-bit PNG holds the raw depth units (multiply by ``depth_scale`` for metres), exactly as
 RealSense tools save them. The colourised image maps the valid depth range of the frame
-(2nd to 98th percentile) onto OpenCV's TURBO colour map, near = red, far = blue; invalid
+(0.1th to 99.5th percentile) onto OpenCV's TURBO colour map, near = red, far = blue; invalid
 pixels are black.
 """
 
@@ -28,7 +28,7 @@ def colorize_depth(frame: RGBDFrame) -> np.ndarray:
     out = np.zeros((*frame.depth.shape, 3), np.uint8)
     if not valid.any():
         return out
-    lo, hi = np.percentile(frame.depth[valid], [2, 98])
+    lo, hi = np.percentile(frame.depth[valid], [0.1, 99.5])
     scaled = np.clip((frame.depth.astype(float) - lo) / max(hi - lo, 1.0), 0.0, 1.0)
     mapped = cv2.applyColorMap(np.rint(255 * (1.0 - scaled)).astype(np.uint8), cv2.COLORMAP_TURBO)
     out[valid] = mapped[valid]
