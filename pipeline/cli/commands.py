@@ -9,6 +9,7 @@ from pipeline.cli import export  # noqa: F401
 from pipeline.cli import fit  # noqa: F401
 from pipeline.cli import import_csv  # noqa: F401
 from pipeline.cli import info  # noqa: F401
+from pipeline.cli import record  # noqa: F401
 from pipeline.cli import rig  # noqa: F401
 from pipeline.cli import rig_shape  # noqa: F401
 from pipeline.cli import rig_snapshot  # noqa: F401
