@@ -185,10 +185,12 @@ def test_sigkill_mid_run_then_resume_equals_an_uninterrupted_recording(
     proc.wait()
     kept = len(list(parts.glob("sample-*.mcap")))
     assert 4 <= kept < 11 and not out.exists()
+    torn_merge = tmp_path / ".killed.mcap.x1y2.tmp"  # what a kill during the merge leaves behind
+    torn_merge.write_bytes(b"MCAP half")
     r = record(tiny_params(load_params(params_file)), out, rig_factory=tiny_rig)
     assert r.resumed == kept and r.recorded == 11 - kept
     assert out.read_bytes() == reference[0].read_bytes()
-    assert not parts.exists()
+    assert not parts.exists() and not torn_merge.exists()
 
 
 def test_out_of_limit_plan_is_refused_before_any_motion(params, tmp_path):
@@ -230,9 +232,7 @@ def test_finished_recording_of_other_params_is_never_overwritten_without_force(
     out = tmp_path / "kept.mcap"
     out.write_bytes(reference[0].read_bytes())
     p = {**params, "record": {**params["record"], "grid": 2}}
-    with pytest.raises(
-        RecordingError, match="finished recording of other parameters; raw recordings are immutable"
-    ):
+    with pytest.raises(RecordingError, match="is not a finished recording of these parameters"):
         record(p, out, rig_factory=tiny_rig)
     assert out.read_bytes() == reference[0].read_bytes()
     r = record(p, out, force=True, rig_factory=tiny_rig)

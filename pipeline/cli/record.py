@@ -15,14 +15,19 @@ def record_command(
     out: Annotated[Path, typer.Option("--out", help="Recording to write, data/raw/NAME.mcap.")],
     grid: Annotated[
         int | None,
-        typer.Option("--grid", help="Levels per motor across its limits ([record] grid)."),
+        typer.Option(
+            "--grid",
+            help="Levels per motor across its limits (default: record.grid in params.toml).",
+        ),
     ] = None,
     random: Annotated[
         int | None,
-        typer.Option("--random", help="Uniform random validation samples ([record] random)."),
+        typer.Option(
+            "--random", help="Uniform random validation samples (default: record.random)."
+        ),
     ] = None,
     cameras: Annotated[
-        int | None, typer.Option("--cameras", help="Number of cameras ([cameras] count).")
+        int | None, typer.Option("--cameras", help="Number of cameras (default: cameras.count).")
     ] = None,
     seed: Annotated[
         int | None,

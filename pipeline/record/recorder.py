@@ -258,7 +258,8 @@ def record(
                 parts.remove()  # leftovers of a crash between the merge and the clean-up
             return result(0, 0, True)
         raise RecordingError(
-            f"{out} is a finished recording of other parameters; raw recordings are immutable: "
+            f"{out} exists and is not a finished recording of these parameters (other parameters, or damaged); "
+            "raw recordings are immutable: "
             "choose another --out, or pass --force to replace it"
         )
     if force:

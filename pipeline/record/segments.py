@@ -7,7 +7,9 @@ exists whole or not at all. SIGKILL at any moment loses at most the sample in pr
 temporary file is removed on the next run). ``manifest.json`` in the folder records what the
 parts belong to; a run with the same manifest resumes after the parts that exist. When every
 sample is there, :func:`merge` copies the parts' messages in sample order into ``NAME.mcap``
-(chunked, zstd, CRCs), written atomically, and the folder is removed. The merged file depends
+(chunked, zstd, CRCs), written atomically, and the folder is removed (a merge killed midway
+leaves only its temporary file beside ``NAME.mcap``; the next run removes it and merges again).
+The merged file depends
 only on the parts' contents, never on when or in how many runs they were recorded.
 """
 
@@ -163,8 +165,12 @@ class Parts:
                 f"{self.folder} holds an unfinished recording of other parameters; "
                 "run with the parameters it was started with, or pass --force to discard it"
             )
-        for tmp in self.folder.glob(".sample-*.tmp"):
-            tmp.unlink()  # a sample torn by a crash
+        torn = [
+            *self.folder.glob(".sample-*.tmp"),
+            *self.out.parent.glob(f".{self.out.name}.*.tmp"),
+        ]
+        for tmp in torn:
+            tmp.unlink()  # a sample, or a merge, torn by a crash
         return {int(p.stem.split("-")[1]) for p in self.folder.glob("sample-*.mcap")}
 
     def write(self, sample: int, channels: Channels, messages: list[Message]) -> None:
