@@ -1,0 +1,135 @@
+"""Synthetic RGB-D frames with known answers, for the extraction tests.
+
+Markers are real DICT_4X4_50 bitmaps (with a one-module white border) warped onto planes at
+known poses in front of a grey background plane; depth is the analytic ray-plane depth. Images
+are rendered at 4x resolution and area-averaged down (anti-aliasing); with distortion, every
+output pixel samples the ideal image at its undistorted position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pipeline.extract._lens import Lens
+
+SS = 4  # supersampling factor
+
+
+@dataclass(frozen=True)
+class PlaneMarker:
+    """A marker square in the camera frame: id, centre [m], rotation (columns x, y, normal), side [m]."""
+
+    id: int
+    center: np.ndarray
+    rotation: np.ndarray
+    size: float
+
+    def corners(self) -> np.ndarray:
+        """Black-square corners in ArUco order, camera frame [m], shape (4, 3)."""
+        h = 0.5 * self.size
+        local = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]])
+        return self.center + local @ self.rotation.T
+
+
+def rot(axis: str, deg: float) -> np.ndarray:
+    """Rotation matrix about a principal axis by ``deg`` degrees."""
+    a = np.deg2rad(deg)
+    c, s = np.cos(a), np.sin(a)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def facing(tilt_x: float = 0.0, tilt_y: float = 0.0) -> np.ndarray:
+    """Marker rotation facing the camera (normal -z, bitmap up = image up), then tilted."""
+    base = np.array(
+        [[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]]
+    )  # x right, y up (image -v), normal to camera
+    return rot("x", tilt_x) @ rot("y", tilt_y) @ base
+
+
+def default_lens(dist: tuple[float, ...] = ()) -> Lens:
+    """A 640x480 RealSense-like colour lens."""
+    return Lens(
+        K=np.array([[615.0, 0, 319.5], [0, 615.0, 239.5], [0, 0, 1]]),
+        dist=np.array(dist),
+        width=640,
+        height=480,
+    )
+
+
+def render(
+    lens: Lens,
+    markers: list[PlaneMarker],
+    background_z: float = 0.8,
+    noise_m: float = 0.0,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Colour (H, W, 3) uint8 and depth [m] (H, W) float64 of markers in front of a wall."""
+    w, h = lens.width, lens.height
+    big_k = lens.K.copy()
+    big_k[0, 0] *= SS
+    big_k[1, 1] *= SS
+    big_k[0, 2] = (big_k[0, 2] + 0.5) * SS - 0.5
+    big_k[1, 2] = (big_k[1, 2] + 0.5) * SS - 0.5
+    ideal = np.full((h * SS, w * SS), 150, dtype=np.uint8)
+    dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    cells, px = 6, 40  # 4x4 bits + black border; pixels per cell in the bitmap
+    for mk in sorted(markers, key=lambda m: -m.center[2]):
+        bmp = cv2.aruco.generateImageMarker(dictionary, mk.id, cells * px)
+        bmp = cv2.copyMakeBorder(bmp, px, px, px, px, cv2.BORDER_CONSTANT, value=255)
+        src = (
+            np.array(
+                [
+                    [px, px],
+                    [px + cells * px, px],
+                    [px + cells * px, px + cells * px],
+                    [px, px + cells * px],
+                ],
+                dtype=np.float32,
+            )
+            - 0.5
+        )
+        c3 = mk.corners()
+        dst = (c3 @ big_k.T)[:, :2] / c3[:, 2:]
+        hmat = cv2.getPerspectiveTransform(src, dst.astype(np.float32))
+        warped = cv2.warpPerspective(
+            bmp, hmat, ideal.shape[::-1], flags=cv2.INTER_LINEAR, borderValue=0
+        )
+        inside = cv2.warpPerspective(
+            np.ones_like(bmp), hmat, ideal.shape[::-1], flags=cv2.INTER_NEAREST, borderValue=0
+        )
+        ideal[inside > 0] = warped[inside > 0]
+    # sample the ideal image at each output pixel's (sub-sampled) undistorted position
+    uu, vv = np.meshgrid((np.arange(w * SS) + 0.5) / SS - 0.5, (np.arange(h * SS) + 0.5) / SS - 0.5)
+    if lens.dist.size and np.any(lens.dist):
+        rays = lens.pixel_rays(np.stack([uu.ravel(), vv.ravel()], axis=1))
+        mapx = (rays[:, 0] * big_k[0, 0] + big_k[0, 2]).reshape(uu.shape).astype(np.float32)
+        mapy = (rays[:, 1] * big_k[1, 1] + big_k[1, 2]).reshape(uu.shape).astype(np.float32)
+        ideal = cv2.remap(ideal, mapx, mapy, cv2.INTER_LINEAR, borderValue=150)
+    grey = cv2.resize(ideal, (w, h), interpolation=cv2.INTER_AREA)
+    color = np.repeat(grey[:, :, None], 3, axis=2)
+    # depth: nearest plane hit by each pixel's ray
+    pu, pv = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    rays = lens.pixel_rays(np.stack([pu.ravel(), pv.ravel()], axis=1))
+    m = np.column_stack([rays, np.ones(len(rays))])  # (HW, 3)
+    depth = np.full(len(m), background_z)
+    for mk in markers:
+        n = mk.rotation[:, 2]
+        z = (n @ mk.center) / (m @ n)
+        hit = m * z[:, None] - mk.center
+        lx, ly = hit @ mk.rotation[:, 0], hit @ mk.rotation[:, 1]
+        half = 0.5 * mk.size * 8 / 6  # black square plus the white border
+        on = (np.abs(lx) <= half) & (np.abs(ly) <= half) & (z > 0) & (z < depth)
+        depth[on] = z[on]
+    depth = depth.reshape(h, w)
+    if noise_m > 0:
+        depth = (
+            depth + np.random.default_rng(seed).normal(0, noise_m, depth.shape) * (depth / 0.5) ** 2
+        )
+    return color, depth
