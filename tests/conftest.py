@@ -27,5 +27,7 @@ def params_file() -> Path:
 def finger_data() -> Path:
     """The shared real finger measurements (alpha.csv, shapes.csv)."""
     if not (FINGER_DATA / "alpha.csv").is_file():
-        pytest.fail(f"shared finger data not found at {FINGER_DATA}; the checkout must sit beside shared/")
+        pytest.fail(
+            f"shared finger data not found at {FINGER_DATA}; the checkout must sit beside shared/"
+        )
     return FINGER_DATA

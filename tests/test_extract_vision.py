@@ -11,13 +11,12 @@ from pipeline.extract.detect import DetectConfig, MarkerDetector
 from pipeline.extract.fusion import FusionConfig, fuse_points
 from pipeline.extract.markers3d import Marker3DConfig, observe_markers
 from pipeline.extract.registration import (
-    RegistrationConfig,
     ReferenceViews,
+    RegistrationConfig,
     kabsch,
     register_camera,
 )
 from pipeline.rig.state import MarkerPose
-
 
 DIST = (0.06, -0.08, 0.0008, -0.0005, 0.02)
 
@@ -127,16 +126,8 @@ def _wall_markers() -> tuple[list[MarkerPose], np.ndarray, np.ndarray]:
                 size=0.03,
             )
         )
-    # camera at y = -0.25 looking along +y, tilted a little
+    # camera at y = -0.25 looking along +y (image x = cube +x, image y = cube -z), turned a little
     look = rot("z", 8) @ rot("x", -5)
-    r_cube_cam = look @ np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]).T.T
-    r_cube_cam = (
-        look
-        @ np.array([[-1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]])
-        @ np.diag([-1, 1, 1])
-        @ np.diag([1, -1, 1])
-        @ np.diag([1, 1, 1])
-    )
     r_cube_cam = look @ np.column_stack([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
     return refs, r_cube_cam, np.array([0.02, -0.25, 0.14])
 

@@ -79,7 +79,9 @@ def test_npz_refuses_pickled_member(tmp_path):
     buf = io.BytesIO()
     np.lib.format.write_array(buf, np.array([{"a": 1}], dtype=object), allow_pickle=True)
     data = buf.getvalue()
-    manifest = {"arrays": {"x": {"sha256": hashlib.sha256(data).hexdigest(), "dtype": "|O", "shape": [1]}}}
+    manifest = {
+        "arrays": {"x": {"sha256": hashlib.sha256(data).hexdigest(), "dtype": "|O", "shape": [1]}}
+    }
     path = tmp_path / "evil.npz"
     with zipfile.ZipFile(path, "w") as zf:
         zf.writestr("x.npy", data)
