@@ -133,3 +133,55 @@ def render(
             depth + np.random.default_rng(seed).normal(0, noise_m, depth.shape) * (depth / 0.5) ** 2
         )
     return color, depth
+
+
+def wall_scene() -> tuple[list, np.ndarray, np.ndarray]:
+    """Reference markers on a cube wall (MarkerPose list) and a camera pose looking at them.
+
+    Returns:
+        (references, cube-from-camera rotation (3, 3), camera position in the cube [m] (3,)).
+    """
+    from pipeline.rig.state import MarkerPose
+
+    refs = []
+    for k, (x, z) in enumerate(
+        [(-0.12, 0.06), (0.12, 0.06), (-0.12, 0.2), (0.12, 0.2), (0.0, 0.24)]
+    ):
+        refs.append(
+            MarkerPose(
+                id=20 + k,
+                center=np.array([x, 0.2, z]),
+                normal=np.array([0, -1.0, 0]),
+                x_axis=np.array([-1.0, 0, 0]),
+                size=0.03,
+            )
+        )
+    # camera at y = -0.25 looking along +y (image x = cube +x, image y = cube -z), turned a little
+    look = rot("z", 8) @ rot("x", -5)
+    r_cube_cam = look @ np.column_stack([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+    return refs, r_cube_cam, np.array([0.02, -0.25, 0.14])
+
+
+def to_camera(markers: list, r_cube_cam: np.ndarray, position: np.ndarray) -> list[PlaneMarker]:
+    """Cube-frame MarkerPoses as camera-frame PlaneMarkers."""
+    r_cam = r_cube_cam.T
+    out = []
+    for m in markers:
+        rot_m = r_cam @ np.column_stack([m.x_axis, m.y_axis, m.normal])
+        out.append(PlaneMarker(m.id, r_cam @ (m.center - position), rot_m, m.size))
+    return out
+
+
+def finger_markers(alpha: float) -> list:
+    """Three 8 mm markers facing the camera (-y), swinging with ``alpha`` [steps]."""
+    from pipeline.rig.state import MarkerPose
+
+    out = []
+    for i in range(3):
+        a = np.deg2rad(0.05 * alpha) * (i + 1) / 3
+        c = np.array([0.0 + 0.015 * np.sin(a) * (i + 1), 0.0, 0.22 - 0.04 * (i + 1) * np.cos(a)])
+        n = np.array([np.sin(0.5 * a), -np.cos(0.5 * a), 0.0])
+        out.append(
+            MarkerPose(id=i, center=c, normal=n, x_axis=np.cross([0, 0, 1.0], n) * -1, size=0.008)
+        )
+    return out

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from extract_scenes import PlaneMarker, default_lens, facing, render, rot
+from extract_scenes import PlaneMarker, default_lens, facing, render, rot, to_camera, wall_scene
 
 from pipeline.extract._edges import refine_quad
 from pipeline.extract.detect import DetectConfig, MarkerDetector
@@ -16,7 +16,6 @@ from pipeline.extract.registration import (
     kabsch,
     register_camera,
 )
-from pipeline.rig.state import MarkerPose
 
 DIST = (0.06, -0.08, 0.0008, -0.0005, 0.02)
 
@@ -111,36 +110,12 @@ def test_kabsch_recovers_a_rigid_motion():
     np.testing.assert_allclose(t_est, t, atol=1e-12)
 
 
-def _wall_markers() -> tuple[list[MarkerPose], np.ndarray, np.ndarray]:
-    """Reference markers on a cube wall, and a camera pose (cube from camera) looking at it."""
-    refs = []
-    for k, (x, z) in enumerate(
-        [(-0.12, 0.06), (0.0, 0.06), (0.12, 0.06), (-0.12, 0.2), (0.12, 0.2)]
-    ):
-        refs.append(
-            MarkerPose(
-                id=20 + k,
-                center=np.array([x, 0.2, z]),
-                normal=np.array([0, -1.0, 0]),
-                x_axis=np.array([-1.0, 0, 0]),
-                size=0.03,
-            )
-        )
-    # camera at y = -0.25 looking along +y (image x = cube +x, image y = cube -z), turned a little
-    look = rot("z", 8) @ rot("x", -5)
-    r_cube_cam = look @ np.column_stack([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
-    return refs, r_cube_cam, np.array([0.02, -0.25, 0.14])
-
-
 def test_registration_recovers_the_camera_pose():
     """From five wall markers, the camera pose is found within 1 mm and 0.3 degrees."""
     lens = default_lens(DIST)
-    refs, r_cc, pos = _wall_markers()
+    refs, r_cc, pos = wall_scene()
     r_cam = r_cc.T  # camera from cube
-    planes = []
-    for m in refs:
-        rot_m = r_cam @ np.column_stack([m.x_axis, m.y_axis, m.normal])
-        planes.append(PlaneMarker(m.id, r_cam @ (m.center - pos), rot_m, m.size))
+    planes = to_camera(refs, r_cc, pos)
     views = ReferenceViews("cam0", lens, refs, Marker3DConfig())
     detector = MarkerDetector(DetectConfig())
     for seed in range(3):

@@ -4,6 +4,7 @@ One line per module; keep them sorted. Each module imports heavy libraries insid
 commands only.
 """
 
+from pipeline.cli import extract  # noqa: F401
 from pipeline.cli import fit  # noqa: F401
 from pipeline.cli import import_csv  # noqa: F401
 from pipeline.cli import info  # noqa: F401

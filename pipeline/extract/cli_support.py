@@ -1,0 +1,92 @@
+"""What ``softik extract`` does around the stage: params, progress bar and the printed summary."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from pipeline.extract.config import settings_from_params
+from pipeline.extract.reader import index_recording
+from pipeline.extract.stage import ExtractSummary, run_extract
+
+__all__ = ["run_from_params", "print_summary"]
+
+
+def run_from_params(
+    recording: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    params: dict[str, Any],
+    *,
+    mode: str | None = None,
+    workers: int | None = None,
+    quiet: bool = False,
+) -> ExtractSummary:
+    """Run the stage with settings from ``params`` (``mode`` and ``workers`` override them)."""
+    params = dict(params)
+    if mode is not None:
+        params["extract"] = {**params.get("extract", {}), "mode": mode}
+    index = index_recording(recording)
+    mode_, batch, settings, record = settings_from_params(params, index)
+    n_workers = int(params.get("compute", {}).get("workers", 0)) if workers is None else workers
+    if quiet or not sys.stderr.isatty():
+        return run_extract(
+            recording,
+            out,
+            settings,
+            record,
+            mode=mode_,
+            workers=n_workers,
+            batch=batch,
+            index=index,
+        )
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
+    with Progress(
+        TextColumn("extract"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("samples", total=len(index.samples))
+        return run_extract(
+            recording,
+            out,
+            settings,
+            record,
+            mode=mode_,
+            workers=n_workers,
+            batch=batch,
+            index=index,
+            progress=lambda done, total: bar.update(task, completed=done, total=total),
+        )
+
+
+def print_summary(s: ExtractSummary, out: str | os.PathLike[str]) -> None:
+    """Print the run's summary: samples, missing markers, calibration residuals, time."""
+    out = Path(out)
+    if s.up_to_date:
+        print(f"{out} is up to date ({s.samples_written} samples)")
+        return
+    print(
+        f"wrote {out}: {s.samples_written} of {s.samples_in} samples, {s.frames} frames in {s.seconds:.1f} s ({s.frames / max(s.seconds, 1e-9):.0f} frames/s)"
+    )
+    if s.missing:
+        print(
+            "  missing per marker: " + ", ".join(f"{k}: {v}" for k, v in sorted(s.missing.items()))
+        )
+    for r in s.registrations:
+        pos = ", ".join(f"{v * 1e3:.1f}" for v in r.position)
+        print(
+            f"  {r.camera}: at ({pos}) mm, {len(r.marker_ids)} reference markers, reprojection {r.reprojection_rms_px:.3f} px, depth {r.depth_rms_m * 1e3:.3f} mm"
+        )
+    for w in s.warnings:
+        print(f"warning: {w}", file=sys.stderr)

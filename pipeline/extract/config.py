@@ -1,0 +1,109 @@
+"""Extraction settings from ``params.toml`` and the rig description stored in the recording.
+
+The ``[extract]`` tables give the algorithm settings. What the rig *is* (the robot's marker
+ids and printed size, the reference markers' cube-frame poses) comes from the parameters the
+recording was made with, stored in its metadata by ``softik record``; the current params file
+is the fallback. These are facts of the cube's build, like a calibration target's geometry;
+nothing here comes from the simulator's state.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import fields
+from typing import Any
+
+from pipeline.errors import ConfigError
+from pipeline.extract.detect import DetectConfig
+from pipeline.extract.fusion import FusionConfig
+from pipeline.extract.markers3d import Marker3DConfig
+from pipeline.extract.reader import RecordingIndex
+from pipeline.extract.registration import RegistrationConfig
+from pipeline.extract.tasks import Settings
+from pipeline.params import section
+
+__all__ = ["MODES", "build", "recorded_params", "settings_from_params"]
+
+MODES = ("markers", "centerline")
+
+
+def build(cls: type, table: dict[str, Any], where: str) -> Any:
+    """Instantiate the frozen config ``cls`` from a params table, naming unknown keys."""
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ConfigError(f"[{where}] has unknown keys {unknown}; known: {sorted(known)}")
+    try:
+        return cls(**table)
+    except TypeError as e:
+        raise ConfigError(f"[{where}]: {e}") from e
+
+
+def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
+    """The parameters stored in the recording's metadata, if any."""
+    for record in index.metadata.values():
+        if not isinstance(record, dict) or "params" not in record:
+            continue
+        value = record["params"]
+        if isinstance(value, dict):
+            return value
+        if isinstance(value, str):
+            for parse in (json.loads, tomllib.loads):
+                try:
+                    return parse(value)
+                except ValueError:
+                    continue
+    return None
+
+
+def _rig(p: dict[str, Any]) -> tuple[dict[int, float], tuple]:
+    from pipeline.rig.camera_setup import load_reference_markers
+
+    mk = section(p, "rig.markers")
+    try:
+        sizes = {int(i): float(mk["size"]) for i in mk["ids"]}
+    except (KeyError, TypeError, ValueError) as e:
+        raise ConfigError(f"[rig.markers] needs ids (a list of ints) and size [m] ({e})") from e
+    return sizes, tuple(load_reference_markers(p))
+
+
+def settings_from_params(
+    params: dict[str, Any], index: RecordingIndex | None = None
+) -> tuple[str, int, Settings, dict[str, Any]]:
+    """(mode, batch, settings, the params to record) for a recording.
+
+    Raises:
+        ConfigError: A table is missing or malformed.
+    """
+    ext = section(params, "extract")
+    mode = str(ext.get("mode", "markers"))
+    if mode not in MODES:
+        raise ConfigError(f"extract.mode must be one of {list(MODES)}, got {mode!r}")
+    batch = int(ext.get("batch", 8))
+    if batch < 1:
+        raise ConfigError(f"extract.batch must be >= 1, got {batch}")
+    rig_params = (recorded_params(index) if index is not None else None) or params
+    sizes, refs = _rig(rig_params)
+    settings = Settings(
+        finger_sizes=sizes,
+        references=refs,
+        detect=build(DetectConfig, dict(ext.get("detect", {})), "extract.detect"),
+        markers=build(Marker3DConfig, dict(ext.get("markers", {})), "extract.markers"),
+        fusion=build(FusionConfig, dict(ext.get("fusion", {})), "extract.fusion"),
+        registration=build(
+            RegistrationConfig, dict(ext.get("registration", {})), "extract.registration"
+        ),
+        registration_samples=int(ext.get("registration_samples", 3)),
+    )
+    record = {
+        "extract": ext,
+        "rig": {
+            "markers": {i: s for i, s in sorted(sizes.items())},
+            "references": [
+                [m.id, m.center.tolist(), m.normal.tolist(), m.x_axis.tolist(), m.size]
+                for m in refs
+            ],
+        },
+    }
+    return mode, batch, settings, record

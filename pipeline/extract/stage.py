@@ -1,0 +1,177 @@
+"""The extract stage: a recording in, a shape table out, with a summary of what happened.
+
+1. Hash the recording and the parameters; if the output already records both, do nothing.
+2. Index the recording (:mod:`reader`); say how many samples were lost to damage.
+3. Register every camera from the reference markers (:func:`tasks.register_task`).
+4. Extract the samples in parallel, in batches of consecutive samples, one task per batch
+   (:func:`tasks.markers_task`); results come back in sample order whatever the worker count.
+5. Write the shared shape table (:mod:`pipeline.table`) with calibration, per-marker spread,
+   parameters and the recording's sha256 in its metadata.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline._io import sha256_file
+from pipeline.errors import ExtractError, TableError
+from pipeline.extract import _parallel
+from pipeline.extract.reader import RecordingIndex, index_recording
+from pipeline.extract.registration import CameraRegistration
+from pipeline.extract.tasks import SampleResult, Settings, markers_task, register_task
+from pipeline.params import params_hash
+from pipeline.table import make_table, read_metadata, write_table
+
+__all__ = ["ExtractSummary", "run_extract"]
+
+STAGE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class ExtractSummary:
+    """What one run of the stage did.
+
+    Attributes:
+        up_to_date: True when the output was already current and nothing was done.
+        samples_in: Samples the recording was meant to hold (its plan, else the samples found).
+        samples_written: Rows written to the table.
+        lost: Samples lost to damage, with reasons.
+        missing: Samples in which each marker was not seen, by id.
+        registrations: Camera registrations.
+        frames: Frames processed.
+        seconds: Wall time [s].
+        warnings: Warnings to show the user.
+    """
+
+    up_to_date: bool
+    samples_in: int
+    samples_written: int
+    lost: tuple[tuple[int, str], ...] = ()
+    missing: dict[int, int] = field(default_factory=dict)
+    registrations: tuple[CameraRegistration, ...] = ()
+    frames: int = 0
+    seconds: float = 0.0
+    warnings: tuple[str, ...] = ()
+
+
+def _is_current(out: Path, sha: str, phash: str) -> bool:
+    if not out.is_file():
+        return False
+    try:
+        meta = read_metadata(out)
+    except TableError:
+        return False
+    src, prm = meta.get("source") or {}, meta.get("params") or {}
+    return src.get("sha256") == sha and prm.get("hash") == phash
+
+
+def run_extract(
+    recording: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    settings: Settings,
+    params: dict[str, Any],
+    *,
+    mode: str = "markers",
+    workers: int = 0,
+    batch: int = 8,
+    index: RecordingIndex | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ExtractSummary:
+    """Extract shape vectors from ``recording`` into the shape table ``out``.
+
+    Args:
+        recording: The MCAP recording.
+        out: The Parquet shape table to write.
+        settings: Extraction settings, including the rig's marker sizes and reference markers.
+        params: The parameters to record (and hash) in the table.
+        mode: ``markers`` or ``centerline``.
+        workers: Worker processes; 0 means one per core.
+        batch: Samples per task.
+        index: The recording's index, if already built.
+        progress: Called with (samples done, samples total) as batches finish.
+
+    Raises:
+        RecordingError: The recording is missing, not MCAP, or misses a topic.
+        ExtractError: No sample could be extracted, or a camera could not be registered.
+    """
+    t0 = time.perf_counter()
+    recording, out = Path(recording), Path(out)
+    index = index if index is not None else index_recording(recording, settings.layout)
+    sha = sha256_file(recording)
+    phash = params_hash({"stage_version": STAGE_VERSION, "mode": mode, "params": params})
+    if _is_current(out, sha, phash):
+        return ExtractSummary(
+            True, len(index.samples), len(index.samples), seconds=time.perf_counter() - t0
+        )
+    if not index.samples:
+        damage = "; ".join(index.damage) or "no sample has both its start and end event"
+        raise ExtractError(f"{recording}: nothing usable to extract ({damage}); re-record it")
+    regs = register_task(index, settings)
+    warnings = [w for r in regs.values() for w in r.warnings] + list(index.damage)
+    n = len(index.samples)
+    tasks = [(index, a, min(a + batch, n), settings, regs) for a in range(0, n, batch)]
+    results: list[SampleResult] = []
+    for chunk in _parallel.map_ordered(markers_task, tasks, workers=workers):
+        results.extend(chunk)
+        if progress is not None:
+            progress(len(results), n)
+    good = [r for r in results if not r.lost]
+    lost = tuple((r.sample, r.lost) for r in results if r.lost)
+    planned = max(index.planned, n)
+    never = planned - n
+    if never > 0:
+        warnings.append(
+            f"{never} planned samples are not in the recording (it ends early or is damaged)"
+        )
+    if lost:
+        warnings.append(
+            f"{len(lost)} samples lost to damage: {sorted({why for _, why in lost})[:3]}"
+        )
+    if not good:
+        raise ExtractError(
+            f"{recording}: nothing usable to extract; all {n} samples are damaged ({lost[0][1]}); re-record it"
+        )
+    ids = settings.marker_ids
+    positions = np.stack([r.positions.reshape(-1) for r in good])  # (S, 3M)
+    counts = np.stack([r.counts for r in good])  # (S, M)
+    spread = np.stack([r.spread for r in good])
+    table = make_table(
+        alpha=np.stack([r.alpha for r in good]),
+        shapes=positions,
+        marker_ids=ids,
+        counts=counts,
+        split=np.array([r.split for r in good]),
+        sample=np.array([r.sample for r in good], dtype=np.int64),
+        frame="cube",
+        calibration={"cameras": [regs[c].to_json() for c in sorted(regs)]},
+        params={"hash": phash, "stage_version": STAGE_VERSION, "values": params},
+        source={
+            "path": recording.name,
+            "sha256": sha,
+            "samples_planned": planned,
+            "samples_lost": [int(s) for s, _ in lost],
+            "spread_m": [
+                [None if not np.isfinite(v) else round(float(v), 9) for v in row] for row in spread
+            ],
+        },
+    )
+    write_table(out, table)
+    missing = {mid: int((counts[:, j] == 0).sum()) for j, mid in enumerate(ids)}
+    return ExtractSummary(
+        up_to_date=False,
+        samples_in=planned,
+        samples_written=len(good),
+        lost=lost,
+        missing=missing,
+        registrations=tuple(regs[c] for c in sorted(regs)),
+        frames=sum(r.frames for r in good),
+        seconds=time.perf_counter() - t0,
+        warnings=tuple(warnings),
+    )

@@ -1,0 +1,167 @@
+"""The units of work of the extract stage: pure top-level functions over (recording, samples).
+
+Each task takes a :class:`~pipeline.extract.reader.RecordingIndex` (which carries the path),
+a range of samples and frozen settings, reads only the chunks it needs, and returns plain
+results. Nothing is shared between tasks, so they can run in any process, on any machine that
+sees the file, in any order; the stage puts their results back in sample order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from pipeline.extract.detect import DetectConfig, MarkerDetector
+from pipeline.extract.fusion import FusionConfig, fuse_points, view_weight
+from pipeline.extract.markers3d import Marker3DConfig, observe_markers
+from pipeline.extract.reader import Layout, RecordingIndex, iter_samples
+from pipeline.extract.registration import (
+    CameraRegistration,
+    ReferenceViews,
+    RegistrationConfig,
+    register_camera,
+)
+from pipeline.rig.state import MarkerPose
+
+__all__ = ["Settings", "SampleResult", "register_task", "markers_task"]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything a task needs besides the recording.
+
+    Attributes:
+        finger_sizes: Side [m] of each robot marker, by id (the ids of the shape vector).
+        references: The cube's reference markers (cube-frame poses, known from its build).
+        detect: Marker detection settings.
+        markers: Per-detection 3-D settings.
+        fusion: Fusion settings.
+        registration: Registration limits.
+        registration_samples: Samples whose frames are pooled for registration.
+        layout: Topic names.
+    """
+
+    finger_sizes: dict[int, float]
+    references: tuple[MarkerPose, ...]
+    detect: DetectConfig = field(default_factory=DetectConfig)
+    markers: Marker3DConfig = field(default_factory=Marker3DConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
+    registration_samples: int = 3
+    layout: Layout = field(default_factory=Layout)
+
+    @property
+    def marker_ids(self) -> list[int]:
+        """Robot marker ids in shape-vector order."""
+        return sorted(self.finger_sizes)
+
+
+@dataclass(frozen=True)
+class SampleResult:
+    """One sample's shape, or why it was lost.
+
+    Attributes:
+        sample: Sample number.
+        alpha: Motor positions [steps], shape (P,).
+        split: ``grid`` or ``random``.
+        positions: Fused marker positions [m], cube frame, shape (M, 3), NaN where unseen.
+        counts: Observations fused per marker, shape (M,).
+        spread: RMS spread of the fused observations [m], shape (M,), NaN where unseen.
+        frames: Frames read.
+        lost: Empty, or why the sample could not be read.
+    """
+
+    sample: int
+    alpha: np.ndarray
+    split: str
+    positions: np.ndarray
+    counts: np.ndarray
+    spread: np.ndarray
+    frames: int
+    lost: str = ""
+
+
+@lru_cache(maxsize=4)
+def _detector(config: DetectConfig) -> MarkerDetector:
+    return MarkerDetector(config)
+
+
+def register_task(index: RecordingIndex, settings: Settings) -> dict[str, CameraRegistration]:
+    """Register every camera from the reference markers in the first complete samples.
+
+    Raises:
+        ExtractError: A camera saw too few reference markers.
+    """
+    detector = _detector(settings.detect)
+    views = {
+        cam: ReferenceViews(cam, index.lenses[cam], settings.references, settings.markers)
+        for cam in index.cameras
+    }
+    used = 0
+    for sf in iter_samples(index, 0, len(index.samples), settings.layout):
+        if sf.lost:
+            continue
+        for cam, frames in sf.frames.items():
+            for fr in frames:
+                views[cam].add(detector(fr.color, index.lenses[cam]), fr.depth_m)
+        used += 1
+        if used >= settings.registration_samples:
+            break
+    return {cam: register_camera(v, settings.registration) for cam, v in views.items()}
+
+
+def markers_task(
+    index: RecordingIndex,
+    first: int,
+    stop: int,
+    settings: Settings,
+    registrations: dict[str, CameraRegistration],
+) -> list[SampleResult]:
+    """Marker positions of samples ``index.samples[first:stop]``, fused over frames and cameras."""
+    detector = _detector(settings.detect)
+    ids = settings.marker_ids
+    m = len(ids)
+    out: list[SampleResult] = []
+    for sf in iter_samples(index, first, stop, settings.layout):
+        s = sf.sample
+        alpha = np.asarray(s.alpha, dtype=float)
+        if sf.lost:
+            out.append(
+                SampleResult(
+                    s.index,
+                    alpha,
+                    s.split,
+                    np.full((m, 3), np.nan),
+                    np.zeros(m, int),
+                    np.full(m, np.nan),
+                    0,
+                    sf.lost,
+                )
+            )
+            continue
+        pts: dict[int, list[np.ndarray]] = {i: [] for i in ids}
+        wts: dict[int, list[float]] = {i: [] for i in ids}
+        n_frames = 0
+        for cam in sorted(sf.frames):
+            reg, lens = registrations[cam], index.lenses[cam]
+            for fr in sf.frames[cam]:
+                n_frames += 1
+                det = detector(fr.color, lens).select(np.asarray(ids))
+                for o in observe_markers(
+                    det, fr.depth_m, lens, settings.finger_sizes, settings.markers
+                ):
+                    pts[o.id].append(reg.to_cube(o.center[None, :])[0])
+                    wts[o.id].append(
+                        float(view_weight(np.array([o.cos_view]), np.array([o.center[2]]))[0])
+                    )
+        positions = np.full((m, 3), np.nan)
+        counts = np.zeros(m, dtype=np.int64)
+        spread = np.full(m, np.nan)
+        for j, mid in enumerate(ids):
+            if pts[mid]:
+                f = fuse_points(np.array(pts[mid]), np.array(wts[mid]), settings.fusion)
+                positions[j], counts[j], spread[j] = f.position, f.count, f.spread
+        out.append(SampleResult(s.index, alpha, s.split, positions, counts, spread, n_frames))
+    return out
