@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,44 +31,17 @@ def run_from_params(
     index = index_recording(recording)
     mode_, batch, settings, record = settings_from_params(params, index)
     n_workers = int(params.get("compute", {}).get("workers", 0)) if workers is None else workers
-    if quiet or not sys.stderr.isatty():
-        return run_extract(
-            recording,
-            out,
-            settings,
-            record,
-            mode=mode_,
-            workers=n_workers,
-            batch=batch,
-            index=index,
-        )
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
 
-    with Progress(
-        TextColumn("extract"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        transient=True,
-    ) as bar:
+    def go(progress: Callable[[int, int], None] | None = None) -> ExtractSummary:
+        return run_extract(recording, out, settings, record, mode=mode_, workers=n_workers, batch=batch, index=index, progress=progress)
+
+    if quiet or not sys.stderr.isatty():
+        return go()
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn("extract"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=True) as bar:
         task = bar.add_task("samples", total=len(index.samples))
-        return run_extract(
-            recording,
-            out,
-            settings,
-            record,
-            mode=mode_,
-            workers=n_workers,
-            batch=batch,
-            index=index,
-            progress=lambda done, total: bar.update(task, completed=done, total=total),
-        )
+        return go(lambda done, total: bar.update(task, completed=done, total=total))
 
 
 def print_summary(s: ExtractSummary, out: str | os.PathLike[str]) -> None:
