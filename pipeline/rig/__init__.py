@@ -1,19 +1,35 @@
-"""The learning cube: the robot (virtual finger), its cameras and its motor board."""
+"""The learning cube: the robot (virtual finger), its cameras and its motor board.
 
-from pipeline.rig.finger import GroundTruth, VirtualFinger, load_finger
-from pipeline.rig.markers import MarkerLayout
-from pipeline.rig.motors import MotorSpec
-from pipeline.rig.spec import FingerSpec, SolverSettings
-from pipeline.rig.state import FingerState, MarkerPose
+Names are loaded on first use (PEP 562), so importing a light module such as
+``pipeline.rig.state`` does not load the simulator: ``extract`` relies on that to prove that
+simulator truth never enters its code path.
+"""
 
-__all__ = [
-    "FingerSpec",
-    "FingerState",
-    "GroundTruth",
-    "MarkerLayout",
-    "MarkerPose",
-    "MotorSpec",
-    "SolverSettings",
-    "VirtualFinger",
-    "load_finger",
-]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "FingerSpec": "pipeline.rig.spec",
+    "FingerState": "pipeline.rig.state",
+    "GroundTruth": "pipeline.rig.finger",
+    "MarkerLayout": "pipeline.rig.markers",
+    "MarkerPose": "pipeline.rig.state",
+    "MotorSpec": "pipeline.rig.motors",
+    "SolverSettings": "pipeline.rig.spec",
+    "VirtualFinger": "pipeline.rig.finger",
+    "load_finger": "pipeline.rig.finger",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'pipeline.rig' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)
