@@ -15,6 +15,7 @@ from dataclasses import fields
 from typing import Any
 
 from pipeline.errors import ConfigError
+from pipeline.extract.centerline import Body, CenterlineConfig
 from pipeline.extract.detect import DetectConfig
 from pipeline.extract.fusion import FusionConfig
 from pipeline.extract.markers3d import Marker3DConfig
@@ -57,7 +58,7 @@ def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
     return None
 
 
-def _rig(p: dict[str, Any]) -> tuple[dict[int, float], tuple]:
+def _rig(p: dict[str, Any]) -> tuple[dict[int, float], tuple, Body | None]:
     from pipeline.rig.camera_setup import load_reference_markers
 
     mk = section(p, "rig.markers")
@@ -65,7 +66,23 @@ def _rig(p: dict[str, Any]) -> tuple[dict[int, float], tuple]:
         sizes = {int(i): float(mk["size"]) for i in mk["ids"]}
     except (KeyError, TypeError, ValueError) as e:
         raise ConfigError(f"[rig.markers] needs ids (a list of ints) and size [m] ({e})") from e
-    return sizes, tuple(load_reference_markers(p))
+    return sizes, tuple(load_reference_markers(p)), _body(p)
+
+
+def _body(p: dict[str, Any]) -> Body | None:
+    """The robot's base, radius and colour and the cube's inside, if the description has them."""
+    try:
+        finger, scene = p["rig"]["finger"], p["cameras"]["scene"]
+        size = [float(v) for v in scene["cube_size"]]
+        return Body(
+            base=tuple(float(v) for v in finger["mount_position"]),
+            radius=0.5 * float(finger["diameter"]),
+            color=tuple(float(v) for v in scene["finger_color"]),
+            cube_lower=(-size[0] / 2, -size[1] / 2, 0.0),
+            cube_upper=(size[0] / 2, size[1] / 2, size[2]),
+        )
+    except (KeyError, TypeError, ValueError, IndexError):
+        return None
 
 
 def settings_from_params(
@@ -84,7 +101,7 @@ def settings_from_params(
     if batch < 1:
         raise ConfigError(f"extract.batch must be >= 1, got {batch}")
     rig_params = (recorded_params(index) if index is not None else None) or params
-    sizes, refs = _rig(rig_params)
+    sizes, refs, body = _rig(rig_params)
     settings = Settings(
         finger_sizes=sizes,
         references=refs,
@@ -95,7 +112,11 @@ def settings_from_params(
             RegistrationConfig, dict(ext.get("registration", {})), "extract.registration"
         ),
         registration_samples=int(ext.get("registration_samples", 3)),
+        centerline=build(CenterlineConfig, dict(ext.get("centerline", {})), "extract.centerline"),
+        body=body,
     )
+    if mode == "centerline" and body is None:
+        raise ConfigError("centerline mode needs [rig.finger] mount_position and diameter and [cameras.scene] cube_size and finger_color")
     record = {
         "extract": ext,
         "rig": {

@@ -25,7 +25,7 @@ from pipeline.errors import ExtractError, TableError
 from pipeline.extract import _parallel
 from pipeline.extract.reader import RecordingIndex, index_recording
 from pipeline.extract.registration import CameraRegistration
-from pipeline.extract.tasks import SampleResult, Settings, markers_task, register_task
+from pipeline.extract.tasks import SampleResult, Settings, centerline_task, markers_task, register_task
 from pipeline.params import params_hash
 from pipeline.table import make_table, read_metadata, write_table
 
@@ -118,7 +118,8 @@ def run_extract(
     n = len(index.samples)
     tasks = [(index, a, min(a + batch, n), settings, regs) for a in range(0, n, batch)]
     results: list[SampleResult] = []
-    for chunk in _parallel.map_ordered(markers_task, tasks, workers=workers):
+    task_fn = centerline_task if mode == "centerline" else markers_task
+    for chunk in _parallel.map_ordered(task_fn, tasks, workers=workers):
         results.extend(chunk)
         if progress is not None:
             progress(len(results), n)
@@ -138,7 +139,7 @@ def run_extract(
         raise ExtractError(
             f"{recording}: nothing usable to extract; all {n} samples are damaged ({lost[0][1]}); re-record it"
         )
-    ids = settings.marker_ids
+    ids = settings.marker_ids if mode == "markers" else list(range(settings.centerline.stations))
     positions = np.stack([r.positions.reshape(-1) for r in good])  # (S, 3M)
     counts = np.stack([r.counts for r in good])  # (S, M)
     spread = np.stack([r.spread for r in good])

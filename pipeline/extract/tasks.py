@@ -13,6 +13,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from pipeline.errors import ExtractError
+
+from pipeline.extract.centerline import Body, CenterlineConfig, axis_points, fit_centerline
 from pipeline.extract.detect import DetectConfig, MarkerDetector
 from pipeline.extract.fusion import FusionConfig, fuse_points, view_weight
 from pipeline.extract.markers3d import Marker3DConfig, observe_markers
@@ -25,7 +28,7 @@ from pipeline.extract.registration import (
 )
 from pipeline.rig.state import MarkerPose
 
-__all__ = ["Settings", "SampleResult", "register_task", "markers_task"]
+__all__ = ["Settings", "SampleResult", "register_task", "markers_task", "centerline_task"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,8 @@ class Settings:
         registration: Registration limits.
         registration_samples: Samples whose frames are pooled for registration.
         layout: Topic names.
+        centerline: Centerline settings (``centerline`` mode).
+        body: The robot's base, radius and colour and the cube's extent (``centerline`` mode).
     """
 
     finger_sizes: dict[int, float]
@@ -51,6 +56,8 @@ class Settings:
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     registration_samples: int = 3
     layout: Layout = field(default_factory=Layout)
+    centerline: CenterlineConfig = field(default_factory=CenterlineConfig)
+    body: Body | None = None
 
     @property
     def marker_ids(self) -> list[int]:
@@ -164,4 +171,36 @@ def markers_task(
                 f = fuse_points(np.array(pts[mid]), np.array(wts[mid]), settings.fusion)
                 positions[j], counts[j], spread[j] = f.position, f.count, f.spread
         out.append(SampleResult(s.index, alpha, s.split, positions, counts, spread, n_frames))
+    return out
+
+
+def centerline_task(
+    index: RecordingIndex, first: int, stop: int, settings: Settings, registrations: dict[str, CameraRegistration]
+) -> list[SampleResult]:
+    """Backbone stations of samples ``index.samples[first:stop]``, from every camera's point cloud.
+
+    Raises:
+        ExtractError: The settings carry no :class:`Body` (the rig description lacks it).
+    """
+    if settings.body is None:
+        raise ExtractError("centerline mode needs the robot's base, radius and colour ([rig.finger], [cameras.scene])")
+    cfg, k = settings.centerline, settings.centerline.stations
+    out: list[SampleResult] = []
+    for sf in iter_samples(index, first, stop, settings.layout):
+        s = sf.sample
+        alpha = np.asarray(s.alpha, dtype=float)
+        nan = (np.full((k, 3), np.nan), np.zeros(k, np.int64), np.full(k, np.nan))
+        if sf.lost:
+            out.append(SampleResult(s.index, alpha, s.split, *nan, 0, sf.lost))
+            continue
+        pts, n_frames = [], 0
+        for cam in sorted(sf.frames):
+            for fr in sf.frames[cam]:
+                n_frames += 1
+                pts.append(axis_points(fr.color, fr.depth_m, index.lenses[cam], registrations[cam], settings.body, cfg))
+        fit = fit_centerline(np.concatenate(pts) if pts else np.zeros((0, 3)), settings.body, cfg)
+        if fit is None:
+            out.append(SampleResult(s.index, alpha, s.split, *nan, n_frames))
+        else:
+            out.append(SampleResult(s.index, alpha, s.split, fit.positions, fit.counts, fit.spread, n_frames))
     return out
