@@ -22,7 +22,10 @@ $(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-all: $(STAMP) ## Bootstrap .venv and run the whole pipeline on the virtual rig
+all: $(STAMP) data/shapes/default.parquet ## Bootstrap .venv and run the whole pipeline on the virtual rig
+
+data/shapes/default.parquet: data/raw/default.mcap params.toml $(STAMP) ## Extract shape vectors from the default recording
+	$(SOFTIK) extract $< --out $@ --quiet
 
 test: $(STAMP) ## Run the test suite (what CI runs)
 	$(PY) -m pytest -q

@@ -66,13 +66,13 @@ def test_output_is_byte_identical_for_any_worker_count(recording, tmp_path):
 
 
 def test_a_second_run_with_the_same_inputs_does_nothing(recording, tmp_path):
-    """Unchanged recording and params: up to date, file untouched; changed params: rewritten."""
+    """Unchanged recording and params: up to date, content untouched; changed params: rewritten."""
     path, _, settings, _, _, _ = recording
     out = tmp_path / "t.parquet"
     run_extract(path, out, settings, {"k": 1}, workers=1)
-    stamp = out.stat().st_mtime_ns
+    before = out.read_bytes()
     assert run_extract(path, out, settings, {"k": 1}, workers=1).up_to_date
-    assert out.stat().st_mtime_ns == stamp
+    assert out.read_bytes() == before
     assert not run_extract(path, out, settings, {"k": 2}, workers=1).up_to_date
 
 

@@ -25,47 +25,53 @@ _MAX_SHIFT_PX = 1.5
 _MIN_CONTRAST = 20.0
 
 
-def _edge_points(grey: np.ndarray, a: np.ndarray, b: np.ndarray, reach: float) -> np.ndarray:
-    """Half-intensity crossings across edge a->b (black inside on the right-hand side), shape (n, 2)."""
+def _edge_points(grey: np.ndarray, quad: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Half-intensity crossings across the four edges (black inside a clockwise quad).
+
+    Returns:
+        Edge points [px], shape (n, 2), and the edge (0..3) each belongs to, shape (n,).
+    """
+    a, b = quad, quad[[1, 2, 3, 0]]  # edge i runs from corner i to corner i+1
     d = b - a
-    length = float(np.hypot(*d))
-    d = d / length
-    n = np.array([d[1], -d[0]])  # outward normal for a clockwise (image) quad
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    n = np.stack([d[:, 1], -d[:, 0]], axis=1)  # outward normals, (4, 2)
     offs = np.linspace(-reach, reach, 13)
-    pts = a + _STATIONS[:, None] * (b - a)  # (S, 2)
-    samp = pts[:, None, :] + offs[None, :, None] * n  # (S, O, 2)
-    vals = cv2.remap(
-        grey, samp[..., 0].astype(np.float32), samp[..., 1].astype(np.float32), cv2.INTER_LINEAR
-    )
-    inner, outer = vals[:, : len(offs) // 2], vals[:, len(offs) // 2 + 1 :]
-    lo, hi = inner.min(axis=1), outer.max(axis=1)
+    pts = a[:, None, :] + _STATIONS[None, :, None] * (b - a)[:, None, :]  # (4, S, 2)
+    pts = pts.reshape(-1, 2)
+    nn = np.repeat(n, len(_STATIONS), axis=0)  # (4S, 2)
+    samp = pts[:, None, :] + offs[None, :, None] * nn[:, None, :]  # (4S, O, 2)
+    vals = cv2.remap(grey, samp[..., 0].astype(np.float32), samp[..., 1].astype(np.float32), cv2.INTER_LINEAR)
+    half = len(offs) // 2
+    lo, hi = vals[:, :half].min(axis=1), vals[:, half + 1 :].max(axis=1)
     mid = 0.5 * (lo + hi)[:, None]
     above = vals >= mid
-    cross = ~above[:, :-1] & above[:, 1:]  # (S, O-1)
+    cross = ~above[:, :-1] & above[:, 1:]  # (4S, O-1)
     dist = np.where(cross, np.abs(offs[:-1] + 0.5 * (offs[1] - offs[0])), np.inf)
     k = np.argmin(dist, axis=1)
     rows = np.arange(len(pts))
     ok = np.isfinite(dist[rows, k]) & (hi - lo >= _MIN_CONTRAST)
     v0, v1 = vals[rows, k], vals[rows, k + 1]
     off = offs[k] + (mid[:, 0] - v0) / np.where(v1 != v0, v1 - v0, 1.0) * (offs[1] - offs[0])
-    return (pts + off[:, None] * n)[ok]
+    edge = np.repeat(np.arange(4), len(_STATIONS))
+    return (pts + off[:, None] * nn)[ok], edge[ok]
 
 
 def _line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Total-least-squares line through points: (point on it, unit direction)."""
+    """Total-least-squares line through 2-D points: (centroid, unit direction)."""
     c = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - c)
-    return c, vt[0]
+    q = points - c
+    sxx, syy, sxy = float(q[:, 0] @ q[:, 0]), float(q[:, 1] @ q[:, 1]), float(q[:, 0] @ q[:, 1])
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # principal axis of the 2x2 scatter matrix
+    return c, np.array([np.cos(theta), np.sin(theta)])
 
 
-def _intersect(
-    l1: tuple[np.ndarray, np.ndarray], l2: tuple[np.ndarray, np.ndarray]
-) -> np.ndarray | None:
+def _intersect(l1: tuple[np.ndarray, np.ndarray], l2: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:
     (p, u), (q, v) = l1, l2
-    a = np.column_stack([u, -v])
-    if abs(np.linalg.det(a)) < 1e-9:
+    det = u[1] * v[0] - u[0] * v[1]
+    if abs(det) < 1e-9:
         return None
-    t = np.linalg.solve(a, q - p)[0]
+    w = q - p
+    t = (w[1] * v[0] - w[0] * v[1]) / det
     return p + t * u
 
 
@@ -85,14 +91,13 @@ def refine_quad(grey: np.ndarray, quad: np.ndarray, lens: Lens, passes: int = 2)
     quad = np.asarray(quad, dtype=np.float64)
     best = quad.copy()
     for _ in range(passes):
-        side = float(np.mean(np.linalg.norm(best - np.roll(best, -1, axis=0), axis=1)))
+        side = float(np.mean(np.linalg.norm(best - best[[1, 2, 3, 0]], axis=1)))
         reach = float(np.clip(0.4 * side / 6.0, 0.6, 1.5))  # stay within the one-module border
-        lines = []
-        for i in range(4):
-            pts = _edge_points(grey, best[i], best[(i + 1) % 4], reach)
-            if len(pts) < 3:
-                return best
-            lines.append(_line(lens.pixel_rays(pts)))
+        pts, edge = _edge_points(grey, best, reach)
+        if np.min(np.bincount(edge, minlength=4)) < 3:
+            return best
+        rays = lens.pixel_rays(pts)
+        lines = [_line(rays[edge == i]) for i in range(4)]
         corners = []
         for i in range(4):
             x = _intersect(lines[i - 1], lines[i])

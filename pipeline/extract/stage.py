@@ -107,6 +107,7 @@ def run_extract(
     sha = sha256_file(recording)
     phash = params_hash({"stage_version": STAGE_VERSION, "mode": mode, "params": params})
     if _is_current(out, sha, phash):
+        os.utime(out)  # content is current; a newer mtime tells make so too
         return ExtractSummary(
             True, len(index.samples), len(index.samples), seconds=time.perf_counter() - t0
         )
