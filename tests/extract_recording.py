@@ -52,10 +52,10 @@ def write_recording(
         w = Writer(fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         w.start(profile="", library="softik-tests")
         w.add_metadata(
-            "softik",
+            "softik.recording",
             {
                 "depth_scales": json.dumps({"cam0": depth_scale}),
-                "planned_samples": str(planned or len(frames)),
+                "plan": json.dumps({"samples": planned or len(frames)}),
             },
         )
         raw, cal = _schema(w, RawImage), _schema(w, CameraCalibration)
@@ -65,7 +65,7 @@ def write_recording(
         ch_c = w.register_channel("/cam0/color/image_raw", "protobuf", raw)
         ch_d = w.register_channel("/cam0/aligned_depth_to_color/image_raw", "protobuf", raw)
         ch_i = w.register_channel("/cam0/color/camera_info", "protobuf", cal)
-        ch_e = w.register_channel("/sample/events", "json", ev_schema)
+        ch_e = w.register_channel("/softik/sample", "json", ev_schema)
         info = CameraCalibration(
             width=lens.width,
             height=lens.height,

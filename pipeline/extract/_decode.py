@@ -172,9 +172,10 @@ def depth_scales(metadata: dict[str, Any], cameras: tuple[str, ...]) -> dict[str
 def planned_samples(metadata: dict[str, Any]) -> int:
     """The number of samples the recording's plan holds, or -1 if the metadata does not say."""
     for record in metadata.values():
-        if isinstance(record, dict) and "planned_samples" in record:
+        plan = record.get("plan") if isinstance(record, dict) else None
+        if isinstance(plan, dict) and "samples" in plan:
             try:
-                return int(record["planned_samples"])
+                return int(plan["samples"])
             except (TypeError, ValueError):
                 return -1
     return -1

@@ -70,7 +70,7 @@ class Layout:
     color: str = "/{cam}/color/image_raw"
     depth: str = "/{cam}/aligned_depth_to_color/image_raw"
     info: str = "/{cam}/color/camera_info"
-    events: str = "/sample/events"
+    events: str = "/softik/sample"
 
     def camera_of(self, topic: str) -> tuple[str, str] | None:
         """(camera, kind) of a camera topic, kind in ``color``/``depth``/``info``; else None."""
