@@ -17,8 +17,6 @@ TRUTH = [
     "pipeline.rig.spec",
     "pipeline.rig.markers",
     "pipeline.rig.motors",
-    "pipeline.rig.virtual_camera",
-    "pipeline.rig.scene",
 ]
 
 

@@ -73,7 +73,8 @@ def _body(p: dict[str, Any]) -> Body | None:
     """The robot's base, radius and colour and the cube's inside, if the description has them."""
     try:
         finger, scene = p["rig"]["finger"], p["cameras"]["scene"]
-        size = [float(v) for v in scene["cube_size"]]
+        side = float(p["rig"]["cube"]["side"])
+        size = [side, side, side]
         return Body(
             base=tuple(float(v) for v in finger["mount_position"]),
             radius=0.5 * float(finger["diameter"]),
@@ -116,7 +117,7 @@ def settings_from_params(
         body=body,
     )
     if mode == "centerline" and body is None:
-        raise ConfigError("centerline mode needs [rig.finger] mount_position and diameter and [cameras.scene] cube_size and finger_color")
+        raise ConfigError("centerline mode needs [rig.finger] mount_position and diameter, [rig.cube] side and [cameras.scene] finger_color")
     record = {
         "extract": ext,
         "rig": {
