@@ -47,7 +47,11 @@ def _angle_deg(r_est: np.ndarray, r_true: np.ndarray) -> float:
 def main() -> None:
     if not RECORDING.is_file():
         print(f"{RECORDING} absent: recording it with softik record")
-        subprocess.run([sys.executable, "-m", "pipeline.cli", "record", "--out", str(RECORDING), "--quiet"], cwd=REPO, check=True)
+        subprocess.run(
+            [sys.executable, "-m", "pipeline.cli", "record", "--out", str(RECORDING), "--quiet"],
+            cwd=REPO,
+            check=True,
+        )
     params = load_params(REPO / "params.toml")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.parquet"
@@ -74,20 +78,33 @@ def main() -> None:
     e = err[seen]
     med, p95, worst = float(np.median(e)), float(np.percentile(e, 95)), float(np.max(e))
 
-    print(f"recording: {RECORDING.relative_to(REPO)} ({RECORDING.stat().st_size / 1e6:.0f} MB), {summary.samples_written} samples, {summary.frames} frames, {len(summary.registrations)} cameras")
-    print(f"marker error median      {med:7.3f} mm   (target <= 0.5 mm)   {'ok' if med <= 0.5 else 'MISSED'}")
-    print(f"marker error p95         {p95:7.3f} mm   (target <= 1.5 mm)   {'ok' if p95 <= 1.5 else 'MISSED'}")
+    print(
+        f"recording: {RECORDING.relative_to(REPO)} ({RECORDING.stat().st_size / 1e6:.0f} MB), {summary.samples_written} samples, {summary.frames} frames, {len(summary.registrations)} cameras"
+    )
+    print(
+        f"marker error median      {med:7.3f} mm   (target <= 0.5 mm)   {'ok' if med <= 0.5 else 'MISSED'}"
+    )
+    print(
+        f"marker error p95         {p95:7.3f} mm   (target <= 1.5 mm)   {'ok' if p95 <= 1.5 else 'MISSED'}"
+    )
     print(f"marker error max         {worst:7.3f} mm")
-    print("per marker median [mm]:  " + ", ".join(f"{i}: {np.nanmedian(err[:, j]):.3f}" for j, i in enumerate(ids)))
+    print(
+        "per marker median [mm]:  "
+        + ", ".join(f"{i}: {np.nanmedian(err[:, j]):.3f}" for j, i in enumerate(ids))
+    )
     print(f"marker observations missing: {int((~seen).sum())} of {seen.size}")
     cams = load_cameras(rp)
     for reg, cam in zip(summary.registrations, cams, strict=False):
         dp = float(np.linalg.norm(reg.position - cam.pose.position)) * 1e3
         da = _angle_deg(reg.rotation, cam.pose.rotation)
         ok = "ok" if dp <= 1.0 and da <= 0.3 else "MISSED"
-        print(f"{reg.camera} pose error     {dp:7.3f} mm, {da:6.3f} deg   (target <= 1 mm, <= 0.3 deg)   {ok}   [reprojection {reg.reprojection_rms_px:.3f} px, depth {reg.depth_rms_m * 1e3:.3f} mm]")
+        print(
+            f"{reg.camera} pose error     {dp:7.3f} mm, {da:6.3f} deg   (target <= 1 mm, <= 0.3 deg)   {ok}   [reprojection {reg.reprojection_rms_px:.3f} px, depth {reg.depth_rms_m * 1e3:.3f} mm]"
+        )
     fps = summary.frames / wall
-    print(f"speed                    {fps:7.1f} frames/s (target >= 100), {wall:.1f} s end to end   {'ok' if fps >= 100 else 'MISSED'}")
+    print(
+        f"speed                    {fps:7.1f} frames/s (target >= 100), {wall:.1f} s end to end   {'ok' if fps >= 100 else 'MISSED'}"
+    )
     print(f"peak memory              {peak:7.0f} MB (largest process)")
 
     import matplotlib
@@ -97,7 +114,13 @@ def main() -> None:
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for j, i in enumerate(ids):
-        ax.hist(err[:, j][np.isfinite(err[:, j])], bins=40, range=(0, max(1.5, p95 * 1.5)), histtype="step", label=f"marker {i}")
+        ax.hist(
+            err[:, j][np.isfinite(err[:, j])],
+            bins=40,
+            range=(0, max(1.5, p95 * 1.5)),
+            histtype="step",
+            label=f"marker {i}",
+        )
     ax.axvline(0.5, color="k", ls="--", lw=0.8)
     ax.axvline(1.5, color="k", ls=":", lw=0.8)
     ax.set_xlabel("marker position error vs simulator truth [mm]")

@@ -15,7 +15,7 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from pipeline.extract._lens import Lens
+from pipeline.rig.camera import Intrinsics
 
 
 def _schema(writer: Writer, cls) -> int:
@@ -29,7 +29,7 @@ def _schema(writer: Writer, cls) -> int:
 def write_recording(
     path: Path,
     frames: list[list[tuple[np.ndarray, np.ndarray]]],
-    lens: Lens,
+    lens: Intrinsics,
     alphas: list[list[float]],
     depth_scale: float = 1e-4,
     chunk_size: int = 256 * 1024,
@@ -69,9 +69,9 @@ def write_recording(
         info = CameraCalibration(
             width=lens.width,
             height=lens.height,
-            distortion_model="plumb_bob" if lens.dist.size else "",
-            D=list(lens.dist),
-            K=lens.K.ravel().tolist(),
+            distortion_model="plumb_bob",
+            D=list(lens.coeffs),
+            K=lens.camera_matrix().ravel().tolist(),
         )
         t = 1_000_000_000
         w.add_message(ch_i, log_time=t, publish_time=t, data=info.SerializeToString())

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipeline.extract._lens import Lens
+from pipeline.rig.camera import Intrinsics
 
 SS = 4  # supersampling factor
 
@@ -53,18 +53,16 @@ def facing(tilt_x: float = 0.0, tilt_y: float = 0.0) -> np.ndarray:
     return rot("x", tilt_x) @ rot("y", tilt_y) @ base
 
 
-def default_lens(dist: tuple[float, ...] = ()) -> Lens:
-    """A 640x480 RealSense-like colour lens."""
-    return Lens(
-        K=np.array([[615.0, 0, 319.5], [0, 615.0, 239.5], [0, 0, 1]]),
-        dist=np.array(dist),
-        width=640,
-        height=480,
+def default_lens(dist: tuple[float, ...] = ()) -> Intrinsics:
+    """A 640x480 RealSense-like colour camera, Brown-Conrady distorted when ``dist`` is given."""
+    coeffs = tuple(dist) if dist else (0.0,) * 5
+    return Intrinsics(
+        640, 480, 615.0, 615.0, 319.5, 239.5, "brown_conrady" if dist else "none", coeffs
     )
 
 
 def render(
-    lens: Lens,
+    lens: Intrinsics,
     markers: list[PlaneMarker],
     background_z: float = 0.8,
     noise_m: float = 0.0,
@@ -72,7 +70,7 @@ def render(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Colour (H, W, 3) uint8 and depth [m] (H, W) float64 of markers in front of a wall."""
     w, h = lens.width, lens.height
-    big_k = lens.K.copy()
+    big_k = lens.camera_matrix()
     big_k[0, 0] *= SS
     big_k[1, 1] *= SS
     big_k[0, 2] = (big_k[0, 2] + 0.5) * SS - 0.5
@@ -106,12 +104,22 @@ def render(
         )
         ideal[inside > 0] = warped[inside > 0]
     # sample the ideal image at each output pixel's (sub-sampled) undistorted position
-    uu, vv = np.meshgrid((np.arange(w * SS) + 0.5) / SS - 0.5, (np.arange(h * SS) + 0.5) / SS - 0.5)
-    if lens.dist.size and np.any(lens.dist):
-        rays = lens.pixel_rays(np.stack([uu.ravel(), vv.ravel()], axis=1))
-        mapx = (rays[:, 0] * big_k[0, 0] + big_k[0, 2]).reshape(uu.shape).astype(np.float32)
-        mapy = (rays[:, 1] * big_k[1, 1] + big_k[1, 2]).reshape(uu.shape).astype(np.float32)
-        ideal = cv2.remap(ideal, mapx, mapy, cv2.INTER_LINEAR, borderValue=150)
+    if lens.distorted:
+        # the undistortion map is smooth: compute it on a coarse grid, interpolate it to 4x
+        step = 4.0
+        cu, cv = np.arange(-1.0, w + step, step), np.arange(-1.0, h + step, step)
+        gu, gv = np.meshgrid(cu, cv)
+        rays = lens.pixel_rays(np.stack([gu.ravel(), gv.ravel()], axis=1))
+        fine_u = (np.arange(w * SS) + 0.5) / SS - 0.5
+        fine_v = (np.arange(h * SS) + 0.5) / SS - 0.5
+        maps = []
+        for c, k in ((0, 0), (1, 1)):
+            coarse = (rays[:, c] * big_k[k, k] + big_k[k, 2]).reshape(gu.shape).astype(np.float32)
+            fx = ((fine_u - cu[0]) / step).astype(np.float32)
+            fy = ((fine_v - cv[0]) / step).astype(np.float32)
+            mx, my = np.meshgrid(fx, fy)
+            maps.append(cv2.remap(coarse, mx, my, cv2.INTER_CUBIC))
+        ideal = cv2.remap(ideal, maps[0], maps[1], cv2.INTER_LINEAR, borderValue=150)
     grey = cv2.resize(ideal, (w, h), interpolation=cv2.INTER_AREA)
     color = np.repeat(grey[:, :, None], 3, axis=2)
     # depth: nearest plane hit by each pixel's ray

@@ -22,13 +22,24 @@ TRUTH = [
 
 def test_extract_modules_do_not_import_the_simulator():
     """Importing every extract module and the extract command loads no simulator module."""
-    modules = sorted(f"pipeline.extract.{p.stem}" for p in (REPO / "pipeline" / "extract").glob("*.py") if p.stem != "__init__")
+    modules = sorted(
+        f"pipeline.extract.{p.stem}"
+        for p in (REPO / "pipeline" / "extract").glob("*.py")
+        if p.stem != "__init__"
+    )
     code = (
         "import importlib, json, sys\n"
         f"for m in {modules + ['pipeline.cli.extract']!r}: importlib.import_module(m)\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True, env={"PYTHONPATH": str(REPO), "PATH": ""})
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"PYTHONPATH": str(REPO), "PATH": ""},
+    )
     loaded = set(json.loads(out.stdout.strip().splitlines()[-1]))
     assert "pipeline.extract.stage" in loaded
     assert sorted(loaded & set(TRUTH)) == []

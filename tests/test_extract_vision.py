@@ -22,7 +22,7 @@ DIST = (0.06, -0.08, 0.0008, -0.0005, 0.02)
 FINGER = [
     PlaneMarker(0, np.array([0.0, 0.0, 0.30]), facing(), 0.008),
     PlaneMarker(3, np.array([0.05, 0.03, 0.33]), facing(30, 10), 0.008),
-    PlaneMarker(5, np.array([-0.08, -0.05, 0.28]), facing(-20, 30), 0.008),
+    PlaneMarker(5, np.array([-0.08, -0.05, 0.28]), facing(-15, 20), 0.008),
     PlaneMarker(12, np.array([0.12, -0.1, 0.42]), facing(10, -30), 0.03),
 ]
 

@@ -18,7 +18,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from pipeline.errors import ExtractError, RecordingError
-from pipeline.extract._lens import Lens
+from pipeline.rig.camera import DISTORTION_MODELS, Intrinsics
 
 __all__ = [
     "check_image_channel",
@@ -113,20 +113,34 @@ def _raw(msg: RawImage, kind: str, topic: str) -> np.ndarray:
     return img[:, :, ::-1] if msg.encoding == "bgr8" else img
 
 
-def calibration(schema: str, encoding: str, data: bytes, topic: str) -> Lens:
-    """The colour lens from a ``foxglove.CameraCalibration`` message.
+def calibration(schema: str, encoding: str, data: bytes, topic: str) -> Intrinsics:
+    """The colour intrinsics from a ``foxglove.CameraCalibration`` message.
+
+    ROS's ``plumb_bob`` is RealSense's ``brown_conrady`` (OpenCV's five coefficients); the other
+    RealSense models keep their names.
 
     Raises:
-        ExtractError: The channel is not a protobuf CameraCalibration or the model is unknown.
+        ExtractError: The channel is not a protobuf CameraCalibration, or the model is unknown.
     """
     if schema != _CALIB or encoding != "protobuf":
         raise ExtractError(
             f"topic {topic!r} carries {schema!r} ({encoding}); expected protobuf {_CALIB}"
         )
     msg = CameraCalibration.FromString(data)
-    return Lens.from_calibration(
-        list(msg.K), list(msg.D), msg.distortion_model, msg.width, msg.height
-    )
+    coeffs = [float(c) for c in msg.D] + [0.0] * max(0, 5 - len(msg.D))
+    model = msg.distortion_model or "none"
+    if model in ("plumb_bob", "brown_conrady"):
+        model = "brown_conrady" if any(coeffs) else "none"
+    if model not in DISTORTION_MODELS or len(msg.D) > 5 or len(msg.K) != 9:
+        raise ExtractError(
+            f"topic {topic!r}: distortion model {msg.distortion_model!r} with {len(msg.D)} coefficients; "
+            f"expected plumb_bob or one of {list(DISTORTION_MODELS)} with 5"
+        )
+    k = list(msg.K)
+    try:
+        return Intrinsics(msg.width, msg.height, k[0], k[4], k[2], k[5], model, tuple(coeffs[:5]))
+    except ValueError as e:
+        raise ExtractError(f"topic {topic!r}: {e}") from e
 
 
 def event(data: bytes, log_time: int) -> dict[str, Any]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pipeline.extract._lens import Lens
+from pipeline.rig.camera import Intrinsics
 
 __all__ = ["refine_quad"]
 
@@ -40,7 +40,9 @@ def _edge_points(grey: np.ndarray, quad: np.ndarray, reach: float) -> tuple[np.n
     pts = pts.reshape(-1, 2)
     nn = np.repeat(n, len(_STATIONS), axis=0)  # (4S, 2)
     samp = pts[:, None, :] + offs[None, :, None] * nn[:, None, :]  # (4S, O, 2)
-    vals = cv2.remap(grey, samp[..., 0].astype(np.float32), samp[..., 1].astype(np.float32), cv2.INTER_LINEAR)
+    vals = cv2.remap(
+        grey, samp[..., 0].astype(np.float32), samp[..., 1].astype(np.float32), cv2.INTER_LINEAR
+    )
     half = len(offs) // 2
     lo, hi = vals[:, :half].min(axis=1), vals[:, half + 1 :].max(axis=1)
     mid = 0.5 * (lo + hi)[:, None]
@@ -65,7 +67,9 @@ def _line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return c, np.array([np.cos(theta), np.sin(theta)])
 
 
-def _intersect(l1: tuple[np.ndarray, np.ndarray], l2: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:
+def _intersect(
+    l1: tuple[np.ndarray, np.ndarray], l2: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray | None:
     (p, u), (q, v) = l1, l2
     det = u[1] * v[0] - u[0] * v[1]
     if abs(det) < 1e-9:
@@ -75,7 +79,9 @@ def _intersect(l1: tuple[np.ndarray, np.ndarray], l2: tuple[np.ndarray, np.ndarr
     return p + t * u
 
 
-def refine_quad(grey: np.ndarray, quad: np.ndarray, lens: Lens, passes: int = 2) -> np.ndarray:
+def refine_quad(
+    grey: np.ndarray, quad: np.ndarray, lens: Intrinsics, passes: int = 2
+) -> np.ndarray:
     """Refine a detected marker quad to sub-pixel corners by edge fitting.
 
     Args:

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.extract._lens import Lens
 from pipeline.extract.registration import CameraRegistration
+from pipeline.rig.camera import Intrinsics
 
 __all__ = ["CenterlineConfig", "Body", "axis_points", "fit_centerline", "Centerline"]
 
@@ -56,9 +56,13 @@ class CenterlineConfig:
 
     def __post_init__(self) -> None:
         if self.stations < 2 or not 1 <= self.degree <= 8 or self.stride < 1 or self.iterations < 1:
-            raise ConfigError("extract.centerline: need stations >= 2, 1 <= degree <= 8, stride >= 1, iterations >= 1")
+            raise ConfigError(
+                "extract.centerline: need stations >= 2, 1 <= degree <= 8, stride >= 1, iterations >= 1"
+            )
         if not (self.wall_margin_m >= 0 and self.chroma_tolerance > 0):
-            raise ConfigError("extract.centerline: wall_margin_m >= 0 and chroma_tolerance > 0 are required")
+            raise ConfigError(
+                "extract.centerline: wall_margin_m >= 0 and chroma_tolerance > 0 are required"
+            )
 
 
 @dataclass(frozen=True)
@@ -98,7 +102,12 @@ class Centerline:
 
 
 def axis_points(
-    color: np.ndarray, depth_m: np.ndarray, lens: Lens, reg: CameraRegistration, body: Body, config: CenterlineConfig
+    color: np.ndarray,
+    depth_m: np.ndarray,
+    lens: Intrinsics,
+    reg: CameraRegistration,
+    body: Body,
+    config: CenterlineConfig,
 ) -> np.ndarray:
     """Backbone candidates from one RGB-D frame, cube frame [m], shape (n, 3)."""
     s = config.stride
@@ -110,8 +119,15 @@ def axis_points(
     chroma = rgb / np.maximum(total[..., None], 1.0)
     near = np.linalg.norm(chroma - ref / ref.sum(), axis=2) < config.chroma_tolerance
     z = depth_m[vv, uu]
-    zl, zr, zu, zd = depth_m[vv, uu - s], depth_m[vv, uu + s], depth_m[vv - s, uu], depth_m[vv + s, uu]
-    ok = near & (total > config.min_brightness) & (z > 0) & (zl > 0) & (zr > 0) & (zu > 0) & (zd > 0)
+    zl, zr, zu, zd = (
+        depth_m[vv, uu - s],
+        depth_m[vv, uu + s],
+        depth_m[vv - s, uu],
+        depth_m[vv + s, uu],
+    )
+    ok = (
+        near & (total > config.min_brightness) & (z > 0) & (zl > 0) & (zr > 0) & (zu > 0) & (zd > 0)
+    )
     if not ok.any():
         return np.zeros((0, 3))
     u, v = uu[ok].astype(float), vv[ok].astype(float)
@@ -138,7 +154,9 @@ def axis_points(
 
 
 def _design(t: np.ndarray, degree: int) -> np.ndarray:
-    return np.stack([t**k for k in range(1, degree + 1)], axis=1)  # (n, d), no constant: c(0) = base
+    return np.stack(
+        [t**k for k in range(1, degree + 1)], axis=1
+    )  # (n, d), no constant: c(0) = base
 
 
 def fit_centerline(points: np.ndarray, body: Body, config: CenterlineConfig) -> Centerline | None:
@@ -181,5 +199,7 @@ def fit_centerline(points: np.ndarray, body: Body, config: CenterlineConfig) -> 
     nearest = np.argmin(np.abs(t[keep][:, None] - t_st[None, :]), axis=1)
     counts = np.bincount(nearest, minlength=k).astype(np.int64)
     r = resid[keep]
-    spread = np.array([np.sqrt(np.mean(r[nearest == i] ** 2)) if counts[i] else np.nan for i in range(k)])
+    spread = np.array(
+        [np.sqrt(np.mean(r[nearest == i] ** 2)) if counts[i] else np.nan for i in range(k)]
+    )
     return Centerline(stations, counts, spread, float(arc[-1]))

@@ -33,13 +33,35 @@ def run_from_params(
     n_workers = int(params.get("compute", {}).get("workers", 0)) if workers is None else workers
 
     def go(progress: Callable[[int, int], None] | None = None) -> ExtractSummary:
-        return run_extract(recording, out, settings, record, mode=mode_, workers=n_workers, batch=batch, index=index, progress=progress)
+        return run_extract(
+            recording,
+            out,
+            settings,
+            record,
+            mode=mode_,
+            workers=n_workers,
+            batch=batch,
+            index=index,
+            progress=progress,
+        )
 
     if quiet or not sys.stderr.isatty():
         return go()
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
 
-    with Progress(TextColumn("extract"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=True) as bar:
+    with Progress(
+        TextColumn("extract"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        transient=True,
+    ) as bar:
         task = bar.add_task("samples", total=len(index.samples))
         return go(lambda done, total: bar.update(task, completed=done, total=total))
 

@@ -117,7 +117,9 @@ def settings_from_params(
         body=body,
     )
     if mode == "centerline" and body is None:
-        raise ConfigError("centerline mode needs [rig.finger] mount_position and diameter, [rig.cube] side and [cameras.scene] finger_color")
+        raise ConfigError(
+            "centerline mode needs [rig.finger] mount_position and diameter, [rig.cube] side and [cameras.scene] finger_color"
+        )
     record = {
         "extract": ext,
         "rig": {

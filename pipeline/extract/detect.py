@@ -17,7 +17,7 @@ import numpy as np
 
 from pipeline.errors import ConfigError
 from pipeline.extract._edges import refine_quad
-from pipeline.extract._lens import Lens
+from pipeline.rig.camera import Intrinsics
 
 __all__ = ["DetectConfig", "Detections", "MarkerDetector"]
 
@@ -98,7 +98,7 @@ class MarkerDetector:
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, config.dictionary))
         self._detector = cv2.aruco.ArucoDetector(dictionary, params)
 
-    def __call__(self, color: np.ndarray, lens: Lens | None = None) -> Detections:
+    def __call__(self, color: np.ndarray, lens: Intrinsics | None = None) -> Detections:
         """Detect markers in a colour frame.
 
         Args:

@@ -27,8 +27,8 @@ import cv2
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.extract._lens import Lens
 from pipeline.extract.detect import Detections
+from pipeline.rig.camera import Intrinsics
 
 __all__ = [
     "Marker3DConfig",
@@ -141,7 +141,7 @@ def centre_ray(rays: np.ndarray) -> np.ndarray:
 
 
 def fit_marker_plane(
-    depth_m: np.ndarray, quad_px: np.ndarray, lens: Lens, config: Marker3DConfig
+    depth_m: np.ndarray, quad_px: np.ndarray, lens: Intrinsics, config: Marker3DConfig
 ) -> PlaneFit | None:
     """Robust plane through the valid depth inside a (shrunk) quad.
 
@@ -201,7 +201,7 @@ def _pnp(rays: np.ndarray, size: float) -> list[tuple[np.ndarray, np.ndarray]]:
 def observe_markers(
     detections: Detections,
     depth_m: np.ndarray,
-    lens: Lens,
+    lens: Intrinsics,
     sizes: dict[int, float],
     config: Marker3DConfig,
 ) -> list[MarkerObservation]:

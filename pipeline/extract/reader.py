@@ -40,7 +40,7 @@ from mcap.stream_reader import breakup_chunk
 
 from pipeline.errors import RecordingError
 from pipeline.extract import _decode
-from pipeline.extract._lens import Lens
+from pipeline.rig.camera import Intrinsics
 
 __all__ = [
     "Layout",
@@ -132,7 +132,7 @@ class RecordingIndex:
     chunks: tuple[ChunkRef, ...]
     samples: tuple[SampleRef, ...]
     cameras: tuple[str, ...]
-    lenses: dict[str, Lens]
+    lenses: dict[str, Intrinsics]
     depth_scales: dict[str, float]
     channels: dict[int, tuple[str, str, str]]
     metadata: dict[str, Any]

@@ -27,9 +27,9 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pipeline.errors import ConfigError, ExtractError
-from pipeline.extract._lens import Lens
 from pipeline.extract.detect import Detections
 from pipeline.extract.markers3d import Marker3DConfig, fit_marker_plane
+from pipeline.rig.camera import Intrinsics
 from pipeline.rig.state import MarkerPose
 
 _EYE = np.eye(3)
@@ -129,7 +129,11 @@ class ReferenceViews:
     """Reference-marker observations of one camera, pooled over frames (build, then register)."""
 
     def __init__(
-        self, camera: str, lens: Lens, references: Sequence[MarkerPose], config: Marker3DConfig
+        self,
+        camera: str,
+        lens: Intrinsics,
+        references: Sequence[MarkerPose],
+        config: Marker3DConfig,
     ) -> None:
         self.camera, self.lens, self.config = camera, lens, config
         self.references = {m.id: m for m in references}

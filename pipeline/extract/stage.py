@@ -25,7 +25,13 @@ from pipeline.errors import ExtractError, TableError
 from pipeline.extract import _parallel
 from pipeline.extract.reader import RecordingIndex, index_recording
 from pipeline.extract.registration import CameraRegistration
-from pipeline.extract.tasks import SampleResult, Settings, centerline_task, markers_task, register_task
+from pipeline.extract.tasks import (
+    SampleResult,
+    Settings,
+    centerline_task,
+    markers_task,
+    register_task,
+)
 from pipeline.params import params_hash
 from pipeline.table import make_table, read_metadata, write_table
 

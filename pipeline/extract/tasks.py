@@ -14,7 +14,6 @@ from functools import lru_cache
 import numpy as np
 
 from pipeline.errors import ExtractError
-
 from pipeline.extract.centerline import Body, CenterlineConfig, axis_points, fit_centerline
 from pipeline.extract.detect import DetectConfig, MarkerDetector
 from pipeline.extract.fusion import FusionConfig, fuse_points, view_weight
@@ -175,7 +174,11 @@ def markers_task(
 
 
 def centerline_task(
-    index: RecordingIndex, first: int, stop: int, settings: Settings, registrations: dict[str, CameraRegistration]
+    index: RecordingIndex,
+    first: int,
+    stop: int,
+    settings: Settings,
+    registrations: dict[str, CameraRegistration],
 ) -> list[SampleResult]:
     """Backbone stations of samples ``index.samples[first:stop]``, from every camera's point cloud.
 
@@ -183,7 +186,9 @@ def centerline_task(
         ExtractError: The settings carry no :class:`Body` (the rig description lacks it).
     """
     if settings.body is None:
-        raise ExtractError("centerline mode needs the robot's base, radius and colour ([rig.finger], [cameras.scene])")
+        raise ExtractError(
+            "centerline mode needs the robot's base, radius and colour ([rig.finger], [cameras.scene])"
+        )
     cfg, k = settings.centerline, settings.centerline.stations
     out: list[SampleResult] = []
     for sf in iter_samples(index, first, stop, settings.layout):
@@ -197,10 +202,23 @@ def centerline_task(
         for cam in sorted(sf.frames):
             for fr in sf.frames[cam]:
                 n_frames += 1
-                pts.append(axis_points(fr.color, fr.depth_m, index.lenses[cam], registrations[cam], settings.body, cfg))
+                pts.append(
+                    axis_points(
+                        fr.color,
+                        fr.depth_m,
+                        index.lenses[cam],
+                        registrations[cam],
+                        settings.body,
+                        cfg,
+                    )
+                )
         fit = fit_centerline(np.concatenate(pts) if pts else np.zeros((0, 3)), settings.body, cfg)
         if fit is None:
             out.append(SampleResult(s.index, alpha, s.split, *nan, n_frames))
         else:
-            out.append(SampleResult(s.index, alpha, s.split, fit.positions, fit.counts, fit.spread, n_frames))
+            out.append(
+                SampleResult(
+                    s.index, alpha, s.split, fit.positions, fit.counts, fit.spread, n_frames
+                )
+            )
     return out
