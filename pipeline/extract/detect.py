@@ -98,12 +98,15 @@ class MarkerDetector:
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, config.dictionary))
         self._detector = cv2.aruco.ArucoDetector(dictionary, params)
 
-    def __call__(self, color: np.ndarray, lens: Intrinsics | None = None) -> Detections:
+    def __call__(
+        self, color: np.ndarray, lens: Intrinsics | None = None, ids: frozenset[int] | None = None
+    ) -> Detections:
         """Detect markers in a colour frame.
 
         Args:
             color: RGB image, uint8, shape (H, W, 3); a grey image (H, W) is accepted too.
             lens: The camera's lens; with it (and ``edge_refine``) corners are edge-refined.
+            ids: Keep only these marker ids (and refine only them); default all.
 
         Returns:
             The decoded markers, one per id (if an id is decoded twice, the larger quad wins).
@@ -120,7 +123,7 @@ class MarkerDetector:
         for i, mid in enumerate(ids.tolist()):
             if mid not in best or _area(quads[i]) > _area(quads[best[mid]]):
                 best[mid] = i
-        order = [best[k] for k in sorted(best)]
+        order = [best[k] for k in sorted(best) if ids is None or k in ids]
         quads = quads[order]
         if lens is not None and self.config.edge_refine:
             g = grey.astype(np.float32)

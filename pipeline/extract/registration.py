@@ -183,27 +183,20 @@ def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return r, cd - r @ cs
 
 
-def register_camera(views: ReferenceViews, config: RegistrationConfig) -> CameraRegistration:
-    """Estimate one camera's pose from its pooled reference-marker views.
-
-    Raises:
-        ExtractError: The camera saw fewer than ``config.min_markers`` reference markers.
-    """
-    ids, cube, pix, cam_pts = views.pooled()
-    lens = views.lens
-    if len(ids) < config.min_markers:
-        raise ExtractError(
-            f"camera {views.camera} saw {len(ids)} reference markers in {views.frames} frames "
-            f"(needs >= {config.min_markers}, known ids {sorted(views.references)}); aim the camera at the cube walls"
-        )
+def _solve(
+    cube: np.ndarray,
+    pix: np.ndarray,
+    cam_pts: np.ndarray,
+    lens: Intrinsics,
+    config: RegistrationConfig,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Camera-from-cube (R, t) from reference corners: PnP, Kabsch on depth, then both jointly."""
     rays = lens.pixel_rays(pix).reshape(
         -1, 1, 2
     )  # undistorted: PnP with K = I works for any lens model
     ok, rvec, tvec = cv2.solvePnP(cube, rays, _EYE, None, flags=cv2.SOLVEPNP_SQPNP)
     if not ok:
-        raise ExtractError(
-            f"camera {views.camera}: solvePnP failed on {len(ids)} reference markers"
-        )
+        return None
     rvec, tvec = cv2.solvePnPRefineLM(cube, rays, _EYE, None, rvec, tvec)
     has_depth = np.all(np.isfinite(cam_pts), axis=1)
     if has_depth.sum() >= 4:
@@ -219,16 +212,56 @@ def register_camera(views: ReferenceViews, config: RegistrationConfig) -> Camera
         return np.concatenate([r_img, r_3d])
 
     sol = least_squares(residuals, x0, method="lm", xtol=1e-12, ftol=1e-12)
-    r_cam = cv2.Rodrigues(sol.x[:3])[0]  # camera from cube
-    t_cam = sol.x[3:]
-    proj = lens.project(cube @ r_cam.T + t_cam)
-    rms_px = float(np.sqrt(np.mean(np.sum((proj - pix) ** 2, axis=1))))
+    return cv2.Rodrigues(sol.x[:3])[0], sol.x[3:]
+
+
+def register_camera(views: ReferenceViews, config: RegistrationConfig) -> CameraRegistration:
+    """Estimate one camera's pose from its pooled reference-marker views.
+
+    A reference marker whose own reprojection RMS is more than three times the median and above
+    ``max_reprojection_px`` (partly hidden, or seen at a grazing angle) is left out and the pose
+    solved again, as long as ``warn_markers`` markers remain.
+
+    Raises:
+        ExtractError: The camera saw fewer than ``config.min_markers`` reference markers.
+    """
+    ids, cube, pix, cam_pts = views.pooled()
+    lens = views.lens
+    if len(ids) < config.min_markers:
+        raise ExtractError(
+            f"camera {views.camera} saw {len(ids)} reference markers in {views.frames} frames "
+            f"(needs >= {config.min_markers}, known ids {sorted(views.references)}); aim the camera at the cube walls"
+        )
+    warnings: list[str] = []
+    keep = np.ones(len(ids), dtype=bool)
+    while True:
+        rows = np.repeat(keep, 4)
+        pose = _solve(cube[rows], pix[rows], cam_pts[rows], lens, config)
+        if pose is None:
+            raise ExtractError(
+                f"camera {views.camera}: solvePnP failed on {int(keep.sum())} reference markers"
+            )
+        r_cam, t_cam = pose
+        err = np.linalg.norm(lens.project(cube @ r_cam.T + t_cam) - pix, axis=1).reshape(-1, 4)
+        per_marker = np.sqrt(np.mean(err**2, axis=1))  # (M,) [px]
+        worst = int(np.argmax(np.where(keep, per_marker, -1.0)))
+        limit = max(3.0 * float(np.median(per_marker[keep])), config.max_reprojection_px)
+        if per_marker[worst] <= limit or keep.sum() <= config.warn_markers:
+            break
+        keep[worst] = False
+        warnings.append(
+            f"camera {views.camera}: reference marker {ids[worst]} disagrees with the others ({per_marker[worst]:.2f} px); left out"
+        )
+    used = [i for i, k in zip(ids, keep, strict=True) if k]
+    rows = np.repeat(keep, 4)
+    proj = lens.project(cube[rows] @ r_cam.T + t_cam)
+    rms_px = float(np.sqrt(np.mean(np.sum((proj - pix[rows]) ** 2, axis=1))))
+    has_depth = rows & np.all(np.isfinite(cam_pts), axis=1)
     d3 = (cube[has_depth] @ r_cam.T + t_cam) - cam_pts[has_depth]
     rms_3d = float(np.sqrt(np.mean(np.sum(d3**2, axis=1)))) if has_depth.any() else float("nan")
-    warnings = []
-    if len(ids) < config.warn_markers:
+    if len(used) < config.warn_markers:
         warnings.append(
-            f"camera {views.camera} sees only {len(ids)} reference markers (ids {ids}); {config.warn_markers} or more give a reliable pose"
+            f"camera {views.camera} sees only {len(used)} usable reference markers (ids {used}); {config.warn_markers} or more give a reliable pose"
         )
     if rms_px > config.max_reprojection_px:
         warnings.append(
@@ -242,7 +275,7 @@ def register_camera(views: ReferenceViews, config: RegistrationConfig) -> Camera
         camera=views.camera,
         rotation=r_cam.T,
         position=-r_cam.T @ t_cam,
-        marker_ids=tuple(ids),
+        marker_ids=tuple(used),
         reprojection_rms_px=rms_px,
         depth_rms_m=rms_3d,
         frames=views.frames,

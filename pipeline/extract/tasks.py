@@ -105,13 +105,14 @@ def register_task(index: RecordingIndex, settings: Settings) -> dict[str, Camera
         cam: ReferenceViews(cam, index.lenses[cam], settings.references, settings.markers)
         for cam in index.cameras
     }
+    ref_ids = frozenset(m.id for m in settings.references)
     used = 0
     for sf in iter_samples(index, 0, len(index.samples), settings.layout):
         if sf.lost:
             continue
         for cam, frames in sf.frames.items():
             for fr in frames:
-                views[cam].add(detector(fr.color, index.lenses[cam]), fr.depth_m)
+                views[cam].add(detector(fr.color, index.lenses[cam], ids=ref_ids), fr.depth_m)
         used += 1
         if used >= settings.registration_samples:
             break
@@ -128,6 +129,7 @@ def markers_task(
     """Marker positions of samples ``index.samples[first:stop]``, fused over frames and cameras."""
     detector = _detector(settings.detect)
     ids = settings.marker_ids
+    wanted = frozenset(ids)
     m = len(ids)
     out: list[SampleResult] = []
     for sf in iter_samples(index, first, stop, settings.layout):
@@ -154,7 +156,7 @@ def markers_task(
             reg, lens = registrations[cam], index.lenses[cam]
             for fr in sf.frames[cam]:
                 n_frames += 1
-                det = detector(fr.color, lens).select(np.asarray(ids))
+                det = detector(fr.color, lens, ids=wanted)
                 for o in observe_markers(
                     det, fr.depth_m, lens, settings.finger_sizes, settings.markers
                 ):
