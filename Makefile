@@ -22,10 +22,14 @@ $(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-all: $(STAMP) data/shapes/default.parquet ## Bootstrap .venv and run the whole pipeline on the virtual rig
+all: $(STAMP) data/shapes/default.parquet models/ik_bundle.npz ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle
 
 data/shapes/default.parquet: data/raw/default.mcap params.toml $(STAMP) ## Extract shape vectors from the default recording
 	$(SOFTIK) extract $< --out $@ --quiet
+
+models/ik_bundle.npz: models/selected.json params.toml $(STAMP) ## Export the model validate selected as the IK bundle
+	$(SOFTIK) export --model models/selected.json --out $@
+	@touch $@
 
 test: $(STAMP) ## Run the test suite (what CI runs)
 	$(PY) -m pytest -q
