@@ -44,8 +44,9 @@ def _angle_deg(r_est: np.ndarray, r_true: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
-def main() -> None:
-    if not RECORDING.is_file():
+def main(recording: Path = RECORDING) -> None:
+    """Grade extraction of ``recording`` (default ``data/raw/default.mcap``)."""
+    if recording == RECORDING and not RECORDING.is_file():
         print(f"{RECORDING} absent: recording it with softik record")
         subprocess.run(
             [sys.executable, "-m", "pipeline.cli", "record", "--out", str(RECORDING), "--quiet"],
@@ -56,7 +57,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.parquet"
         t0 = time.perf_counter()
-        summary = run_from_params(RECORDING, out, params, quiet=True)
+        summary = run_from_params(recording, out, params, quiet=True)
         wall = time.perf_counter() - t0
         table = read_table(out)
     peak = _peak_mb()
@@ -64,7 +65,7 @@ def main() -> None:
     from pipeline.rig.camera_setup import load_cameras
     from pipeline.rig.finger import load_finger
 
-    rp = recorded_params(index_recording(RECORDING)) or params
+    rp = recorded_params(index_recording(recording)) or params
     finger = load_finger(rp)
     ids = list(table.marker_ids)
     truth = []
@@ -79,7 +80,7 @@ def main() -> None:
     med, p95, worst = float(np.median(e)), float(np.percentile(e, 95)), float(np.max(e))
 
     print(
-        f"recording: {RECORDING.relative_to(REPO)} ({RECORDING.stat().st_size / 1e6:.0f} MB), {summary.samples_written} samples, {summary.frames} frames, {len(summary.registrations)} cameras"
+        f"recording: {recording} ({recording.stat().st_size / 1e6:.0f} MB), {summary.samples_written} samples, {summary.frames} frames, {len(summary.registrations)} cameras"
     )
     print(
         f"marker error median      {med:7.3f} mm   (target <= 0.5 mm)   {'ok' if med <= 0.5 else 'MISSED'}"
@@ -133,4 +134,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else RECORDING)
