@@ -197,10 +197,11 @@ def _chunk_records(chunk: Chunk) -> list[Any] | None:
         return None
 
 
-def _scan(fh: io.BufferedReader, size: int) -> tuple[list[ChunkRef], list[Metadata], list[str]]:
-    """Walk the top-level records from the start: chunks (not opened) and metadata."""
+def _scan(fh: io.BufferedReader, size: int) -> tuple[list[ChunkRef], list[Metadata], list[Any], list[str]]:
+    """Walk the top-level records from the start: chunks (not opened), metadata, schemas and channels."""
     chunks: list[ChunkRef] = []
     metas: list[Metadata] = []
+    defs: list[Any] = []
     notes: list[str] = []
     pos = 8
     head = struct.Struct("<BQ")
@@ -217,6 +218,10 @@ def _scan(fh: io.BufferedReader, size: int) -> tuple[list[ChunkRef], list[Metada
             chunks.append(ChunkRef(pos, start, end))
         elif opcode == Opcode.METADATA:
             metas.append(Metadata.read(ReadDataStream(io.BytesIO(fh.read(length)))))
+        elif opcode == Opcode.SCHEMA:
+            defs.append(Schema.read(ReadDataStream(io.BytesIO(fh.read(length)))))
+        elif opcode == Opcode.CHANNEL:
+            defs.append(Channel.read(ReadDataStream(io.BytesIO(fh.read(length)))))
         elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
             break
         elif opcode == 0 or opcode > 0x0F:
@@ -225,7 +230,7 @@ def _scan(fh: io.BufferedReader, size: int) -> tuple[list[ChunkRef], list[Metada
             )
             break
         pos += 9 + length
-    return chunks, metas, notes
+    return chunks, metas, defs, notes
 
 
 def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> RecordingIndex:
@@ -263,8 +268,9 @@ def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> 
                 )
             }
         else:
-            chunks, metas, notes = _scan(fh, size)
-            channels, schemas = {}, {}
+            chunks, metas, defs, notes = _scan(fh, size)
+            schemas = {d.id: d for d in defs if isinstance(d, Schema)}
+            channels = {d.id: d for d in defs if isinstance(d, Channel)}
             wanted_chunks = {c.offset for c in chunks}
         events: list[dict[str, Any]] = []
         infos: dict[str, Any] = {}
@@ -325,6 +331,8 @@ def _maybe_json(text: str) -> Any:
 def _assemble(
     path, size, chunks, events, infos, chan_info, metadata, topics, layout, notes
 ) -> RecordingIndex:
+    if not topics and notes:
+        raise RecordingError(f"{path}: nothing usable to extract ({'; '.join(notes)}); re-record it")
     if layout.events not in topics:
         raise RecordingError(
             f"{path}: topic {layout.events!r} (sample events) not in recording; available: {list(topics)}"
