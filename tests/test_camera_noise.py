@@ -5,8 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-
 from finger_states import arc_state
+
 from pipeline.rig.camera import Intrinsics
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import Scene, aruco_detector

@@ -93,7 +93,22 @@ def test_centerline_mode_follows_the_backbone(recorded, tmp_path):
 
     params, rec = recorded
     out = tmp_path / "cl.parquet"
-    assert run(["extract", str(rec), "--out", str(out), "--mode", "centerline", "--quiet", "--workers", "1"]) == 0
+    assert (
+        run(
+            [
+                "extract",
+                str(rec),
+                "--out",
+                str(out),
+                "--mode",
+                "centerline",
+                "--quiet",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     table = read_table(out)
     k = len(table.marker_ids)
     finger = load_finger(params)
@@ -132,7 +147,12 @@ def test_cli_truncated_recording_warns_and_exits_0(recorded, tmp_path, capsys):
     cut = tmp_path / "cut.mcap"
     data = rec.read_bytes()
     cut.write_bytes(data[: len(data) * 6 // 10])
-    assert run(["extract", str(cut), "--out", str(tmp_path / "o.parquet"), "--quiet", "--workers", "1"]) == 0
+    assert (
+        run(
+            ["extract", str(cut), "--out", str(tmp_path / "o.parquet"), "--quiet", "--workers", "1"]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert "warning:" in captured.err and "planned samples are not in the recording" in captured.err
     assert 0 < read_table(tmp_path / "o.parquet").n_samples < 5

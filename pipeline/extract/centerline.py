@@ -23,10 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.errors import ConfigError
+from pipeline.extract.body import Body
 from pipeline.extract.registration import CameraRegistration
 from pipeline.rig.camera import Intrinsics
 
-__all__ = ["CenterlineConfig", "Body", "axis_points", "fit_centerline", "Centerline"]
+__all__ = ["CenterlineConfig", "axis_points", "fit_centerline", "Centerline"]
 
 _MAD_TO_SIGMA = 1.4826
 _MAX_POINTS = 3000
@@ -63,25 +64,6 @@ class CenterlineConfig:
             raise ConfigError(
                 "extract.centerline: wall_margin_m >= 0 and chroma_tolerance > 0 are required"
             )
-
-
-@dataclass(frozen=True)
-class Body:
-    """What the rig's build says about the robot and the cube.
-
-    Attributes:
-        base: Clamped base of the backbone [m], cube frame, shape (3,).
-        radius: Outer radius of the robot [m].
-        color: The robot's RGB albedo, shape (3,).
-        cube_lower: Lower corner of the cube's inside [m], shape (3,).
-        cube_upper: Upper corner [m], shape (3,).
-    """
-
-    base: tuple[float, float, float]
-    radius: float
-    color: tuple[float, float, float]
-    cube_lower: tuple[float, float, float]
-    cube_upper: tuple[float, float, float]
 
 
 @dataclass(frozen=True)

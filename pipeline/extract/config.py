@@ -15,7 +15,8 @@ from dataclasses import fields
 from typing import Any
 
 from pipeline.errors import ConfigError
-from pipeline.extract.centerline import Body, CenterlineConfig
+from pipeline.extract.body import Body
+from pipeline.extract.centerline import CenterlineConfig
 from pipeline.extract.detect import DetectConfig
 from pipeline.extract.fusion import FusionConfig
 from pipeline.extract.markers3d import Marker3DConfig
@@ -77,6 +78,7 @@ def _body(p: dict[str, Any]) -> Body | None:
         size = [side, side, side]
         return Body(
             base=tuple(float(v) for v in finger["mount_position"]),
+            length=float(finger["length"]),
             radius=0.5 * float(finger["diameter"]),
             color=tuple(float(v) for v in scene["finger_color"]),
             cube_lower=(-size[0] / 2, -size[1] / 2, 0.0),

@@ -33,6 +33,9 @@ class DetectConfig:
         refine_accuracy: Refinement stops when a corner moves less than this [px].
         min_perimeter_rate: Smallest marker perimeter, as a fraction of the image's larger side.
         edge_refine: Refine corners further by fitting the square's edges (:mod:`_edges`).
+        threshold_window_min: Smallest adaptive-threshold window [px] (odd).
+        threshold_window_max: Largest adaptive-threshold window [px]; each window costs a pass.
+        threshold_window_step: Step between windows [px].
     """
 
     dictionary: str = "DICT_4X4_50"
@@ -41,6 +44,9 @@ class DetectConfig:
     refine_accuracy: float = 0.01
     min_perimeter_rate: float = 0.03
     edge_refine: bool = True
+    threshold_window_min: int = 7
+    threshold_window_max: int = 7
+    threshold_window_step: int = 10
 
     def __post_init__(self) -> None:
         if not self.dictionary.startswith("DICT_") or not hasattr(cv2.aruco, self.dictionary):
@@ -50,6 +56,13 @@ class DetectConfig:
         if self.refine_window < 1 or self.refine_iterations < 1 or not self.refine_accuracy > 0:
             raise ConfigError(
                 "extract.detect refine_window, refine_iterations and refine_accuracy must be positive"
+            )
+        if (
+            not 3 <= self.threshold_window_min <= self.threshold_window_max
+            or self.threshold_window_step < 1
+        ):
+            raise ConfigError(
+                "extract.detect: need 3 <= threshold_window_min <= threshold_window_max and threshold_window_step >= 1"
             )
         if not 0 < self.min_perimeter_rate < 4:
             raise ConfigError(
@@ -92,6 +105,9 @@ class MarkerDetector:
         params.cornerRefinementMaxIterations = config.refine_iterations
         params.cornerRefinementMinAccuracy = config.refine_accuracy
         params.minMarkerPerimeterRate = config.min_perimeter_rate
+        params.adaptiveThreshWinSizeMin = config.threshold_window_min
+        params.adaptiveThreshWinSizeMax = config.threshold_window_max
+        params.adaptiveThreshWinSizeStep = config.threshold_window_step
         params.relativeCornerRefinmentWinSize = (
             1.0  # the default 0.3 module shrinks the window to 1 px on small markers
         )
@@ -99,7 +115,11 @@ class MarkerDetector:
         self._detector = cv2.aruco.ArucoDetector(dictionary, params)
 
     def __call__(
-        self, color: np.ndarray, lens: Intrinsics | None = None, ids: frozenset[int] | None = None
+        self,
+        color: np.ndarray,
+        lens: Intrinsics | None = None,
+        ids: frozenset[int] | None = None,
+        roi: tuple[int, int, int, int] | None = None,
     ) -> Detections:
         """Detect markers in a colour frame.
 
@@ -107,28 +127,32 @@ class MarkerDetector:
             color: RGB image, uint8, shape (H, W, 3); a grey image (H, W) is accepted too.
             lens: The camera's lens; with it (and ``edge_refine``) corners are edge-refined.
             ids: Keep only these marker ids (and refine only them); default all.
+            roi: Search only the pixel box (x0, y0, x1, y1); corners stay in full-frame pixels.
 
         Returns:
             The decoded markers, one per id (if an id is decoded twice, the larger quad wins).
         """
         grey = cv2.cvtColor(color, cv2.COLOR_RGB2GRAY) if color.ndim == 3 else color
-        corners, ids, _ = self._detector.detectMarkers(grey)
-        if ids is None or len(ids) == 0:
+        x0, y0 = (roi[0], roi[1]) if roi is not None else (0, 0)
+        view = grey[roi[1] : roi[3], roi[0] : roi[2]] if roi is not None else grey
+        corners, found, _ = self._detector.detectMarkers(view)
+        if found is None or len(found) == 0:
             return Detections(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 2)))
-        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
-        quads = np.stack(
-            [np.asarray(c, dtype=np.float64).reshape(4, 2) for c in corners]
-        )  # (N, 4, 2)
+        found = np.asarray(found, dtype=np.int64).reshape(-1)
+        quads = np.stack([np.asarray(c, dtype=np.float64).reshape(4, 2) for c in corners]) + [
+            x0,
+            y0,
+        ]  # (N, 4, 2)
         best: dict[int, int] = {}
-        for i, mid in enumerate(ids.tolist()):
+        for i, mid in enumerate(found.tolist()):
             if mid not in best or _area(quads[i]) > _area(quads[best[mid]]):
                 best[mid] = i
         order = [best[k] for k in sorted(best) if ids is None or k in ids]
         quads = quads[order]
         if lens is not None and self.config.edge_refine:
             g = grey.astype(np.float32)
-            quads = np.stack([refine_quad(g, q, lens) for q in quads])
-        return Detections(ids[order], quads)
+            quads = np.array([refine_quad(g, q, lens) for q in quads]).reshape(-1, 4, 2)
+        return Detections(found[order], quads.reshape(-1, 4, 2))
 
 
 def _area(quad: np.ndarray) -> float:

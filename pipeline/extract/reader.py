@@ -197,7 +197,9 @@ def _chunk_records(chunk: Chunk) -> list[Any] | None:
         return None
 
 
-def _scan(fh: io.BufferedReader, size: int) -> tuple[list[ChunkRef], list[Metadata], list[Any], list[str]]:
+def _scan(
+    fh: io.BufferedReader, size: int
+) -> tuple[list[ChunkRef], list[Metadata], list[Any], list[str]]:
     """Walk the top-level records from the start: chunks (not opened), metadata, schemas and channels."""
     chunks: list[ChunkRef] = []
     metas: list[Metadata] = []
@@ -332,7 +334,9 @@ def _assemble(
     path, size, chunks, events, infos, chan_info, metadata, topics, layout, notes
 ) -> RecordingIndex:
     if not topics and notes:
-        raise RecordingError(f"{path}: nothing usable to extract ({'; '.join(notes)}); re-record it")
+        raise RecordingError(
+            f"{path}: nothing usable to extract ({'; '.join(notes)}); re-record it"
+        )
     if layout.events not in topics:
         raise RecordingError(
             f"{path}: topic {layout.events!r} (sample events) not in recording; available: {list(topics)}"

@@ -14,7 +14,8 @@ from functools import lru_cache
 import numpy as np
 
 from pipeline.errors import ExtractError
-from pipeline.extract.centerline import Body, CenterlineConfig, axis_points, fit_centerline
+from pipeline.extract.body import Body, image_roi
+from pipeline.extract.centerline import CenterlineConfig, axis_points, fit_centerline
 from pipeline.extract.detect import DetectConfig, MarkerDetector
 from pipeline.extract.fusion import FusionConfig, fuse_points, view_weight
 from pipeline.extract.markers3d import Marker3DConfig, observe_markers
@@ -130,6 +131,12 @@ def markers_task(
     detector = _detector(settings.detect)
     ids = settings.marker_ids
     wanted = frozenset(ids)
+    rois = {}
+    if settings.body is not None:
+        rois = {
+            cam: image_roi(settings.body, registrations[cam], index.lenses[cam])
+            for cam in registrations
+        }
     m = len(ids)
     out: list[SampleResult] = []
     for sf in iter_samples(index, first, stop, settings.layout):
@@ -156,7 +163,7 @@ def markers_task(
             reg, lens = registrations[cam], index.lenses[cam]
             for fr in sf.frames[cam]:
                 n_frames += 1
-                det = detector(fr.color, lens, ids=wanted)
+                det = detector(fr.color, lens, ids=wanted, roi=rois.get(cam))
                 for o in observe_markers(
                     det, fr.depth_m, lens, settings.finger_sizes, settings.markers
                 ):
