@@ -6,6 +6,7 @@ commands only.
 
 from pipeline.cli import evaluate  # noqa: F401
 from pipeline.cli import export  # noqa: F401
+from pipeline.cli import extract  # noqa: F401
 from pipeline.cli import fit  # noqa: F401
 from pipeline.cli import import_csv  # noqa: F401
 from pipeline.cli import info  # noqa: F401

@@ -1,33 +1,45 @@
-"""The learning cube: the robot (virtual finger), its cameras and its motor board."""
+"""The learning cube: the robot (virtual finger), its cameras and its motor board.
 
-from pipeline.rig.camera import Camera, Intrinsics, RGBDFrame
-from pipeline.rig.camera_setup import load_cameras, load_reference_markers, show_finger
-from pipeline.rig.finger import GroundTruth, VirtualFinger, load_finger
-from pipeline.rig.markers import MarkerLayout
-from pipeline.rig.motors import MotorSpec
-from pipeline.rig.scene import Scene, aruco_detector
-from pipeline.rig.spec import FingerSpec, SolverSettings
-from pipeline.rig.state import FingerState, MarkerPose
-from pipeline.rig.virtual_camera import CameraPose, VirtualCamera
+Names are loaded on first use (PEP 562), so importing a light module such as
+``pipeline.rig.state`` or ``pipeline.rig.camera`` does not load the simulator: ``extract``
+relies on that to prove that simulator truth never enters its code path.
+"""
 
-__all__ = [
-    "Camera",
-    "CameraPose",
-    "FingerSpec",
-    "FingerState",
-    "GroundTruth",
-    "Intrinsics",
-    "MarkerLayout",
-    "MarkerPose",
-    "MotorSpec",
-    "RGBDFrame",
-    "Scene",
-    "SolverSettings",
-    "VirtualCamera",
-    "VirtualFinger",
-    "aruco_detector",
-    "load_cameras",
-    "load_finger",
-    "load_reference_markers",
-    "show_finger",
-]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "Camera": "pipeline.rig.camera",
+    "CameraPose": "pipeline.rig.virtual_camera",
+    "FingerSpec": "pipeline.rig.spec",
+    "FingerState": "pipeline.rig.state",
+    "GroundTruth": "pipeline.rig.finger",
+    "Intrinsics": "pipeline.rig.camera",
+    "MarkerLayout": "pipeline.rig.markers",
+    "MarkerPose": "pipeline.rig.state",
+    "MotorSpec": "pipeline.rig.motors",
+    "RGBDFrame": "pipeline.rig.camera",
+    "Scene": "pipeline.rig.scene",
+    "SolverSettings": "pipeline.rig.spec",
+    "VirtualCamera": "pipeline.rig.virtual_camera",
+    "VirtualFinger": "pipeline.rig.finger",
+    "aruco_detector": "pipeline.rig.scene",
+    "load_cameras": "pipeline.rig.camera_setup",
+    "load_finger": "pipeline.rig.finger",
+    "load_reference_markers": "pipeline.rig.camera_setup",
+    "show_finger": "pipeline.rig.camera_setup",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'pipeline.rig' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)
