@@ -179,3 +179,13 @@ def test_truth_table_adds_seeded_noise(rig):
     np.testing.assert_array_equal(
         noisy.shapes, truth_table(rig.finger, a, noise_m=1e-3, seed=1).shapes
     )
+
+
+def test_centerline_table_is_refused(rig):
+    """A table of backbone stations (extract's centerline mode) is refused: the loop compares markers."""
+    table = read_table(rig.table)
+    meta = {**table.metadata, "params": {"values": {"extract": {"mode": "centerline"}}}}
+    stations = make_table(table.alpha, table.shapes, list(table.marker_ids), frame="cube",
+                          motor_limits=table.motor_limits, params=meta["params"])  # fmt: skip
+    with pytest.raises(BundleError, match="centerline mode"):
+        run_closed_loop(IKBundle.load(rig.bundle), stations, rig.finger, EvaluateConfig(targets=1))

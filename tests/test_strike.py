@@ -12,11 +12,11 @@ from mcap.reader import make_reader
 
 from pipeline.cli import run
 from pipeline.demo.ball import BallLook, detect_ball
-from pipeline.demo.registration import register_camera
+from pipeline.demo.cameras import register_cameras
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import BundleError, CameraError, ConfigError
 from pipeline.params import load_params
-from pipeline.rig.camera_setup import load_cameras, load_reference_markers, show_finger
+from pipeline.rig.camera_setup import load_cameras, show_finger
 from pipeline.rig.scene import Ball
 
 
@@ -32,7 +32,7 @@ def view(rig):
     cameras = load_cameras(params)
     show_finger(cameras, rig.finger.solve([0, 0]))
     frames = [c.capture() for c in cameras]
-    poses = [register_camera(f, load_reference_markers(params)) for f in frames]
+    poses = register_cameras([[f] for f in frames], params)
     yield cameras, poses
     cameras[0].scene.set_ball(None)
 
@@ -42,7 +42,7 @@ def test_registration_finds_the_camera_poses(view):
     cameras, poses = view
     for cam, pose in zip(cameras, poses, strict=True):
         assert np.linalg.norm(pose.position - cam.pose.position) < 1e-3
-        assert pose.reprojection_px < 0.5 and len(pose.markers) >= 3
+        assert pose.reprojection_rms_px < 0.5 and len(pose.marker_ids) >= 3
 
 
 def test_ball_depth_matches_the_sphere(view):

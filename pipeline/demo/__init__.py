@@ -6,18 +6,17 @@ miss.
 """
 
 from pipeline.demo.ball import BallDetection, BallLook, detect_ball, segment_ball
-from pipeline.demo.registration import CameraExtrinsics, register_camera
+from pipeline.demo.cameras import register_cameras
 from pipeline.demo.strike import Strike, StrikeConfig, StrikeRun, run_strikes, strike_config
 
 __all__ = [
     "BallDetection",
     "BallLook",
-    "CameraExtrinsics",
     "Strike",
     "StrikeConfig",
     "StrikeRun",
     "detect_ball",
-    "register_camera",
+    "register_cameras",
     "run_strikes",
     "segment_ball",
     "strike_config",

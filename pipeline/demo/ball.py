@@ -5,7 +5,7 @@
    and it is bright enough; the largest connected blob is kept and eroded by ``erode_px`` so
    that silhouette pixels, where depth mixes ball and background, stay out.
 2. **Deproject.** Its valid depth pixels become camera-frame points (the camera's intrinsics
-   and distortion), and the camera's pose (:mod:`pipeline.demo.registration`) takes them into
+   and distortion), and the camera's pose (:mod:`pipeline.demo.cameras`) takes them into
    the cube frame. Points from every camera are pooled.
 3. **Fit.** The centre c of a sphere of the known radius r minimises Σ ρ(‖p − c‖ − r) with a
    Huber loss ρ (scale 1 mm) over the points, starting from their centroid pushed r away from
@@ -16,11 +16,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
 
-from pipeline.demo.registration import CameraExtrinsics
 from pipeline.errors import CameraError, ConfigError
 from pipeline.rig.camera import RGBDFrame
 
@@ -109,14 +109,13 @@ def _fit_sphere(points: np.ndarray, radius: float, start: np.ndarray) -> tuple[n
     return out.x, float(np.sqrt(np.mean(r**2)) * 1e3)
 
 
-def detect_ball(
-    frames: Sequence[RGBDFrame], poses: Sequence[CameraExtrinsics], look: BallLook
-) -> BallDetection:
+def detect_ball(frames: Sequence[RGBDFrame], poses: Sequence[Any], look: BallLook) -> BallDetection:
     """Find the ball in one frame per camera (see the module docstring).
 
     Args:
         frames: One frame per camera.
-        poses: Each camera's pose, same order.
+        poses: Each camera's pose, same order (``to_cube(points)`` and ``position`` [m]; see
+            :func:`pipeline.demo.cameras.register_cameras`).
         look: The ball's size and colour.
 
     Raises:

@@ -10,7 +10,7 @@ Per ball (``softik demo strike``):
 2. **See.** The finger rests at α = 0; one frame per camera is captured with the ball in view,
    and :func:`~pipeline.demo.ball.detect_ball` finds its centre ĉ in the cube frame with the
    camera poses estimated from the reference markers at the start of the episode
-   (:mod:`pipeline.demo.registration`). Nothing here reads the simulator.
+   (:mod:`pipeline.demo.cameras`, extract's registration). Nothing here reads the simulator.
 3. **Solve.** The tip goal is the point of the ball's surface facing the tip: ĉ − r u, u the
    unit vector from the bundle's predicted rest tip to ĉ; ``IKBundle.solve_tip`` gives whole
    steps.
@@ -195,11 +195,9 @@ def run_strikes(
         SerialError: The motor board failed.
     """
     from pipeline.demo.ball import BallLook, detect_ball
+    from pipeline.demo.cameras import register_cameras
     from pipeline.demo.episode import BALL_TOPIC, STRIKE_TOPIC, Episode
-    from pipeline.demo.registration import register_camera
-    from pipeline.params import section
     from pipeline.record.rig import open_rig
-    from pipeline.rig.camera_setup import load_reference_markers
     from pipeline.rig.finger import load_finger
     from pipeline.rig.scene import Ball
     from pipeline.runtime.bundle import IKBundle
@@ -215,8 +213,6 @@ def run_strikes(
     look = BallLook(
         radius=config.radius, color=config.color, chroma_tolerance=config.chroma_tolerance
     )
-    reference = load_reference_markers(params)
-    dictionary = str(section(params, "cameras").get("dictionary", "DICT_4X4_50"))
     record = params.get("record", {})
     rng = np.random.default_rng(config.seed)
     box = (bundle.lower, bundle.upper)
@@ -250,7 +246,7 @@ def run_strikes(
             return positions
 
         move(0, -1, home)
-        poses = [register_camera(f, reference, dictionary) for f in capture(1)]
+        poses = register_cameras([[f] for f in capture(1)], params)
         rest_tip = bundle.predict(home)[-3:]
         strikes = []
         with progress_bar(quiet) as bar:

@@ -183,6 +183,12 @@ def run_closed_loop(
             f"{name}: marker ids {ids} differ from the shape table's {list(table.marker_ids)}; "
             "pass the table the bundle was exported from"
         )
+    values = (table.metadata.get("params") or {}).get("values") or {}
+    if (values.get("extract") or {}).get("mode") == "centerline":
+        raise BundleError(
+            f"{name}: its table was extracted in centerline mode (backbone stations, not marker "
+            'centres); the closed loop compares marker centres: extract with [extract] mode = "markers"'
+        )
     solver = global_model(table, config.global_order, dict(fit_params or {}))
     box = (bundle.lower, bundle.upper)
     t = config.targets
