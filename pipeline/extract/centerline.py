@@ -158,7 +158,7 @@ def fit_centerline(points: np.ndarray, body: Body, config: CenterlineConfig) -> 
     for _ in range(config.iterations):
         a = _design(t[keep], config.degree)
         coef, *_ = np.linalg.lstsq(a, d[keep], rcond=None)  # (deg, 3)
-        t_max = float(np.max(t[keep])) * 1.05
+        t_max = float(np.percentile(t[keep], 99.5)) * 1.05
         grid = np.linspace(0.0, t_max, 400)
         curve = _design(grid, config.degree) @ coef  # (400, 3)
         dist2 = ((d[:, None, :] - curve[None, :, :]) ** 2).sum(axis=2)
@@ -169,7 +169,7 @@ def fit_centerline(points: np.ndarray, body: Body, config: CenterlineConfig) -> 
         keep = resid <= 3.0 * scale
         if keep.sum() < 4 * config.degree:
             return None
-    t_end = float(np.max(t[keep]))
+    t_end = float(np.percentile(t[keep], 99.5))  # a stray far point must not stretch the curve
     grid = np.linspace(0.0, t_end, 1000)
     curve = base + _design(grid, config.degree) @ coef
     seg = np.linalg.norm(np.diff(curve, axis=0), axis=1)
