@@ -47,6 +47,7 @@ def _goals(ik: IKBundle, count: int, seed: int = 0) -> np.ndarray:
 
 
 def _median_us(fn, items) -> tuple[float, float]:
+    """Median and 95th percentile wall-clock time per call [µs]."""
     times = []
     for x in items:
         t0 = time.perf_counter()
@@ -54,6 +55,20 @@ def _median_us(fn, items) -> tuple[float, float]:
         times.append(time.perf_counter() - t0)
     t = np.array(times) * 1e6
     return float(np.median(t)), float(np.percentile(t, 95))
+
+
+def _cpu_median_us(fn, items) -> float:
+    """Median CPU time of this thread per call [µs]: the latency on a core of its own.
+
+    On a machine shared with other jobs the wall clock also counts time spent waiting for a
+    core; the thread's CPU clock does not.
+    """
+    times = []
+    for x in items:
+        t0 = time.thread_time_ns()
+        fn(x)
+        times.append(time.thread_time_ns() - t0)
+    return float(np.median(times)) / 1e3
 
 
 @contextlib.contextmanager
@@ -180,7 +195,13 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
     for g in goals[:200]:
         ik.solve(g)  # warm caches
     med, p95 = _median_us(ik.solve, goals)
-    _row("single-goal latency, IKBundle.solve", f"{med:.1f} µs (p95 {p95:.1f})", "≤ 30 µs median")
+    cpu = _cpu_median_us(ik.solve, goals)
+    _row(
+        "single-goal latency, IKBundle.solve (wall)",
+        f"{med:.1f} µs (p95 {p95:.1f})",
+        "≤ 30 µs median",
+    )
+    _row("  same, thread CPU time", f"{cpu:.1f} µs", "≤ 30 µs median")
     n_osqp = 10 if QUICK else 40
     with _quiet_stdout():
         osqp_us, osqp_obj = _osqp_loop(ik, goals[:n_osqp])
@@ -205,10 +226,11 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
     _row("objective vs OSQP loop, max rel. diff", f"{osqp_rel.max():.1e}", "(OSQP's own accuracy)")
     batch = np.tile(goals, (max(1, (50_000 if QUICK else 300_000) // len(goals)), 1))
     ik.solve_batch(batch[:1000])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     ik.solve_batch(batch)
-    rate = len(batch) / (time.perf_counter() - t0)
-    _row("batched throughput, solve_batch", f"{rate:,.0f} goals/s", "≥ 200,000 goals/s")
+    rate, cpu_rate = len(batch) / (time.perf_counter() - t0), len(batch) / (time.thread_time() - c0)
+    _row("batched throughput, solve_batch (wall)", f"{rate:,.0f} goals/s", "≥ 200,000 goals/s")
+    _row("  same, per thread CPU second", f"{cpu_rate:,.0f} goals/s", "≥ 200,000 goals/s")
     _row("load time, IKBundle.load (median)", f"{np.median(loads) * 1e3:.1f} ms", "")
     _row("bundle size", f"{path.stat().st_size / 1024:.1f} KiB", "")
 

@@ -48,6 +48,7 @@ class PlaneTerms:
         t_unscale: 1/√(H_jj/2) per edge, shape (4R,).
         lo, hi: Region bounds [steps], shape (R, 2).
         bound: β per edge [steps], shape (4, R).
+        box: ((lo0, lo1), (hi0, hi1)) per region as Python floats, for the scalar fast path.
     """
 
     gain: np.ndarray
@@ -58,6 +59,7 @@ class PlaneTerms:
     lo: np.ndarray
     hi: np.ndarray
     bound: np.ndarray
+    box: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
 
 
 EDGE_SIDE = np.array([0, 0, 1, 1])
@@ -116,9 +118,11 @@ def plane_terms(
         lo=np.array(lo),
         hi=np.array(hi),
         bound=np.stack([bounds[side, :, i] for side, i in zip(EDGE_SIDE, EDGE_AXIS, strict=True)]),
+        box=tuple((tuple(a), tuple(b)) for a, b in zip(lo.tolist(), hi.tolist(), strict=True)),
     )
     for a in vars(out).values():
-        a.setflags(write=False)
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
     return out
 
 
@@ -136,20 +140,26 @@ def solve_plane(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return _solve_batch(t, g)
     r = t.lo.shape[0]
     z = g @ t.gain + t.offset  # (13R,)
-    q = z[: 4 * r]
-    tt = z[4 * r : 8 * r]
+    v0, v1 = z[8 * r : 9 * r], z[9 * r : 10 * r]
+    phi = z[10 * r : 11 * r] - v0 * v0 - v1 * v1  # unconstrained objective − ½gᵀWg, (R,)
+    rr = int(phi.argmin())
+    if z[rr] <= 0.0 and z[r + rr] <= 0.0 and z[2 * r + rr] <= 0.0 and z[3 * r + rr] <= 0.0:
+        # The region with the lowest unconstrained objective holds its own minimiser: no other
+        # region can do better (their constrained objectives are at least their φ).
+        (lo0, lo1), (hi0, hi1) = t.box[rr]
+        a0, a1 = float(z[11 * r + rr]), float(z[12 * r + rr])
+        return np.array((min(max(a0, lo0), hi0), min(max(a1, lo1), hi1))), rr
+    q, tt = z[: 4 * r], z[4 * r : 8 * r]
     tc = np.minimum(np.maximum(tt, t.t_lo), t.t_hi)
     ec = tc - tt
     val = q * q + ec * ec  # (4R,): ½(α − u)ᵀH(α − u) at each edge's point
-    box = val.reshape(4, r).min(axis=0)
-    outside = q.reshape(4, r).max(axis=0) > 0.0
-    v = z[8 * r : 10 * r]
-    total = (
-        z[10 * r : 11 * r] - (v * v).reshape(2, r).sum(axis=0) + box * outside
-    )  # objective − ½gᵀWg
-    rr = int(np.argmin(total))
-    if outside[rr]:
-        k = int(np.argmin(val[rr::r]))
+    box = np.minimum(
+        np.minimum(val[:r], val[r : 2 * r]), np.minimum(val[2 * r : 3 * r], val[3 * r :])
+    )
+    qmax = np.maximum(np.maximum(q[:r], q[r : 2 * r]), np.maximum(q[2 * r : 3 * r], q[3 * r :]))
+    rr = int((phi + box * (qmax > 0.0)).argmin())
+    if qmax[rr] > 0.0:
+        k = int(val[rr::r].argmin())
         i = int(EDGE_AXIS[k])
         alpha = np.empty(2)
         alpha[i] = t.bound[k, rr]

@@ -63,6 +63,9 @@ class IKBundle:
         self.tolerance_mm = float(manifest.get("reach_tolerance_mm", DEFAULT_TOLERANCE_MM))
         self._solver = ModelSolver(model, policy=policy)
         self._n = int(model.s0.shape[0])
+        # (N, M): sums a marker's squared coordinates [m²] into mm²
+        self._marker_sum_mm2 = np.kron(np.eye(self._n // 3), np.ones((3, 1))) * 1e6
+        self._marker_sum_mm2.setflags(write=False)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], *, policy: str = "tree") -> IKBundle:
@@ -137,10 +140,15 @@ class IKBundle:
         alpha, region, resid, obj, converged = self._solver.solve_one(g, w)
         if round_steps:
             alpha, region, resid, obj = self._rounded(alpha, g, w)
-        res_mm = marker_residual_mm(resid, w)
+        if w is None:  # every marker counts: per-marker sums by one product, no reductions
+            res_mm = np.sqrt((resid * resid) @ self._marker_sum_mm2)
+            worst = max(res_mm.tolist())
+        else:
+            res_mm = marker_residual_mm(resid, w)
+            worst = float(np.nanmax(res_mm))
         if not converged:
             status = IKStatus.MAX_ITER
-        elif (res_mm.max() if w is None else np.nanmax(res_mm)) <= self.tolerance_mm:
+        elif worst <= self.tolerance_mm:
             status = IKStatus.OPTIMAL
         else:
             status = IKStatus.OUTSIDE_WORKSPACE

@@ -76,6 +76,7 @@ class FirstOrderProblem:
     cand_G: np.ndarray
     cand_fixed: np.ndarray
     plane: PlaneTerms | None = None
+    _unit: bool = False
     _masked: dict = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -83,6 +84,11 @@ class FirstOrderProblem:
     def shape(self) -> tuple[int, int, int]:
         """(R, N, P): regions, shape length, motors."""
         return self.J.shape  # type: ignore[return-value]
+
+    @property
+    def unit_weights(self) -> bool:
+        """True when every weight is 1 (the plain least-squares objective)."""
+        return bool(self._unit)
 
     @property
     def enumerates(self) -> bool:
@@ -183,6 +189,7 @@ def build_first_order(
         *(_frozen(a) for a in (J, c, lo, hi, w, H, M, k, cwc, wc, cand_a, cand_G)),
         cand_fixed=fixed,
         plane=plane,
+        _unit=bool(np.all(w == 1.0)),
     )
 
 
@@ -268,7 +275,7 @@ def solve_one(
     a, region = solve_plane(pb.plane, goal)
     r = int(region)
     resid = pb.J[r] @ a + pb.c[r] - goal
-    return a, r, resid, 0.5 * float(resid @ (pb.weights * resid))
+    return a, r, resid, 0.5 * float(resid @ (resid if pb.unit_weights else pb.weights * resid))
 
 
 def _fields(s: FirstOrderSolution) -> tuple[np.ndarray, ...]:

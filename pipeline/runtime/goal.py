@@ -50,7 +50,7 @@ def check_goal(
         ) from e
     if g.shape != (n,):
         raise BadGoalError(f"goal must have {n} entries (3 per marker), got shape {g.shape}")
-    if weights is None and math.isfinite(g.sum()):
+    if weights is None and math.isfinite(g @ g):  # one BLAS call: no NaN, no inf
         return g, None
     if np.isinf(g).any():
         raise BadGoalError(
