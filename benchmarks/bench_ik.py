@@ -273,9 +273,25 @@ def bench_tree_pick(table: tuple[np.ndarray, np.ndarray]) -> None:
     _row("tree's pick is the best region", f"{hits / len(goals):.0%} of goals", "(reported)")
 
 
+def _numpy_call_us() -> float:
+    """Median time of one tiny numpy call (adding two 3-vectors) [µs]: this machine's pace."""
+    a = np.ones(3)
+    runs = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        for _ in range(20_000):
+            np.add(a, a)
+        runs.append((time.perf_counter() - t0) / 20_000 * 1e6)
+    return float(np.median(runs))
+
+
 def main() -> None:
+    load = os.getloadavg()[0]
     print(
-        f"bench_ik: load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (timings are noisy on a busy machine)"
+        f"bench_ik: load average {load:.2f} on {os.cpu_count()} cores (timings are noisy on a busy machine)"
+    )
+    print(
+        f"  one tiny numpy call takes {_numpy_call_us():.2f} µs here (about 0.3 µs on an idle modern core)"
     )
     finger = None
     if (FINGER / "alpha.csv").is_file():
