@@ -316,3 +316,21 @@ def test_concurrent_solves_agree_and_arrays_are_read_only(bundles):
     for i in range(40):
         np.testing.assert_allclose(out[i], serial[i], atol=1e-9)
     assert not ik.model.coef.flags.writeable and not ik.solve(goals[0]).alpha.flags.writeable
+
+
+@pytest.mark.parametrize("name", ["kmeans", "cubic"])
+def test_batch_matches_single_solves_for_polytope_and_higher_order(bundles, name):
+    """solve_batch on k-means and higher-order bundles equals solve goal by goal."""
+    path, model = bundles[name]
+    ik = IKBundle.load(path)
+    rng = np.random.default_rng(7)
+    goals = model.predict(rng.uniform(model.lower, model.upper, (6, 2))) + rng.normal(
+        scale=0.002, size=(6, 9)
+    )
+    goals[0, :3] = np.nan
+    batch = ik.solve_batch(goals)
+    for i in range(6):
+        one = ik.solve(goals[i])
+        assert one.region == batch.region[i] and one.objective == pytest.approx(
+            batch.objective[i], rel=1e-9, abs=1e-18
+        )
