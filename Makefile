@@ -38,6 +38,13 @@ models/ik_bundle.npz: models/selected.json params.toml $(STAMP) ## Export the mo
 	$(SOFTIK) export --model models/selected.json --out $@
 	@touch $@
 
+models/finger_bundle.npz: models/finger.selected.json params.toml $(STAMP) ## Export the model validate selected on the finger data
+	$(SOFTIK) export --model models/finger.selected.json --out $@
+	@touch $@
+
+# `make finger` (import, fit, validate the shared real data) ends in the finger data's bundle.
+finger: models/finger_bundle.npz
+
 reports/default/closed_loop.md: models/ik_bundle.npz params.toml $(STAMP) ## Closed-loop evaluation of the bundle on the virtual rig
 	$(SOFTIK) evaluate $< --out $(@D) --quiet
 	@touch $@

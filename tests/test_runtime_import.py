@@ -21,8 +21,8 @@ HEAVY = (
 )
 
 
-def test_importing_runtime_loads_no_heavy_module(repo_root):
-    """`import pipeline.runtime` (and loading its solvers) pulls in numpy and nothing heavy."""
+def test_importing_runtime_loads_numpy_and_nothing_else(repo_root):
+    """`import pipeline.runtime` (bundle, solvers, model) loads numpy, the standard library and softik only."""
     code = (
         "import sys, json, pipeline.runtime, pipeline.runtime.regions; "
         "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))"
@@ -33,3 +33,9 @@ def test_importing_runtime_loads_no_heavy_module(repo_root):
     loaded = set(json.loads(out.stdout))
     assert "numpy" in loaded
     assert not loaded & set(HEAVY), f"heavy modules loaded: {sorted(loaded & set(HEAVY))}"
+    others = sorted(
+        m
+        for m in loaded - set(sys.stdlib_module_names) - {"numpy", "pipeline"}
+        if not m.startswith("_")
+    )
+    assert not others, f"third-party modules loaded besides numpy: {others}"
