@@ -182,3 +182,20 @@ def test_bad_rig_parameters_raise_config_error(params, table, key, value, messag
     bad = {**params, "rig": {**params["rig"], table: {**params["rig"][table], key: value}}}
     with pytest.raises(ConfigError, match=message):
         load_finger(bad)
+
+
+@pytest.mark.parametrize("alpha", [(0, 0), (700, -300), (1000, 1000), (-200, 900)])
+def test_mount_carries_the_weight_whatever_the_command(params, alpha):
+    """Tendons are internal: the base load is the finger's weight and its moment about the base."""
+    finger = load_finger(params, seed=5)
+    state = finger.solve(alpha)
+    load = finger.mount_load(alpha)
+    spec = finger.spec
+    q = spec.density * np.pi * spec.radius**2 * spec.gravity  # weight per length [N/m]
+    # to the integrator's accuracy, tiny next to tensions of up to ~8 N
+    assert np.allclose(load[:3], [0.0, 0.0, -q * spec.length], atol=1e-6)
+    # moment of the weight about the base, trapezoid rule over the nodes
+    arm = state.positions - state.positions[0]
+    weight = np.cross(arm, [0.0, 0.0, -q])
+    expected = np.sum(0.5 * (weight[1:] + weight[:-1]) * np.diff(state.s)[:, None], axis=0)
+    assert np.allclose(load[3:], expected, atol=2e-3 * q * spec.length**2)

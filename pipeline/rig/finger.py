@@ -150,11 +150,22 @@ class VirtualFinger:
             NonConvergenceError: The static problem did not converge (carries alpha and residual).
         """
         steps = self.motors.check(alpha).astype(float)
+        return self._state(steps, self._equilibrium(steps))
+
+    def mount_load(self, alpha: object) -> np.ndarray:
+        """Force [N] and moment [N m] the finger exerts on its mount at ``alpha``, cube frame, shape (6,).
+
+        Args:
+            alpha: Motor positions [steps], shape (P,).
+        """
+        return self._equilibrium(self.motors.check(alpha).astype(float)).base_load.copy()
+
+    def _equilibrium(self, steps: np.ndarray) -> StaticSolution:
+        """The static solution at valid motor positions, started from its lattice anchor."""
         key = self._lattice_key(steps)
         anchor = self._anchor(key)
         base = np.array(key, dtype=float) * self.solver.anchor_spacing
-        sol = anchor if np.array_equal(base, steps) else self._solve_path(anchor, base, steps)
-        return self._state(steps, sol)
+        return anchor if np.array_equal(base, steps) else self._solve_path(anchor, base, steps)
 
     def _state(self, alpha: np.ndarray, sol: StaticSolution) -> FingerState:
         spec = self.spec

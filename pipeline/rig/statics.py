@@ -78,6 +78,8 @@ class StaticSolution:
         positions: Centreline at the shooter's nodes [m], shape (K, 3).
         rotations: Material frames at the nodes, shape (K, 3, 3).
         path_lengths: Tendon path lengths [m], shape (P,).
+        base_load: Total force [N] and moment [N m] that the finger (rod plus tendons) exerts on
+            the mount at the base, cube frame, shape (6,).
         residual: Max-norm of the scaled residual at the solution.
         iterations: Newton iterations used, all active-set rounds together.
         jacobian: Scaled Jacobian at the solution, shape (U, U), U = 6 + number of solved tensions.
@@ -90,6 +92,7 @@ class StaticSolution:
     positions: np.ndarray
     rotations: np.ndarray
     path_lengths: np.ndarray
+    base_load: np.ndarray
     residual: float
     iterations: int
     jacobian: np.ndarray
@@ -137,6 +140,15 @@ class _Problem:
             mism = (tau / d.stiffness - stretch) / self.l_scale
             res.append(mism[:, self.solved])
         return np.concatenate(res, axis=1), shot
+
+    def base_load(self, x: np.ndarray) -> np.ndarray:
+        """Total load (rod plus tendons) across the base section, cube frame, shape (6,)."""
+        sh = self.shooter
+        first = sh.steps[0]
+        vu0 = sh.wstar + x[None, :6] * self.scale / sh.base_k6
+        body = sh.body_load(vu0, self.tensions(x[None]) * first.mask, first.k6, first.start)[0]
+        rot = sh.rod.base_rotation
+        return np.concatenate([rot @ body[:3], rot @ body[3:]])
 
     def stretch(self, shot: Shot) -> np.ndarray:
         """Stretch of every tendon in shot 0 [m], shape (P,)."""
@@ -247,6 +259,7 @@ def solve_statics(
                 positions=shot.positions,
                 rotations=shot.rotations,
                 path_lengths=shot.path_lengths[0],
+                base_load=prob.base_load(x),
                 residual=norm,
                 iterations=iterations,
                 jacobian=jac,
