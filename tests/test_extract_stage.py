@@ -149,5 +149,5 @@ def test_an_unexpected_image_encoding_is_refused(recording, tmp_path):
     _, _, settings, _, frames, lens = recording
     odd = tmp_path / "odd.mcap"
     write_recording(odd, frames[:1], lens, [[0.0, 0.0]], color_encoding="yuv422")
-    with pytest.raises(ExtractError, match="colour encoding 'yuv422'"):
+    with pytest.raises(RecordingError, match="/cam0/color/image_raw.*'yuv422' not supported"):
         run_extract(odd, tmp_path / "t.parquet", settings, {}, workers=1)

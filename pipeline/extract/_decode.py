@@ -1,9 +1,9 @@
 """Decoding of recording messages: Foxglove images and calibrations, sample events, metadata.
 
-Images arrive as ``foxglove.RawImage`` (colour ``rgb8``/``bgr8``/``mono8``, depth ``16UC1``/
-``mono16``) or ``foxglove.CompressedImage`` (colour ``jpeg``/``png``, depth 16-bit ``png``),
-protobuf-encoded. Anything else is refused with an :class:`~pipeline.errors.ExtractError`
-naming the topic and what was expected.
+Images arrive as ``foxglove.RawImage`` (colour ``rgb8``, depth ``16UC1``) or
+``foxglove.CompressedImage`` (colour ``jpeg``/``png``, depth 16-bit ``png``), protobuf-encoded,
+and are decoded by the recorder's own :func:`pipeline.record.layout.decode_image`, so extract
+reads exactly what record wrote. Anything else is refused with an error naming the topic.
 """
 
 from __future__ import annotations
@@ -11,11 +11,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
-import cv2
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
-from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from pipeline.errors import ExtractError, RecordingError
 from pipeline.rig.camera import DISTORTION_MODELS, Intrinsics
@@ -34,8 +31,6 @@ _RAW, _COMPRESSED, _CALIB = (
     "foxglove.CompressedImage",
     "foxglove.CameraCalibration",
 )
-_COLOR_RAW = {"rgb8": 3, "bgr8": 3, "mono8": 1}
-_DEPTH_RAW = ("16UC1", "mono16")
 
 
 def check_image_channel(schema: str, encoding: str, topic: str) -> None:
@@ -52,65 +47,38 @@ def check_image_channel(schema: str, encoding: str, topic: str) -> None:
 
 
 def image(schema: str, data: bytes, kind: str, topic: str) -> np.ndarray:
-    """Decode one image message.
+    """Decode one image message with the recorder's own decoder (``pipeline.record.layout``).
 
     Args:
         schema: Schema name of the channel.
         data: Serialised message.
-        kind: ``color`` (returns RGB uint8 (H, W, 3)) or ``depth`` (returns uint16 (H, W)).
+        kind: ``color`` (RGB uint8 (H, W, 3)) or ``depth`` (uint16 (H, W)).
         topic: Topic, for error messages.
 
     Raises:
-        ExtractError: The pixel encoding or compressed format is not one extraction reads.
+        RecordingError: The pixel encoding or compressed format is not one softik writes.
+        ExtractError: The image is not what its topic should carry (e.g. 8-bit depth).
     """
+    from pipeline.record.layout import decode_image
+
     try:
-        if schema == _RAW:
-            msg = RawImage.FromString(data)
-            return _raw(msg, kind, topic)
-        msg = CompressedImage.FromString(data)
+        img = decode_image(schema, data)
+    except RecordingError as e:
+        raise RecordingError(f"topic {topic!r}: {e}") from e
     except Exception as e:  # noqa: BLE001  (protobuf DecodeError and friends)
         raise ExtractError(f"topic {topic!r}: message does not parse as {schema} ({e})") from e
-    fmt = msg.format.lower()
-    if kind == "color" and fmt not in ("jpeg", "jpg", "png"):
+    if kind == "depth" and (img.dtype != np.uint16 or img.ndim != 2):
         raise ExtractError(
-            f"topic {topic!r}: compressed colour format {msg.format!r}; expected jpeg or png"
+            f"topic {topic!r}: depth image is {img.dtype} with shape {img.shape}; expected 16-bit, one channel"
         )
-    if kind == "depth" and fmt != "png":
-        raise ExtractError(
-            f"topic {topic!r}: compressed depth format {msg.format!r}; expected lossless 16-bit png"
-        )
-    img = cv2.imdecode(np.frombuffer(msg.data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise ExtractError(f"topic {topic!r}: {fmt} image does not decode")
-    if kind == "depth":
-        if img.dtype != np.uint16 or img.ndim != 2:
+    if kind == "color":
+        if img.ndim == 2 and img.dtype == np.uint8:
+            return np.repeat(img[:, :, None], 3, axis=2)
+        if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
             raise ExtractError(
-                f"topic {topic!r}: depth png is {img.dtype} with shape {img.shape}; expected 16-bit single channel"
+                f"topic {topic!r}: colour image is {img.dtype} with shape {img.shape}; expected 8-bit RGB"
             )
-        return img
-    if img.ndim == 2:
-        return np.repeat(img[:, :, None], 3, axis=2)
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
-def _raw(msg: RawImage, kind: str, topic: str) -> np.ndarray:
-    h, w, step = msg.height, msg.width, msg.step
-    if kind == "depth":
-        if msg.encoding not in _DEPTH_RAW:
-            raise ExtractError(
-                f"topic {topic!r}: depth encoding {msg.encoding!r}; expected one of {list(_DEPTH_RAW)}"
-            )
-        buf = np.frombuffer(msg.data, dtype="<u2")
-        return buf.reshape(h, step // 2)[:, :w]
-    if msg.encoding not in _COLOR_RAW:
-        raise ExtractError(
-            f"topic {topic!r}: colour encoding {msg.encoding!r}; expected one of {list(_COLOR_RAW)}"
-        )
-    ch = _COLOR_RAW[msg.encoding]
-    img = np.frombuffer(msg.data, dtype=np.uint8).reshape(h, step)[:, : w * ch].reshape(h, w, ch)
-    if ch == 1:
-        return np.repeat(img, 3, axis=2)
-    return img[:, :, ::-1] if msg.encoding == "bgr8" else img
+    return img
 
 
 def calibration(schema: str, encoding: str, data: bytes, topic: str) -> Intrinsics:
