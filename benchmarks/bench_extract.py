@@ -12,6 +12,7 @@ used here, to grade; it never enters ``pipeline.extract``. Writes an error histo
 
 from __future__ import annotations
 
+import os
 import resource
 import subprocess
 import sys
@@ -39,6 +40,12 @@ def _peak_mb() -> float:
     return max(own, kids) / 1024.0
 
 
+def _cpu_s() -> float:
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _angle_deg(r_est: np.ndarray, r_true: np.ndarray) -> float:
     c = (np.trace(r_est.T @ r_true) - 1.0) / 2.0
     return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
@@ -56,17 +63,26 @@ def main(recording: Path = RECORDING) -> None:
     params = load_params(REPO / "params.toml")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.parquet"
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_s()
         summary = run_from_params(recording, out, params, quiet=True)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
         table = read_table(out)
     peak = _peak_mb()
 
     from pipeline.rig.camera_setup import load_cameras
     from pipeline.rig.finger import load_finger
 
-    rp = recorded_params(index_recording(recording)) or params
-    finger = load_finger(rp)
+    index = index_recording(recording)
+    rp = recorded_params(index) or params
+    seeds = next(
+        (
+            m["seed"]
+            for m in index.metadata.values()
+            if isinstance(m, dict) and isinstance(m.get("seed"), dict)
+        ),
+        {},
+    )
+    finger = load_finger(rp, seed=seeds.get("robot"))
     ids = list(table.marker_ids)
     truth = []
     for a in table.alpha:
@@ -103,6 +119,11 @@ def main(recording: Path = RECORDING) -> None:
             f"{reg.camera} pose error     {dp:7.3f} mm, {da:6.3f} deg   (target <= 1 mm, <= 0.3 deg)   {ok}   [reprojection {reg.reprojection_rms_px:.3f} px, depth {reg.depth_rms_m * 1e3:.3f} mm]"
         )
     fps = summary.frames / wall
+    cores = os.cpu_count() or 1
+    load = os.getloadavg()[0]
+    print(
+        f"cpu time                 {cpu / summary.frames * 1e3:7.1f} ms per frame, so {cores * summary.frames / cpu:.0f} frames/s on {cores} idle cores (load average during the run: {load:.1f})"
+    )
     print(
         f"speed                    {fps:7.1f} frames/s (target >= 100), {wall:.1f} s end to end   {'ok' if fps >= 100 else 'MISSED'}"
     )

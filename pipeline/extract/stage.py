@@ -78,6 +78,20 @@ def _is_current(out: Path, sha: str, phash: str) -> bool:
     return src.get("sha256") == sha and prm.get("hash") == phash
 
 
+def _motor_limits(index: RecordingIndex, p: int) -> np.ndarray | None:
+    """The motors' limits [steps], shape (P, 2), from the recording's rig description, if there."""
+    for record in index.metadata.values():
+        motors = (record.get("rig") or {}).get("motors") if isinstance(record, dict) else None
+        if isinstance(motors, dict) and "min_steps" in motors and "max_steps" in motors:
+            lim = np.stack(
+                [np.asarray(motors["min_steps"], float), np.asarray(motors["max_steps"], float)],
+                axis=1,
+            )
+            if lim.shape == (p, 2):
+                return lim
+    return None
+
+
 def run_extract(
     recording: str | os.PathLike[str],
     out: str | os.PathLike[str],
@@ -158,6 +172,7 @@ def run_extract(
         split=np.array([r.split for r in good]),
         sample=np.array([r.sample for r in good], dtype=np.int64),
         frame="cube",
+        motor_limits=_motor_limits(index, len(good[0].alpha)),
         calibration={"cameras": [regs[c].to_json() for c in sorted(regs)]},
         params={"hash": phash, "stage_version": STAGE_VERSION, "values": params},
         source={
