@@ -246,9 +246,10 @@ def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> 
     with _open(path) as fh:
         summary = None
         try:
+            fh.seek(0)
             summary = SeekingReader(fh).get_summary()
         except (McapError, ValueError, struct.error, EOFError, OSError):
-            summary = None
+            summary = None  # no intact summary (cut short): scan the file instead
         notes: list[str] = []
         if summary is not None and summary.chunk_indexes:
             chunks = [
@@ -258,6 +259,7 @@ def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> 
             chunks.sort(key=lambda c: c.offset)
             channels = dict(summary.channels)
             schemas = dict(summary.schemas)
+            fh.seek(0)
             metas = list(SeekingReader(fh).iter_metadata())
             wanted_chunks = {
                 c.chunk_start_offset
