@@ -11,8 +11,10 @@ from __future__ import annotations
 import json
 from typing import Any
 
+import cv2
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 
 from pipeline.errors import ExtractError, RecordingError
 from pipeline.rig.camera import DISTORTION_MODELS, Intrinsics
@@ -52,7 +54,8 @@ def image(schema: str, data: bytes, kind: str, topic: str) -> np.ndarray:
     Args:
         schema: Schema name of the channel.
         data: Serialised message.
-        kind: ``color`` (RGB uint8 (H, W, 3)) or ``depth`` (uint16 (H, W)).
+        kind: ``color`` (RGB uint8 (H, W, 3)), ``grey`` (a colour topic decoded to uint8
+            (H, W): a JPEG's luma plane directly, which is faster) or ``depth`` (uint16 (H, W)).
         topic: Topic, for error messages.
 
     Raises:
@@ -61,6 +64,15 @@ def image(schema: str, data: bytes, kind: str, topic: str) -> np.ndarray:
     """
     from pipeline.record.layout import decode_image
 
+    if kind == "grey" and schema == _COMPRESSED:
+        msg = CompressedImage.FromString(data)
+        if msg.format in ("jpeg", "png"):
+            img = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise RecordingError(
+                    f"topic {topic!r}: a {msg.format} image does not decode (damaged data)"
+                )
+            return img
     try:
         img = decode_image(schema, data)
     except RecordingError as e:
@@ -71,9 +83,11 @@ def image(schema: str, data: bytes, kind: str, topic: str) -> np.ndarray:
         raise ExtractError(
             f"topic {topic!r}: depth image is {img.dtype} with shape {img.shape}; expected 16-bit, one channel"
         )
-    if kind == "color":
+    if kind == "grey" and img.ndim == 3 and img.dtype == np.uint8:
+        return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    if kind in ("color", "grey"):
         if img.ndim == 2 and img.dtype == np.uint8:
-            return np.repeat(img[:, :, None], 3, axis=2)
+            return img if kind == "grey" else np.repeat(img[:, :, None], 3, axis=2)
         if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
             raise ExtractError(
                 f"topic {topic!r}: colour image is {img.dtype} with shape {img.shape}; expected 8-bit RGB"

@@ -80,7 +80,7 @@ def _intersect(
 
 
 def refine_quad(
-    grey: np.ndarray, quad: np.ndarray, lens: Intrinsics, passes: int = 2
+    grey: np.ndarray, quad: np.ndarray, lens: Intrinsics, passes: int = 1
 ) -> np.ndarray:
     """Refine a detected marker quad to sub-pixel corners by edge fitting.
 

@@ -143,7 +143,7 @@ class RecordingIndex:
 
 @dataclass(frozen=True)
 class Frame:
-    """One aligned RGB-D frame: colour uint8 (H, W, 3) RGB, depth [m] float32 (H, W), 0 = invalid."""
+    """One aligned RGB-D frame: colour uint8 (H, W, 3) RGB (or (H, W) grey), depth [m] float32 (H, W), 0 = invalid."""
 
     camera: str
     color: np.ndarray
@@ -401,11 +401,12 @@ def _assemble(
 
 
 def iter_samples(
-    index: RecordingIndex, first: int, stop: int, layout: Layout = Layout()
+    index: RecordingIndex, first: int, stop: int, layout: Layout = Layout(), grey: bool = False
 ) -> Iterator[SampleFrames]:
     """Yield the frames of samples ``index.samples[first:stop]``, one sample at a time.
 
     Only the chunks whose time range overlaps those samples are read, each once, in file order.
+    With ``grey`` the colour frames come as uint8 (H, W) luma (all marker detection needs).
     """
     todo = list(index.samples[first:stop])
     if not todo:
@@ -448,7 +449,8 @@ def iter_samples(
                 if msg.log_time < todo[k].start:
                     continue
                 cam, kind, schema = kinds[msg.channel_id]
-                image = _decode.image(schema, msg.data, kind, index.channels[msg.channel_id][0])
+                as_kind = "grey" if grey and kind == "color" else kind
+                image = _decode.image(schema, msg.data, as_kind, index.channels[msg.channel_id][0])
                 if kind == "color":
                     colors.setdefault(cam, []).append((msg.log_time, image))
                 else:

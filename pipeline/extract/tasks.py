@@ -108,7 +108,7 @@ def register_task(index: RecordingIndex, settings: Settings) -> dict[str, Camera
     }
     ref_ids = frozenset(m.id for m in settings.references)
     used = 0
-    for sf in iter_samples(index, 0, len(index.samples), settings.layout):
+    for sf in iter_samples(index, 0, len(index.samples), settings.layout, grey=True):
         if sf.lost:
             continue
         for cam, frames in sf.frames.items():
@@ -139,7 +139,7 @@ def markers_task(
         }
     m = len(ids)
     out: list[SampleResult] = []
-    for sf in iter_samples(index, first, stop, settings.layout):
+    for sf in iter_samples(index, first, stop, settings.layout, grey=True):
         s = sf.sample
         alpha = np.asarray(s.alpha, dtype=float)
         if sf.lost:
