@@ -8,3 +8,4 @@ from pipeline.cli import fit  # noqa: F401
 from pipeline.cli import import_csv  # noqa: F401
 from pipeline.cli import info  # noqa: F401
 from pipeline.cli import rig  # noqa: F401
+from pipeline.cli import validate  # noqa: F401

@@ -1,0 +1,87 @@
+"""``softik validate``: k-fold cross-validation of a shape table → reports and the selection."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pipeline.cli import _common, app
+
+
+@app.command("validate")
+def validate(
+    table: Annotated[Path, typer.Argument(help="Shape table, e.g. data/shapes/finger.parquet.")],
+    out: Annotated[Path, typer.Option("--out", help="Report folder, e.g. reports/finger/.")],
+    folds: Annotated[int | None, typer.Option("--folds", help="Number of folds (default [validate] folds).")] = None,
+    orders: Annotated[str | None, typer.Option("--orders", help="Orders, like 1-5 or 1,5.")] = None,
+    regions: Annotated[str | None, typer.Option("--regions", help="Numbers of regions, like 1,9,43.")] = None,
+    partition: Annotated[str | None, typer.Option("--partition", help="Partitions, like grid,kmeans,tree.")] = None,
+    selected: Annotated[Path, typer.Option("--selected", help="Where to write the chosen configuration.")] = Path(
+        "models/selected.json"
+    ),
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
+    from pipeline.models.artifact import config_from_params
+    from pipeline.params import section
+    from pipeline.validate import StudyConfig, validate_file
+
+    p = _common.params()
+    v = section(p, "validate")
+    fit = config_from_params(section(p, "fit"))
+    config = StudyConfig(
+        folds=folds if folds is not None else int(v.get("folds", 5)),
+        seed=int(v.get("seed", 0)),
+        orders=tuple(_common.parse_ints(orders, "--orders")) if orders else tuple(v.get("orders", (1, 2, 3, 4, 5))),
+        partitions=tuple(s.strip() for s in partition.split(",") if s.strip()) if partition else tuple(v.get("partitions", ("grid", "kmeans", "tree"))),
+        regions=tuple(_common.parse_ints(regions, "--regions")) if regions else tuple(v["regions"]),
+        fit=fit,
+        ik_samples=int(v.get("ik_samples", 0)),
+    )
+    workers = int(section(p, "compute").get("workers", 0))
+    select_by = str(v.get("select_by", "forward_mean_mm"))
+    if quiet:
+        result = validate_file(table, out, config, selected=selected, select_by=select_by, workers=workers)
+    else:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+
+        with Progress(
+            "[progress.description]{task.description}",
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            transient=True,
+        ) as bar:
+            job = bar.add_task("cross-validating", total=None)
+            result = validate_file(
+                table,
+                out,
+                config,
+                selected=selected,
+                select_by=select_by,
+                workers=workers,
+                progress=lambda done, total: bar.update(job, completed=done, total=total),
+            )
+    if result.up_to_date:
+        typer.echo(f"{out} is up to date")
+        return
+    s = result.summary
+    assert s is not None
+    b = s.best
+    typer.echo(
+        f"{result.rows} (configuration, fold) scores in {result.seconds:.1f} s on {result.workers} workers"
+        f" ({result.skipped} skipped); wrote {out}/cv.csv, fig5.png, report.md and {selected}"
+    )
+    typer.echo(
+        f"selected: {b['partition']}, order {b['order']}, {b['regions']} regions — forward "
+        f"{b['mean']['forward_mean_mm']:.3f} mm, IK {b['mean']['ik_alpha_error']:.2f} steps"
+    )
+    if s.best_global is not None:
+        g = s.best_global
+        typer.echo(f"best global: order {g['order']} — forward {g['mean']['forward_mean_mm']:.3f} mm")
+    for name, cross in s.crossover.items():
+        reach = f"{cross['regions']} regions" if cross else "not reached"
+        typer.echo(f"first-order {name} reaches it at: {reach}")

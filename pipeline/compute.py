@@ -1,0 +1,83 @@
+"""Where parallel work runs: ``map_tasks`` over a local process pool.
+
+A study (cross-validation folds, extraction chunks) is a list of independent tasks, each a
+picklable value handed to a pure, top-level function. :func:`map_tasks` runs them on
+``workers`` processes and returns the results in task order, so the output never depends on
+scheduling. One worker (or one task) runs inline, without a pool. Each worker limits BLAS to
+one thread, so W workers use W cores. The Dask backend plugs in behind the same function.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, TypeVar
+
+from pipeline.errors import ConfigError
+
+__all__ = ["resolve_workers", "map_tasks"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def resolve_workers(workers: int) -> int:
+    """Worker count: ``workers`` itself, or one per core for 0."""
+    if workers < 0:
+        raise ConfigError(f"[compute] workers must be >= 0 (0: one per core); got {workers}")
+    return workers or os.cpu_count() or 1
+
+
+def _single_threaded_blas() -> None:
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
+        return
+    threadpool_limits(1)
+
+
+def map_tasks(
+    fn: Callable[[T], R],
+    tasks: Sequence[T],
+    workers: int = 0,
+    progress: Callable[[int], Any] | None = None,
+) -> list[R]:
+    """Apply ``fn`` to every task, in parallel, and return the results in task order.
+
+    Args:
+        fn: A top-level (picklable) function without side effects.
+        tasks: The tasks, each picklable.
+        workers: Processes to use; 0 means one per core, 1 runs inline.
+        progress: Called with the number of tasks finished so far, after each one.
+
+    Raises:
+        Whatever ``fn`` raised for the first failed task (in task order); the pool is shut
+        down first.
+    """
+    n = resolve_workers(workers)
+    if n == 1 or len(tasks) <= 1:
+        out = []
+        for i, task in enumerate(tasks):
+            out.append(fn(task))
+            if progress:
+                progress(i + 1)
+        return out
+    results: list[Any] = [None] * len(tasks)
+    with ProcessPoolExecutor(max_workers=min(n, len(tasks)), initializer=_single_threaded_blas) as pool:
+        futures = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
+        errors: dict[int, BaseException] = {}
+        for done, future in enumerate(as_completed(futures), start=1):
+            i = futures[future]
+            exc = future.exception()
+            if exc is not None:
+                errors[i] = exc
+                for other in futures:
+                    other.cancel()
+            else:
+                results[i] = future.result()
+            if progress:
+                progress(done)
+        if errors:
+            raise errors[min(errors)]
+    return results

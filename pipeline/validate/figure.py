@@ -1,0 +1,71 @@
+"""``fig5.png``: validation error against the number of models, one line per order.
+
+One column per partition. Top row: held-out forward error (mean per marker, mm); bottom row:
+IK control error ‖α̂ − α‖ (steps). x is the number of regions on a log scale; each point is
+the mean over folds and its bar spans ± one standard deviation across folds. The dashed line
+is the best global (one-region) model. Named after Figure 5 of the original learning-cube
+study, which plotted the same comparison.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+
+from pipeline._io import atomic_write_bytes
+from pipeline.validate.summary import Summary
+
+__all__ = ["write_fig5"]
+
+
+def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> None:
+    """Draw the figure for ``summary`` and write it atomically as a PNG (deterministic bytes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    partitions = list(dict.fromkeys(c["partition"] for c in summary.configs))
+    orders = sorted({c["order"] for c in summary.configs})
+    rows = (("forward_mean_mm", "forward error [mm]"), ("ik_alpha_error", "IK control error [steps]"))
+    fig, axes = plt.subplots(2, len(partitions), figsize=(3.6 * len(partitions), 6.0), squeeze=False, sharey="row")
+    colours = plt.get_cmap("viridis")
+    for j, partition in enumerate(partitions):
+        for i, (metric, label) in enumerate(rows):
+            ax = axes[i, j]
+            for n, order in enumerate(orders):
+                pts = sorted(
+                    (c for c in summary.configs if c["partition"] == partition and c["order"] == order),
+                    key=lambda c: c["regions"],
+                )
+                if not pts:
+                    continue
+                ax.errorbar(
+                    [c["regions"] for c in pts],
+                    [c["mean"][metric] for c in pts],
+                    yerr=[c["std"][metric] for c in pts],
+                    marker="o",
+                    markersize=3,
+                    capsize=2,
+                    linewidth=1.2,
+                    color=colours(n / max(len(orders) - 1, 1) * 0.85),
+                    label=f"order {order}",
+                )
+            if summary.best_global is not None:
+                ax.axhline(summary.best_global["mean"][metric], color="0.4", linestyle="--", linewidth=0.8)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.grid(True, which="both", linewidth=0.3)
+            if i == 0:
+                ax.set_title(partition)
+            if i == 1:
+                ax.set_xlabel("number of models (regions)")
+            if j == 0:
+                ax.set_ylabel(label)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())

@@ -1,0 +1,177 @@
+"""Writing a study's outputs: ``cv.csv``, ``report.md``, ``fig5.png`` and ``selected.json``.
+
+``cv.csv`` is tidy: one row per (partition, order, regions, fold) with exactly the columns of
+:data:`pipeline.validate.study.CV_COLUMNS`. ``selected.json`` names the configuration chosen
+by cross-validation for ``softik export``: partition, order, regions (and grid shape), the full
+fit configuration, and the input table's path and sha256. Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from pipeline._io import atomic_write_text
+from pipeline.validate.study import CV_COLUMNS, StudyResult
+from pipeline.validate.summary import Summary
+
+__all__ = ["SELECTED_SCHEMA", "write_cv_csv", "write_selected", "write_report"]
+
+SELECTED_SCHEMA = "softik.selected"
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def write_cv_csv(path: str | os.PathLike[str], result: StudyResult) -> None:
+    """The tidy per-fold table."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(CV_COLUMNS)
+    for row in result.rows:
+        writer.writerow([_fmt(row[c]) for c in CV_COLUMNS])
+    atomic_write_text(path, buf.getvalue())
+
+
+def selected_config(summary: Summary, fit: dict[str, Any]) -> dict[str, Any]:
+    """The fit configuration of the selected model (``fit``: the base FitConfig as JSON)."""
+    best = summary.best
+    shape = [int(v) for v in best["grid_shape"].split("x")] if best["grid_shape"] else None
+    return {**fit, "partition": best["partition"], "order": best["order"], "regions": best["regions"], "grid_shape": shape}
+
+
+def write_selected(
+    path: str | os.PathLike[str],
+    summary: Summary,
+    fit: dict[str, Any],
+    table: str,
+    table_sha256: str,
+    provenance: dict[str, Any],
+) -> None:
+    """``selected.json``: what export should fit on the whole table."""
+    best = summary.best
+    doc = {
+        "schema": SELECTED_SCHEMA,
+        "schema_version": 1,
+        "partition": best["partition"],
+        "order": best["order"],
+        "regions": best["regions"],
+        "grid_shape": best["grid_shape"] or None,
+        "fit": selected_config(summary, fit),
+        "table": table,
+        "table_sha256": table_sha256,
+        "select_by": summary.select_by,
+        "cv": {"mean": best["mean"], "std": best["std"], "folds": best["folds"]},
+        "provenance": provenance,
+    }
+    atomic_write_text(path, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+
+
+def _name(c: dict[str, Any] | None) -> str:
+    if c is None:
+        return "none"
+    grid = f" ({c['grid_shape']})" if c["grid_shape"] else ""
+    return f"{c['partition']}, order {c['order']}, {c['regions']} regions{grid}"
+
+
+def _line(c: dict[str, Any]) -> str:
+    m, s = c["mean"], c["std"]
+    return (
+        f"| {c['partition']} | {c['order']} | {c['regions']}"
+        f"{' (' + c['grid_shape'] + ')' if c['grid_shape'] else ''} "
+        f"| {m['forward_mean_mm']:.3f} ± {s['forward_mean_mm']:.3f} | {m['forward_p95_mm']:.3f} "
+        f"| {m['ik_alpha_error']:.2f} ± {s['ik_alpha_error']:.2f} | {m['ik_residual_mm']:.3f} "
+        f"| {m['fit_s'] * 1e3:.1f} | {m['ik_query_s'] * 1e6:.1f} |"
+    )
+
+
+def write_report(
+    path: str | os.PathLike[str],
+    summary: Summary,
+    result: StudyResult,
+    *,
+    table: str,
+    table_sha256: str,
+    folds: int,
+    selected_path: str,
+) -> None:
+    """``report.md``: the selection, the crossover, k-means versus the selection, the table."""
+    best, glob = summary.best, summary.best_global
+    lines = [
+        f"# Cross-validation of `{table}`",
+        "",
+        f"{folds}-fold cross-validation; table sha256 `{table_sha256[:16]}…`; "
+        f"{len(result.rows)} scored (configuration, fold) pairs in {result.seconds:.1f} s on {result.workers} worker(s).",
+        "",
+        "![validation error against number of models](fig5.png)",
+        "",
+        "## Selected",
+        "",
+        f"By mean `{summary.select_by}` over the folds: **{_name(best)}** — forward error "
+        f"{best['mean']['forward_mean_mm']:.3f} mm mean, {best['mean']['forward_p95_mm']:.3f} mm p95; IK control error "
+        f"{best['mean']['ik_alpha_error']:.2f} steps, shape residual {best['mean']['ik_residual_mm']:.3f} mm. "
+        f"Written to `{selected_path}`.",
+        "",
+        "## Local first-order models against the best global model",
+        "",
+    ]
+    if glob is not None:
+        lines.append(
+            f"Best global model: order {glob['order']}, forward error {glob['mean']['forward_mean_mm']:.3f} mm, "
+            f"IK control error {glob['mean']['ik_alpha_error']:.2f} steps."
+        )
+        lines.append("")
+        lines += ["| partition | first-order regions reaching it | its forward error [mm] | best first-order | its forward error [mm] | its IK error [steps] |", "| --- | --- | --- | --- | --- | --- |"]
+        for partition, cross in summary.crossover.items():
+            bf = summary.best_first_order.get(partition)
+            reach = f"{cross['regions']}" if cross else "not reached"
+            reach_err = f"{cross['mean']['forward_mean_mm']:.3f}" if cross else "–"
+            bf_txt = f"{bf['regions']} regions" if bf else "–"
+            lines.append(
+                f"| {partition} | {reach} | {reach_err} | {bf_txt} | "
+                f"{bf['mean']['forward_mean_mm']:.3f} | {bf['mean']['ik_alpha_error']:.2f} |" if bf else f"| {partition} | {reach} | {reach_err} | – | – | – |"
+            )
+        globals_first = [c for c in summary.configs if c["regions"] == 1 and c["order"] == 1]
+        firsts = [c for c in summary.best_first_order.values() if c is not None]
+        if globals_first and firsts:
+            g1 = globals_first[0]
+            b1 = min(firsts, key=lambda c: c["mean"]["ik_alpha_error"])
+            lines += [
+                "",
+                f"One global first-order model: forward error {g1['mean']['forward_mean_mm']:.3f} mm, IK control error "
+                f"{g1['mean']['ik_alpha_error']:.2f} steps — {g1['mean']['ik_alpha_error'] / b1['mean']['ik_alpha_error']:.1f}× "
+                f"the IK error of the best first-order local models ({_name(b1)}).",
+            ]
+    kmeans = [c for c in summary.configs if c["partition"] == "kmeans" and c["folds"] == folds]
+    if kmeans and best["partition"] != "kmeans":
+        km = min(kmeans, key=lambda c: c["mean"][summary.select_by])
+        ratio = km["mean"][summary.select_by] / best["mean"][summary.select_by]
+        lines += [
+            "",
+            f"The best k-means configuration (the original work's partition) is {_name(km)} with "
+            f"{summary.select_by} {km['mean'][summary.select_by]:.4g}; the selection is {ratio:.2f}× better.",
+        ]
+    lines += [
+        "",
+        "## All configurations (mean ± std over folds)",
+        "",
+        "| partition | order | regions | forward mean [mm] | forward p95 [mm] | IK control error [steps] | IK residual [mm] | fit [ms] | IK query [µs] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    lines += [_line(c) for c in sorted(summary.configs, key=lambda c: (c["partition"], c["order"], c["regions"]))]
+    if result.skipped:
+        lines += ["", "## Skipped", ""]
+        seen: set[tuple[str, int, int]] = set()
+        for s in result.skipped:
+            key = (s["partition"], s["order"], s["regions"])
+            if key not in seen:
+                seen.add(key)
+                lines.append(f"- {s['partition']}, order {s['order']}, {s['regions']} regions: {s['reason']}")
+    atomic_write_text(path, "\n".join(lines) + "\n")

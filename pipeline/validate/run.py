@@ -1,0 +1,112 @@
+"""``softik validate`` as a library call: table in, reports and the selection out, idempotently.
+
+Reads the shape table, runs the study (:mod:`pipeline.validate.study`) and writes
+``OUT/cv.csv``, ``OUT/fig5.png``, ``OUT/report.md`` and the selection (default
+``models/selected.json``). The selection records the study's provenance (table sha256, the
+study and fit configuration and their hash); when it matches and every output exists, the
+study is up to date and nothing runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from pipeline._io import sha256_file
+from pipeline.models import FitData
+from pipeline.params import params_hash
+from pipeline.table import read_table
+from pipeline.validate.figure import write_fig5
+from pipeline.validate.report import write_cv_csv, write_report, write_selected
+from pipeline.validate.study import StudyConfig, run_study
+from pipeline.validate.summary import Summary, summarise
+
+__all__ = ["ValidateResult", "validate_file"]
+
+OUTPUTS = ("cv.csv", "fig5.png", "report.md")
+
+
+@dataclass(frozen=True)
+class ValidateResult:
+    """What :func:`validate_file` did.
+
+    Attributes:
+        up_to_date: True when nothing had to run.
+        out_dir: The report folder.
+        selected: The selection file.
+        summary: The study's summary (None when up to date).
+        seconds: Wall time of the study [s] (0 when up to date).
+        rows: Scored (configuration, fold) pairs.
+        skipped: Configurations that could not be fitted.
+        workers: Worker processes used.
+    """
+
+    up_to_date: bool
+    out_dir: Path
+    selected: Path
+    summary: Summary | None
+    seconds: float
+    rows: int
+    skipped: int
+    workers: int
+
+
+def _provenance(table_sha256: str, config: StudyConfig, select_by: str) -> dict[str, Any]:
+    study = asdict(config)
+    study["fit"] = config.fit.to_json()
+    study["select_by"] = select_by
+    return {"table_sha256": table_sha256, "study": study, "study_sha256": params_hash(study)}
+
+
+def _is_up_to_date(out_dir: Path, selected: Path, provenance: dict[str, Any]) -> bool:
+    if not selected.is_file() or not all((out_dir / name).is_file() for name in OUTPUTS):
+        return False
+    try:
+        doc = json.loads(selected.read_text())
+    except (OSError, ValueError):
+        return False
+    return doc.get("provenance") == json.loads(json.dumps(provenance))
+
+
+def validate_file(
+    table_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    config: StudyConfig,
+    *,
+    selected: str | os.PathLike[str] = "models/selected.json",
+    select_by: str = "forward_mean_mm",
+    workers: int = 0,
+    progress: Callable[[int, int], Any] | None = None,
+) -> ValidateResult:
+    """Cross-validate the table at ``table_path``; write the reports and the selection.
+
+    Raises:
+        TableError: The table is unreadable.
+        FitError: The table is empty or a marker is never observed.
+        ConfigError: No configuration could be scored on every fold.
+    """
+    out_dir, selected = Path(out_dir), Path(selected)
+    table_sha = sha256_file(table_path) if Path(table_path).is_file() else ""
+    provenance = _provenance(table_sha, config, select_by)
+    if table_sha and _is_up_to_date(out_dir, selected, provenance):
+        return ValidateResult(True, out_dir, selected, None, 0.0, 0, 0, 0)
+    data = FitData.from_table(read_table(table_path))
+    result = run_study(data, config, workers, progress)
+    summary = summarise(result.rows, config.folds, select_by)
+    write_cv_csv(out_dir / "cv.csv", result)
+    write_fig5(out_dir / "fig5.png", summary, f"{Path(table_path).name}: {config.folds}-fold cross-validation")
+    write_report(
+        out_dir / "report.md",
+        summary,
+        result,
+        table=str(table_path),
+        table_sha256=table_sha,
+        folds=config.folds,
+        selected_path=str(selected),
+    )
+    write_selected(selected, summary, config.fit.to_json(), str(table_path), table_sha, provenance)
+    return ValidateResult(False, out_dir, selected, summary, result.seconds, len(result.rows), len(result.skipped), result.workers)

@@ -1,0 +1,224 @@
+"""The cross-validation study: order × number of regions × partition, k folds, in parallel.
+
+The samples are split into ``folds`` folds by a seeded permutation. One task is one (fold,
+partition, order): it fits every number of regions R of the sweep on the other folds and
+scores the held-out fold (forward error, IK control error and residual, fit and query time;
+:mod:`pipeline.validate.metrics`). The ``tree`` partition is grown once per task to the
+largest R and cut at each R (:class:`pipeline.models.tree.TreeGrowth`), so its ``fit_s``
+includes that growth; a ``grid`` R is realised as the nearest grid shape
+(:func:`pipeline.models.grid_shape_for`) and reported with its real cell count. An R the
+data cannot support (fewer training samples per region than the order has coefficients) is
+dropped from the sweep; a configuration whose fit still fails (a starved region) is recorded
+as skipped, with the reason. Tasks run through :func:`pipeline.compute.map_tasks`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from pipeline.compute import map_tasks
+from pipeline.errors import ConfigError, FitError
+from pipeline.models import FitConfig, FitData, build_partition, fit_on_partition, grow_tree_for, n_terms
+from pipeline.models.partitions import grid_shape_for
+from pipeline.runtime.partition import Partition
+from pipeline.validate.ik import solve_goals
+from pipeline.validate.metrics import forward_errors, ik_errors
+
+__all__ = ["DEFAULT_REGIONS", "CV_COLUMNS", "StudyConfig", "StudyResult", "fold_of", "run_study"]
+
+DEFAULT_REGIONS = (1, 3, 5, 7, 9, 13, 17, 23, 33, 46, 64, 84, 109, 138, 170, 207)
+CV_COLUMNS = (
+    "partition",
+    "order",
+    "regions",
+    "fold",
+    "forward_mean_mm",
+    "forward_p95_mm",
+    "ik_alpha_error",
+    "ik_residual_mm",
+    "fit_s",
+    "ik_query_s",
+)
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """What to cross-validate.
+
+    Attributes:
+        folds: Number of folds k >= 2.
+        seed: Seed of the fold split.
+        orders: Polynomial orders to compare.
+        partitions: Partition kinds to compare.
+        regions: Numbers of regions to sweep (capped by what the data supports).
+        fit: The base fit configuration (ridge, borrowing, seeds); order, partition and
+            regions are set per configuration.
+        ik_samples: Held-out samples per fold solved by IK (0: all).
+    """
+
+    folds: int = 5
+    seed: int = 0
+    orders: tuple[int, ...] = (1, 2, 3, 4, 5)
+    partitions: tuple[str, ...] = ("grid", "kmeans", "tree")
+    regions: tuple[int, ...] = DEFAULT_REGIONS
+    fit: FitConfig = field(default_factory=FitConfig)
+    ik_samples: int = 0
+
+    def __post_init__(self) -> None:
+        if self.folds < 2:
+            raise ConfigError(f"--folds must be >= 2; got {self.folds}")
+        if not self.orders or not self.partitions or not self.regions:
+            raise ConfigError("orders, partitions and regions must each list at least one value")
+        for p in self.partitions:
+            FitConfig(partition=p)  # raises FitError naming the valid ones
+        for k in self.orders:
+            FitConfig(order=k)
+        if min(self.regions) < 1 or self.ik_samples < 0:
+            raise ConfigError("regions must be >= 1 and ik_samples >= 0")
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """Everything the study measured.
+
+    Attributes:
+        rows: One dict per (partition, order, regions, fold) with :data:`CV_COLUMNS` keys
+            plus ``requested`` (the R asked for) and ``grid_shape`` (grid only).
+        skipped: One dict per configuration that could not be fitted, with ``reason``.
+        seconds: Wall time of the whole study [s].
+        workers: Worker processes used.
+    """
+
+    rows: list[dict[str, Any]]
+    skipped: list[dict[str, Any]]
+    seconds: float
+    workers: int
+
+
+def fold_of(n_samples: int, folds: int, seed: int) -> np.ndarray:
+    """Fold index of every sample, shape (S,): a seeded permutation dealt round-robin."""
+    if n_samples < folds:
+        raise ConfigError(f"{folds} folds need at least {folds} samples; the table has {n_samples}")
+    perm = np.random.default_rng(seed).permutation(n_samples)
+    out = np.empty(n_samples, dtype=np.int64)
+    out[perm] = np.arange(n_samples) % folds
+    return out
+
+
+@dataclass(frozen=True)
+class _Task:
+    fold: int
+    partition: str
+    order: int
+    regions: tuple[int, ...]
+    train: FitData
+    test_alpha: np.ndarray
+    test_shapes: np.ndarray
+    fit: FitConfig
+    ik_samples: int
+
+
+def supported_regions(regions: tuple[int, ...], n_train: int, order: int, n_motors: int) -> tuple[int, ...]:
+    """The R values with at least as many training samples per region as coefficients."""
+    t = n_terms(n_motors, order)
+    return tuple(r for r in regions if r * t <= n_train)
+
+
+def _score(task: _Task, partition: Partition, config: FitConfig, build_s: float) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    model = fit_on_partition(task.train, config, partition)
+    fit_s = build_s + time.perf_counter() - t0
+    fwd_mean, fwd_p95 = forward_errors(model, task.test_alpha, task.test_shapes)
+    take = task.test_alpha.shape[0] if task.ik_samples == 0 else min(task.ik_samples, task.test_alpha.shape[0])
+    alpha_hat, residual_mm, query_s = solve_goals(model, task.test_shapes[:take])
+    alpha_err, resid = ik_errors(task.test_alpha[:take], alpha_hat, residual_mm)
+    return {
+        "partition": task.partition,
+        "order": task.order,
+        "regions": model.n_regions,
+        "fold": task.fold,
+        "forward_mean_mm": fwd_mean,
+        "forward_p95_mm": fwd_p95,
+        "ik_alpha_error": alpha_err,
+        "ik_residual_mm": resid,
+        "fit_s": fit_s,
+        "ik_query_s": query_s,
+    }
+
+
+def run_task(task: _Task) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Fit and score every R of one (fold, partition, order); pure, so it runs in any process."""
+    rows: list[dict[str, Any]] = []
+    skipped: list[dict[str, Any]] = []
+    base = replace(task.fit, order=task.order, partition=task.partition)
+    growth, growth_s = None, 0.0
+    if task.partition == "tree":
+        t0 = time.perf_counter()
+        growth = grow_tree_for(task.train, base, max(task.regions))
+        growth_s = time.perf_counter() - t0
+    done: set[Any] = set()
+    for requested in task.regions:
+        config = replace(base, regions=requested)
+        key: Any = requested
+        if task.partition == "grid":
+            key = grid_shape_for(requested, task.train.alpha)
+            config = replace(config, grid_shape=key)
+        elif growth is not None:
+            key = min(requested, growth.max_leaves)
+        if key in done:
+            continue
+        done.add(key)
+        try:
+            t0 = time.perf_counter()
+            partition = build_partition(task.train, config, growth)
+            row = _score(task, partition, config, growth_s + time.perf_counter() - t0)
+        except FitError as e:
+            skipped.append({"partition": task.partition, "order": task.order, "regions": requested, "fold": task.fold, "reason": str(e)})
+            continue
+        row["requested"] = requested
+        row["grid_shape"] = "x".join(map(str, key)) if task.partition == "grid" else ""
+        rows.append(row)
+    return rows, skipped
+
+
+def run_study(
+    data: FitData,
+    config: StudyConfig,
+    workers: int = 0,
+    progress: Callable[[int, int], Any] | None = None,
+) -> StudyResult:
+    """Run the whole study on ``data``.
+
+    Args:
+        data: All samples (the table).
+        config: What to compare.
+        workers: Processes (0: one per core).
+        progress: Called with (tasks done, tasks total).
+    """
+    from pipeline.compute import resolve_workers
+
+    fold = fold_of(data.alpha.shape[0], config.folds, config.seed)
+    tasks = []
+    for k in range(config.folds):
+        train = data.subset(np.flatnonzero(fold != k))
+        test = np.flatnonzero(fold == k)
+        for partition in config.partitions:
+            for order in config.orders:
+                regions = supported_regions(config.regions, train.alpha.shape[0], order, data.alpha.shape[1])
+                if not regions:
+                    continue
+                tasks.append(
+                    _Task(k, partition, order, regions, train, data.alpha[test], data.shapes[test], config.fit, config.ik_samples)
+                )
+    t0 = time.perf_counter()
+    total = len(tasks)
+    results = map_tasks(run_task, tasks, workers, (lambda done: progress(done, total)) if progress else None)
+    rows = [row for r, _ in results for row in r]
+    skipped = [entry for _, failed in results for entry in failed]
+    rows.sort(key=lambda r: (config.partitions.index(r["partition"]), r["order"], r["regions"], r["fold"]))
+    return StudyResult(rows, skipped, time.perf_counter() - t0, resolve_workers(workers))
