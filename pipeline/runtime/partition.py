@@ -59,24 +59,20 @@ def voronoi_cells(
     """
     r_count, p = centres.shape
     m, s = (upper + lower) / 2.0, _half_range(lower, upper)
-    rows: list[list[tuple[np.ndarray, float]]] = []
-    for r in range(r_count):
-        kept = []
-        for q in range(r_count):
-            if q == r:
-                continue
-            a = 2.0 * (centres[q] - centres[r]) / s  # (P,) per step
-            b = float(centres[q] @ centres[q] - centres[r] @ centres[r] + a @ m)
-            if np.maximum(a * lower, a * upper).sum() > b:  # some box point violates it
-                kept.append((a, b))
-        rows.append(kept)
-    width = max([len(k) for k in rows] + [1])
+    a = 2.0 * (centres[None, :, :] - centres[:, None, :]) / s  # (R, Q=R, P): row q of cell r
+    sq = (centres**2).sum(axis=1)
+    b = sq[None, :] - sq[:, None] + a @ m  # (R, R)
+    reach = np.maximum(a * lower, a * upper).sum(axis=2)  # max of a . alpha over the box
+    keep = (reach > b) & ~np.eye(r_count, dtype=bool)  # some box point violates the row
+    rows = keep.sum(axis=1)
+    width = max(int(rows.max(initial=0)), 1)
     cell_a = np.zeros((r_count, width, p))
     cell_b = np.zeros((r_count, width))
-    for r, kept in enumerate(rows):
-        for i, (a, b) in enumerate(kept):
-            cell_a[r, i], cell_b[r, i] = a, b
-    return cell_a, cell_b, np.array([len(k) for k in rows], dtype=np.int64)
+    for r in range(r_count):
+        kept = np.flatnonzero(keep[r])
+        cell_a[r, : kept.shape[0]] = a[r, kept]
+        cell_b[r, : kept.shape[0]] = b[r, kept]
+    return cell_a, cell_b, rows.astype(np.int64)
 
 
 def _empty(*shape: int, dtype: type = np.float64) -> np.ndarray:
