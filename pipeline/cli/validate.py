@@ -39,6 +39,7 @@ def validate(
         regions=tuple(_common.parse_ints(regions, "--regions")) if regions else tuple(v["regions"]),
         fit=fit,
         ik_samples=int(v.get("ik_samples", 0)),
+        ik_samples_iterative=int(v.get("ik_samples_iterative", 10)),
     )
     workers = int(section(p, "compute").get("workers", 0))
     select_by = str(v.get("select_by", "forward_mean_mm"))

@@ -91,7 +91,7 @@ def kmeans_partition(alpha: np.ndarray, lower: np.ndarray, upper: np.ndarray, re
     distinct = len(np.unique(z, axis=0))
     if regions > distinct:
         raise FitError(f"kmeans with {regions} regions needs as many distinct samples; the data has {distinct}")
-    km = KMeans(n_clusters=regions, n_init=10, random_state=seed).fit(z)
+    km = KMeans(n_clusters=regions, n_init=4, random_state=seed).fit(z)
     centres = km.cluster_centers_.astype(np.float64)
     order = np.lexsort(centres.T[::-1])  # deterministic region numbering: sorted centres
     centres = centres[order]

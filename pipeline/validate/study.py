@@ -1,10 +1,13 @@
 """The cross-validation study: order × number of regions × partition, k folds, in parallel.
 
 The samples are split into ``folds`` folds by a seeded permutation. One task is one (fold,
-partition, order): it fits every number of regions R of the sweep on the other folds and
+partition): it fits every order and number of regions R of the sweep on the other folds and
 scores the held-out fold (forward error, IK control error and residual, fit and query time;
-:mod:`pipeline.validate.metrics`). The ``tree`` partition is grown once per task to the
-largest R and cut at each R (:class:`pipeline.models.tree.TreeGrowth`), so its ``fit_s``
+:mod:`pipeline.validate.metrics`). The exact first-order box solver answers every held-out
+goal; the iterative solvers (higher orders, k-means cells) take milliseconds per goal, so
+they answer the first ``ik_samples_iterative`` held-out goals of each fold (held-out goals
+come in a seeded random order, so this is a random subset). The ``tree`` partition is grown once per
+(task, order) to the largest R and cut at each R (:class:`pipeline.models.tree.TreeGrowth`), so its ``fit_s``
 includes that growth; a ``grid`` R is realised as the nearest grid shape
 (:func:`pipeline.models.grid_shape_for`) and reported with its real cell count. An R the
 data cannot support (fewer training samples per region than the order has coefficients) is
@@ -14,6 +17,7 @@ as skipped, with the reason. Tasks run through :func:`pipeline.compute.map_tasks
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -58,7 +62,10 @@ class StudyConfig:
         regions: Numbers of regions to sweep (capped by what the data supports).
         fit: The base fit configuration (ridge, borrowing, seeds); order, partition and
             regions are set per configuration.
-        ik_samples: Held-out samples per fold solved by IK (0: all).
+        ik_samples: Held-out samples per fold solved by the exact first-order box solver
+            (0: all).
+        ik_samples_iterative: Held-out samples per fold solved by the slower solvers
+            (higher orders: projected LM; k-means cells: polytope branch and bound) (0: all).
     """
 
     folds: int = 5
@@ -68,6 +75,7 @@ class StudyConfig:
     regions: tuple[int, ...] = DEFAULT_REGIONS
     fit: FitConfig = field(default_factory=FitConfig)
     ik_samples: int = 0
+    ik_samples_iterative: int = 10
 
     def __post_init__(self) -> None:
         if self.folds < 2:
@@ -78,8 +86,8 @@ class StudyConfig:
             FitConfig(partition=p)  # raises FitError naming the valid ones
         for k in self.orders:
             FitConfig(order=k)
-        if min(self.regions) < 1 or self.ik_samples < 0:
-            raise ConfigError("regions must be >= 1 and ik_samples >= 0")
+        if min(self.regions) < 1 or self.ik_samples < 0 or self.ik_samples_iterative < 0:
+            raise ConfigError("regions must be >= 1 and ik_samples, ik_samples_iterative >= 0")
 
 
 @dataclass(frozen=True)
@@ -114,13 +122,14 @@ def fold_of(n_samples: int, folds: int, seed: int) -> np.ndarray:
 class _Task:
     fold: int
     partition: str
-    order: int
-    regions: tuple[int, ...]
+    orders: tuple[int, ...]
+    regions: tuple[tuple[int, ...], ...]  # the sweep of each order
     train: FitData
     test_alpha: np.ndarray
     test_shapes: np.ndarray
     fit: FitConfig
     ik_samples: int
+    ik_samples_iterative: int
 
 
 def supported_regions(regions: tuple[int, ...], n_train: int, order: int, n_motors: int) -> tuple[int, ...]:
@@ -129,17 +138,19 @@ def supported_regions(regions: tuple[int, ...], n_train: int, order: int, n_moto
     return tuple(r for r in regions if r * t <= n_train)
 
 
-def _score(task: _Task, partition: Partition, config: FitConfig, build_s: float) -> dict[str, Any]:
+def _score(task: _Task, order: int, partition: Partition, config: FitConfig, build_s: float) -> dict[str, Any]:
     t0 = time.perf_counter()
     model = fit_on_partition(task.train, config, partition)
     fit_s = build_s + time.perf_counter() - t0
     fwd_mean, fwd_p95 = forward_errors(model, task.test_alpha, task.test_shapes)
-    take = task.test_alpha.shape[0] if task.ik_samples == 0 else min(task.ik_samples, task.test_alpha.shape[0])
+    exact = model.order == 1 and partition.kind != "kmeans"
+    limit = task.ik_samples if exact else task.ik_samples_iterative
+    take = task.test_alpha.shape[0] if limit == 0 else min(limit, task.test_alpha.shape[0])
     alpha_hat, residual_mm, query_s = solve_goals(model, task.test_shapes[:take])
     alpha_err, resid = ik_errors(task.test_alpha[:take], alpha_hat, residual_mm)
     return {
         "partition": task.partition,
-        "order": task.order,
+        "order": order,
         "regions": model.n_regions,
         "fold": task.fold,
         "forward_mean_mm": fwd_mean,
@@ -152,37 +163,51 @@ def _score(task: _Task, partition: Partition, config: FitConfig, build_s: float)
 
 
 def run_task(task: _Task) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Fit and score every R of one (fold, partition, order); pure, so it runs in any process."""
+    """Fit and score every (order, R) of one (fold, partition); pure, so it runs in any process.
+
+    k-means partitions do not depend on the order, so each R is clustered once per task.
+    """
+    import sklearn.tree  # noqa: F401  (imported before timing, so no fit_s pays for it)
     rows: list[dict[str, Any]] = []
     skipped: list[dict[str, Any]] = []
-    base = replace(task.fit, order=task.order, partition=task.partition)
-    growth, growth_s = None, 0.0
-    if task.partition == "tree":
-        t0 = time.perf_counter()
-        growth = grow_tree_for(task.train, base, max(task.regions))
-        growth_s = time.perf_counter() - t0
-    done: set[Any] = set()
-    for requested in task.regions:
-        config = replace(base, regions=requested)
-        key: Any = requested
-        if task.partition == "grid":
-            key = grid_shape_for(requested, task.train.alpha)
-            config = replace(config, grid_shape=key)
-        elif growth is not None:
-            key = min(requested, growth.max_leaves)
-        if key in done:
-            continue
-        done.add(key)
-        try:
+    partitions: dict[int, tuple[Partition, float]] = {}
+    for order, sweep in zip(task.orders, task.regions, strict=True):
+        base = replace(task.fit, order=order, partition=task.partition)
+        growth, growth_s = None, 0.0
+        if task.partition == "tree":
             t0 = time.perf_counter()
-            partition = build_partition(task.train, config, growth)
-            row = _score(task, partition, config, growth_s + time.perf_counter() - t0)
-        except FitError as e:
-            skipped.append({"partition": task.partition, "order": task.order, "regions": requested, "fold": task.fold, "reason": str(e)})
-            continue
-        row["requested"] = requested
-        row["grid_shape"] = "x".join(map(str, key)) if task.partition == "grid" else ""
-        rows.append(row)
+            growth = grow_tree_for(task.train, base, max(sweep))
+            growth_s = time.perf_counter() - t0
+        done: set[Any] = set()
+        for requested in sweep:
+            config = replace(base, regions=requested)
+            key: Any = requested
+            if task.partition == "grid":
+                key = grid_shape_for(requested, task.train.alpha)
+                config = replace(config, grid_shape=key)
+            elif growth is not None:
+                key = min(requested, growth.max_leaves)
+            if key in done:
+                continue
+            done.add(key)
+            try:
+                if task.partition == "kmeans" and requested in partitions:
+                    partition, build_s = partitions[requested]
+                else:
+                    t0 = time.perf_counter()
+                    partition = build_partition(task.train, config, growth)
+                    build_s = growth_s + time.perf_counter() - t0
+                    if task.partition == "kmeans":
+                        partitions[requested] = (partition, build_s)
+                row = _score(task, order, partition, config, build_s)
+            except FitError as e:
+                skipped.append(
+                    {"partition": task.partition, "order": order, "regions": requested, "fold": task.fold, "reason": str(e)}
+                )
+                continue
+            row["requested"] = requested
+            row["grid_shape"] = "x".join(map(str, key)) if task.partition == "grid" else ""
+            rows.append(row)
     return rows, skipped
 
 
@@ -204,17 +229,27 @@ def run_study(
 
     fold = fold_of(data.alpha.shape[0], config.folds, config.seed)
     tasks = []
+    n_train = data.alpha.shape[0] - math.ceil(data.alpha.shape[0] / config.folds)  # smallest training set
+    sweeps = {k: supported_regions(config.regions, n_train, k, data.alpha.shape[1]) for k in config.orders}
+    orders = tuple(k for k in config.orders if sweeps[k])
     for k in range(config.folds):
         train = data.subset(np.flatnonzero(fold != k))
-        test = np.flatnonzero(fold == k)
+        test = np.random.default_rng([config.seed, k]).permutation(np.flatnonzero(fold == k))
         for partition in config.partitions:
-            for order in config.orders:
-                regions = supported_regions(config.regions, train.alpha.shape[0], order, data.alpha.shape[1])
-                if not regions:
-                    continue
-                tasks.append(
-                    _Task(k, partition, order, regions, train, data.alpha[test], data.shapes[test], config.fit, config.ik_samples)
+            tasks.append(
+                _Task(
+                    fold=k,
+                    partition=partition,
+                    orders=orders,
+                    regions=tuple(sweeps[o] for o in orders),
+                    train=train,
+                    test_alpha=data.alpha[test],
+                    test_shapes=data.shapes[test],
+                    fit=config.fit,
+                    ik_samples=config.ik_samples,
+                    ik_samples_iterative=config.ik_samples_iterative,
                 )
+            )
     t0 = time.perf_counter()
     total = len(tasks)
     results = map_tasks(run_task, tasks, workers, (lambda done: progress(done, total)) if progress else None)
