@@ -12,7 +12,7 @@ SOFTIK := $(VENV)/bin/softik
 STAMP := $(VENV)/.installed
 RAW := data/raw/default.mcap
 
-.PHONY: help all test bench lint clean clean-venv finger
+.PHONY: help all test bench lint clean clean-venv finger validate
 
 help: ## Show this list of targets
 	@grep -hE '^[a-zA-Z_./-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | awk -F'\t' '{printf "  \033[36m%-14s\033[0m %s\n", $$1, $$2}'
@@ -38,6 +38,36 @@ models/ik_bundle.npz: models/selected.json params.toml $(STAMP) ## Export the mo
 reports/default/closed_loop.md: models/ik_bundle.npz params.toml $(STAMP) ## Closed-loop evaluation of the bundle on the virtual rig
 	$(SOFTIK) evaluate $< --out $(@D) --quiet
 	@touch $@
+
+# fit / validate: local models and their cross-validation. `softik fit` and `softik validate`
+# do nothing when their inputs are unchanged; touch keeps make quiet then.
+SHAPES := data/shapes/default.parquet
+FINGER_DIR := ../shared/data/learning-cube-finger
+FIT_ARGS ?= --order 1 --partition tree --regions 46
+
+models/default.model.npz: $(SHAPES) params.toml $(STAMP) ## Fit first-order local models to the default shape table
+	$(SOFTIK) fit $< $(FIT_ARGS) --out $@
+	@touch $@
+
+reports/default/report.md models/selected.json &: $(SHAPES) params.toml $(STAMP)
+	$(SOFTIK) validate $< --out reports/default --selected models/selected.json --quiet
+	@touch reports/default/report.md models/selected.json
+
+validate: reports/default/report.md ## Cross-validate the default table (reports/default/, models/selected.json)
+
+data/shapes/finger.parquet: $(FINGER_DIR)/alpha.csv $(FINGER_DIR)/shapes.csv $(STAMP) ## Import the shared real finger data
+	$(SOFTIK) import-csv --alpha $(FINGER_DIR)/alpha.csv --shapes $(FINGER_DIR)/shapes.csv --out $@
+	@touch $@
+
+models/finger.model.npz: data/shapes/finger.parquet params.toml $(STAMP) ## Fit first-order local models to the finger data
+	$(SOFTIK) fit $< $(FIT_ARGS) --out $@
+	@touch $@
+
+reports/finger/report.md models/finger.selected.json &: data/shapes/finger.parquet params.toml $(STAMP)
+	$(SOFTIK) validate $< --out reports/finger --selected models/finger.selected.json --quiet
+	@touch reports/finger/report.md models/finger.selected.json
+
+finger: models/finger.model.npz reports/finger/report.md ## Real finger data: import-csv, fit, validate (reports/finger/)
 
 test: $(STAMP) ## Run the test suite (what CI runs)
 	$(PY) -m pytest -q

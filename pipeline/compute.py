@@ -64,7 +64,9 @@ def map_tasks(
                 progress(i + 1)
         return out
     results: list[Any] = [None] * len(tasks)
-    with ProcessPoolExecutor(max_workers=min(n, len(tasks)), initializer=_single_threaded_blas) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(n, len(tasks)), initializer=_single_threaded_blas
+    ) as pool:
         futures = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
         errors: dict[int, BaseException] = {}
         for done, future in enumerate(as_completed(futures), start=1):

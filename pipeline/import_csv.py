@@ -78,9 +78,13 @@ def read_csv_matrix(path: str | os.PathLike[str]) -> np.ndarray:
             try:
                 value = float(cell)
             except ValueError:
-                raise TableError(f"{path} line {i + 1} column {j + 1}: {cell.strip()!r} is not a number") from None
+                raise TableError(
+                    f"{path} line {i + 1} column {j + 1}: {cell.strip()!r} is not a number"
+                ) from None
             if not np.isfinite(value):
-                raise TableError(f"{path} line {i + 1} column {j + 1}: {cell.strip()!r} is not finite; every value must be a number")
+                raise TableError(
+                    f"{path} line {i + 1} column {j + 1}: {cell.strip()!r} is not finite; every value must be a number"
+                )
             out[i, j] = value
     return out
 
@@ -125,15 +129,32 @@ def load_csv_table(
             "both need one row per sample"
         )
     if shapes.shape[1] % 3:
-        raise TableError(f"{shapes_csv}: {shapes.shape[1]} columns is not 3 per marker (x, y, z); check the file")
+        raise TableError(
+            f"{shapes_csv}: {shapes.shape[1]} columns is not 3 per marker (x, y, z); check the file"
+        )
     source = {
         "kind": "learning-cube-csv",
-        "alpha": {"name": Path(alpha_csv).name, "sha256": sha256_file(alpha_csv), "index_column": indexed},
-        "shapes": {"name": Path(shapes_csv).name, "sha256": sha256_file(shapes_csv), "units": units},
+        "alpha": {
+            "name": Path(alpha_csv).name,
+            "sha256": sha256_file(alpha_csv),
+            "index_column": indexed,
+        },
+        "shapes": {
+            "name": Path(shapes_csv).name,
+            "sha256": sha256_file(shapes_csv),
+            "units": units,
+        },
     }
     source["sha256"] = _combined(source["alpha"]["sha256"], source["shapes"]["sha256"])
     m = shapes.shape[1] // 3
-    table = make_table(alpha, shapes, list(range(m)), frame=frame, params={"frame": frame, "units": units}, source=source)
+    table = make_table(
+        alpha,
+        shapes,
+        list(range(m)),
+        frame=frame,
+        params={"frame": frame, "units": units},
+        source=source,
+    )
     return table, indexed
 
 
@@ -147,7 +168,9 @@ def _up_to_date(out: Path, source_sha256: str, params: dict[str, str]) -> ShapeT
         return None
     try:
         meta = read_metadata(out)
-        if (meta.get("source") or {}).get("sha256") != source_sha256 or meta.get("params") != params:
+        if (meta.get("source") or {}).get("sha256") != source_sha256 or meta.get(
+            "params"
+        ) != params:
             return None
         return read_table(out)
     except TableError:
@@ -180,4 +203,6 @@ def import_csv(
         table, _ = load_csv_table(alpha_csv, shapes_csv, frame=frame, units=units)
         write_table(out, table)
     indexed = bool(table.metadata["source"]["alpha"]["index_column"])
-    return ImportResult(out, up_to_date, table.n_samples, table.alpha.shape[1], len(table.marker_ids), indexed)
+    return ImportResult(
+        out, up_to_date, table.n_samples, table.alpha.shape[1], len(table.marker_ids), indexed
+    )

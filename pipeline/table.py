@@ -26,7 +26,15 @@ import numpy as np
 from pipeline._io import atomic_path, canonical_json
 from pipeline.errors import TableError
 
-__all__ = ["SCHEMA_VERSION", "SPLITS", "ShapeTable", "make_table", "rest_shape", "write_table", "read_table"]
+__all__ = [
+    "SCHEMA_VERSION",
+    "SPLITS",
+    "ShapeTable",
+    "make_table",
+    "rest_shape",
+    "write_table",
+    "read_table",
+]
 
 SCHEMA_VERSION = 1
 SPLITS = ("grid", "random")
@@ -60,7 +68,9 @@ class ShapeTable:
     def __post_init__(self) -> None:
         s, p = np.shape(self.alpha) if np.ndim(self.alpha) == 2 else (-1, -1)
         if s < 0 or p < 1:
-            raise TableError(f"alpha must have shape (S, P) with P >= 1; got {np.shape(self.alpha)}")
+            raise TableError(
+                f"alpha must have shape (S, P) with P >= 1; got {np.shape(self.alpha)}"
+            )
         ids = self.metadata.get("marker_ids")
         if not isinstance(ids, list) or not ids:
             raise TableError("metadata.marker_ids must be a non-empty list of marker ids")
@@ -68,13 +78,19 @@ class ShapeTable:
         if len(set(ids)) != m:
             raise TableError(f"marker ids must be unique; got {ids}")
         if np.shape(self.shapes) != (s, 3 * m):
-            raise TableError(f"shapes must have shape (S, 3M) = ({s}, {3 * m}); got {np.shape(self.shapes)}")
+            raise TableError(
+                f"shapes must have shape (S, 3M) = ({s}, {3 * m}); got {np.shape(self.shapes)}"
+            )
         if np.shape(self.counts) != (s, m):
-            raise TableError(f"counts must have shape (S, M) = ({s}, {m}); got {np.shape(self.counts)}")
+            raise TableError(
+                f"counts must have shape (S, M) = ({s}, {m}); got {np.shape(self.counts)}"
+            )
         if np.shape(self.split) != (s,) or np.shape(self.sample) != (s,):
             raise TableError(f"split and sample must have shape (S,) = ({s},)")
         if not np.all(np.isfinite(self.alpha)):
-            raise TableError("alpha holds NaN or infinite motor positions; every sample needs finite steps")
+            raise TableError(
+                "alpha holds NaN or infinite motor positions; every sample needs finite steps"
+            )
         bad = sorted(set(np.asarray(self.split).tolist()) - set(SPLITS))
         if bad:
             raise TableError(f"split values must be one of {list(SPLITS)}; got {bad}")
@@ -83,7 +99,9 @@ class ShapeTable:
         if np.any(np.asarray(self.counts) < 0):
             raise TableError("observation counts must be >= 0")
         if self.metadata.get("schema_version") != SCHEMA_VERSION:
-            raise TableError(f"schema_version must be {SCHEMA_VERSION}; got {self.metadata.get('schema_version')!r}")
+            raise TableError(
+                f"schema_version must be {SCHEMA_VERSION}; got {self.metadata.get('schema_version')!r}"
+            )
         for name in ("alpha", "shapes", "counts", "split", "sample"):
             getattr(self, name).setflags(write=False)
 
@@ -164,7 +182,9 @@ def make_table(
     shapes = np.asarray(shapes, dtype=np.float64)
     s, m = alpha.shape[0], len(marker_ids)
     if alpha.ndim != 2 or shapes.shape != (s, 3 * m):
-        raise TableError(f"shapes must have shape (S, 3M) = ({s}, {3 * m}) for {m} markers; got {shapes.shape}")
+        raise TableError(
+            f"shapes must have shape (S, 3M) = ({s}, {3 * m}) for {m} markers; got {shapes.shape}"
+        )
     if counts is None:
         counts = np.isfinite(shapes.reshape(s, m, 3)).all(axis=2).astype(np.int64)
     if split is None:
@@ -172,7 +192,11 @@ def make_table(
     if sample is None:
         sample = np.arange(s, dtype=np.int64)
     if motor_limits is None:
-        motor_limits = np.stack([alpha.min(axis=0), alpha.max(axis=0)], axis=1) if s else np.zeros((alpha.shape[1], 2))
+        motor_limits = (
+            np.stack([alpha.min(axis=0), alpha.max(axis=0)], axis=1)
+            if s
+            else np.zeros((alpha.shape[1], 2))
+        )
     s0 = rest_shape(alpha, shapes) if s else np.full(3 * m, np.nan)
     metadata = {
         "schema_version": SCHEMA_VERSION,
@@ -208,7 +232,10 @@ def write_table(path: str | os.PathLike[str], table: ShapeTable) -> None:
     import pyarrow.parquet as pq
 
     p, ids = table.alpha.shape[1], table.marker_ids
-    cols: list[Any] = [pa.array(table.sample, pa.int64()), pa.array(table.split.tolist(), pa.string())]
+    cols: list[Any] = [
+        pa.array(table.sample, pa.int64()),
+        pa.array(table.split.tolist(), pa.string()),
+    ]
     cols += [pa.array(table.alpha[:, i], pa.float64()) for i in range(p)]
     for j in range(len(ids)):
         cols += [pa.array(table.shapes[:, 3 * j + c], pa.float64()) for c in range(3)]
@@ -228,17 +255,25 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     except FileNotFoundError as e:
         raise TableError(f"{path}: no such shape table; run extract or import-csv first") from e
     except (OSError, ValueError) as e:
-        raise TableError(f"{path}: not a readable Parquet file ({e}); re-create it with extract or import-csv") from e
+        raise TableError(
+            f"{path}: not a readable Parquet file ({e}); re-create it with extract or import-csv"
+        ) from e
     raw = (schema.metadata or {}).get(METADATA_KEY)
     if raw is None:
-        raise TableError(f"{path}: Parquet file has no softik metadata; it was not written by softik")
+        raise TableError(
+            f"{path}: Parquet file has no softik metadata; it was not written by softik"
+        )
     try:
         meta = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as e:
-        raise TableError(f"{path}: softik metadata is not valid JSON ({e}); re-create the table") from e
+        raise TableError(
+            f"{path}: softik metadata is not valid JSON ({e}); re-create the table"
+        ) from e
     if not isinstance(meta, dict) or meta.get("schema_version") != SCHEMA_VERSION:
         got = meta.get("schema_version") if isinstance(meta, dict) else None
-        raise TableError(f"{path}: shape-table schema version {got!r}; this softik reads version {SCHEMA_VERSION}")
+        raise TableError(
+            f"{path}: shape-table schema version {got!r}; this softik reads version {SCHEMA_VERSION}"
+        )
     return meta
 
 
@@ -265,7 +300,9 @@ def read_table(path: str | os.PathLike[str]) -> ShapeTable:
         p = sum(1 for n in have if n.startswith("alpha_"))
     missing = [n for n in _column_names(p, tuple(ids)) if n not in have]
     if missing:
-        raise TableError(f"{path}: missing columns {missing[:6]}; the table does not match its metadata")
+        raise TableError(
+            f"{path}: missing columns {missing[:6]}; the table does not match its metadata"
+        )
 
     def col(name: str, dtype: Any) -> np.ndarray:
         try:

@@ -22,7 +22,9 @@ def _fail_on_three(x: int) -> int:
 def test_results_come_back_in_task_order(workers):
     """Inline and pooled runs return the same list, in task order, and report progress."""
     seen = []
-    assert map_tasks(_square, list(range(12)), workers=workers, progress=seen.append) == [i * i for i in range(12)]
+    assert map_tasks(_square, list(range(12)), workers=workers, progress=seen.append) == [
+        i * i for i in range(12)
+    ]
     assert seen[-1] == 12 and len(seen) == 12
 
 

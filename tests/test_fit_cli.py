@@ -38,10 +38,17 @@ def test_fit_writes_the_same_bytes_and_then_is_up_to_date(finger_table, tmp_path
 def test_fit_grid_shape_and_bad_choices(finger_table, tmp_path, capsys):
     """--regions 7x7 gives a 7 x 7 grid; an unknown partition is one error line."""
     out = tmp_path / "g.npz"
-    assert run(["fit", str(finger_table), "--partition", "grid", "--regions", "7x7", "--out", str(out)]) == 0
+    assert (
+        run(
+            ["fit", str(finger_table), "--partition", "grid", "--regions", "7x7", "--out", str(out)]
+        )
+        == 0
+    )
     model, _ = LocalPolyModel.load(out)
     assert model.partition.grid_shape.tolist() == [7, 7]
-    assert run(["fit", str(finger_table), "--partition", "hex", "--out", str(tmp_path / "h.npz")]) == 1
+    assert (
+        run(["fit", str(finger_table), "--partition", "hex", "--out", str(tmp_path / "h.npz")]) == 1
+    )
     assert "unknown partition 'hex'" in capsys.readouterr().err
 
 

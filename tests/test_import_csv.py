@@ -31,7 +31,15 @@ def test_shared_finger_data_imports(finger_data, tmp_path):
 def test_second_import_is_up_to_date(finger_data, tmp_path, capsys):
     """Unchanged inputs leave the table untouched and say it is up to date."""
     out = tmp_path / "f.parquet"
-    args = ["import-csv", "--alpha", str(finger_data / "alpha.csv"), "--shapes", str(finger_data / "shapes.csv"), "--out", str(out)]
+    args = [
+        "import-csv",
+        "--alpha",
+        str(finger_data / "alpha.csv"),
+        "--shapes",
+        str(finger_data / "shapes.csv"),
+        "--out",
+        str(out),
+    ]
     assert run(args) == 0
     before = out.stat().st_mtime_ns
     assert run(args) == 0
@@ -72,6 +80,19 @@ def test_bad_csv_at_the_cli_is_one_line(tmp_path, capsys):
     """The CLI turns a bad file into one error line and exit code 1."""
     a = _write(tmp_path / "a.csv", [[0, 0], [10, "?"]])
     s = _write(tmp_path / "s.csv", [[1, 2, 3], [4, 5, 6]])
-    assert run(["import-csv", "--alpha", str(a), "--shapes", str(s), "--out", str(tmp_path / "o.parquet")]) == 1
+    assert (
+        run(
+            [
+                "import-csv",
+                "--alpha",
+                str(a),
+                "--shapes",
+                str(s),
+                "--out",
+                str(tmp_path / "o.parquet"),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "a.csv line 2 column 2" in err[0]

@@ -13,7 +13,7 @@ from pipeline.models import FitConfig, FitData, fit_model, grid_partition, kmean
 from pipeline.runtime.model import LocalPolyModel
 from pipeline.table import make_table
 
-CONFIGS = [("grid", 4, None), ("grid", 6, (3, 2)), ("kmeans", 5, None), ("tree", 4, None)]
+CONFIGS = [("grid", 4, None), ("grid", 6, (3, 2)), ("kmeans", 3, None), ("tree", 4, None)]
 
 
 @pytest.mark.parametrize("order", [1, 2, 3, 4, 5])
@@ -41,9 +41,13 @@ def test_first_order_model_is_exact_on_piecewise_linear_data():
     inside = np.all((alpha > part.boxes[r, :, 0] + 1) & (alpha < part.boxes[r, :, 1] - 1), axis=1)
     alpha, r = alpha[inside], r[inside]
     shapes = np.einsum("bnp,bp->bn", true_j[r], alpha) + true_c[r]
-    model = fit_model(data_for(alpha, shapes), FitConfig(order=1, partition="grid", grid_shape=(3, 2), regions=6))
+    model = fit_model(
+        data_for(alpha, shapes), FitConfig(order=1, partition="grid", grid_shape=(3, 2), regions=6)
+    )
     jac, c = model.first_order_terms()
-    assert np.allclose(jac, true_j, rtol=0, atol=1e-12) and np.allclose(c, true_c, rtol=0, atol=1e-9)
+    assert np.allclose(jac, true_j, rtol=0, atol=1e-12) and np.allclose(
+        c, true_c, rtol=0, atol=1e-9
+    )
     assert np.abs(model.predict(alpha) - shapes).max() < 1e-10
 
 
@@ -114,7 +118,8 @@ def test_kmeans_lookup_is_the_nearest_centre_and_inside_its_cell(u0, u1):
     assert np.all(part.cell_A[r, :rows] @ a <= part.cell_b[r, :rows] + 1e-9)
     others = [q for q in range(part.n_regions) if q != r]
     strictly_inside_other = [
-        np.all(part.cell_A[q, : part.cell_rows[q]] @ a < part.cell_b[q, : part.cell_rows[q]] - 1e-9) for q in others
+        np.all(part.cell_A[q, : part.cell_rows[q]] @ a < part.cell_b[q, : part.cell_rows[q]] - 1e-9)
+        for q in others
     ]
     assert not any(strictly_inside_other)
 
@@ -122,12 +127,16 @@ def test_kmeans_lookup_is_the_nearest_centre_and_inside_its_cell(u0, u1):
 def test_jacobian_matches_finite_differences():
     """The analytic Jacobian of an order-3 model agrees with central differences."""
     alpha = grid_alpha()
-    model = fit_model(data_for(alpha, polynomial_shapes(alpha, 3)), FitConfig(order=3, partition="kmeans", regions=3))
+    model = fit_model(
+        data_for(alpha, polynomial_shapes(alpha, 3)),
+        FitConfig(order=3, partition="kmeans", regions=3),
+    )
     rng = np.random.default_rng(3)
     for a in rng.uniform(LOWER + 10, UPPER - 10, size=(10, 2)):
         r = model.region_of(a)
         fd = np.stack(
-            [(model.predict(a + h, r) - model.predict(a - h, r)) / 2e-3 for h in np.eye(2) * 1e-3], axis=1
+            [(model.predict(a + h, r) - model.predict(a - h, r)) / 2e-3 for h in np.eye(2) * 1e-3],
+            axis=1,
         )
         assert np.allclose(model.jacobian(a), fd, rtol=1e-6, atol=1e-12)
     assert model.jacobian(rng.uniform(LOWER, UPPER, size=(4, 2))).shape == (4, 6, 2)
@@ -136,18 +145,25 @@ def test_jacobian_matches_finite_differences():
 def test_first_order_terms_reproduce_predict():
     """s = J_r α + c_r for α in region r, with J and c in steps."""
     alpha = grid_alpha()
-    model = fit_model(data_for(alpha, polynomial_shapes(alpha, 2)), FitConfig(order=1, partition="tree", regions=6))
+    model = fit_model(
+        data_for(alpha, polynomial_shapes(alpha, 2)),
+        FitConfig(order=1, partition="tree", regions=6),
+    )
     jac, c = model.first_order_terms()
     probe = np.random.default_rng(4).uniform(LOWER, UPPER, size=(50, 2))
     r = model.region_of(probe)
-    assert np.allclose(np.einsum("bnp,bp->bn", jac[r], probe) + c[r], model.predict(probe), atol=1e-12)
+    assert np.allclose(
+        np.einsum("bnp,bp->bn", jac[r], probe) + c[r], model.predict(probe), atol=1e-12
+    )
 
 
 def test_selector_names_the_region_of_training_shapes():
     """The shape → region tree sends every training shape to its own region."""
     alpha = grid_alpha()
     shapes = polynomial_shapes(alpha, 2)
-    model = fit_model(data_for(alpha, shapes), FitConfig(order=2, partition="grid", regions=4, grid_shape=(2, 2)))
+    model = fit_model(
+        data_for(alpha, shapes), FitConfig(order=2, partition="grid", regions=4, grid_shape=(2, 2))
+    )
     assert np.array_equal(model.select_region(shapes), model.region_of(alpha))
     assert model.select_region(shapes[7]) == model.region_of(alpha[7])
     goal = shapes[7].copy()
@@ -158,7 +174,10 @@ def test_selector_names_the_region_of_training_shapes():
 def test_artifact_round_trips_with_identical_bytes(tmp_path):
     """Save, load and save again: same bytes, same predictions; tampering is refused."""
     alpha = grid_alpha()
-    model = fit_model(data_for(alpha, polynomial_shapes(alpha, 2)), FitConfig(order=2, partition="kmeans", regions=5))
+    model = fit_model(
+        data_for(alpha, polynomial_shapes(alpha, 2)),
+        FitConfig(order=2, partition="kmeans", regions=5),
+    )
     model.save(tmp_path / "a.npz", {"note": "x"})
     loaded, manifest = LocalPolyModel.load(tmp_path / "a.npz")
     loaded.save(tmp_path / "b.npz", {"note": "x"})
@@ -174,7 +193,7 @@ def test_artifact_round_trips_with_identical_bytes(tmp_path):
 
 
 def test_bad_inputs_get_fit_errors():
-    """Empty data, an all-NaN marker, a starved region and an unknown partition are refused."""
+    """Empty data, an all-NaN marker, a starved or degenerate region and an unknown partition are refused."""
     alpha = grid_alpha()
     shapes = polynomial_shapes(alpha, 1)
     with pytest.raises(FitError, match="no samples"):
@@ -184,7 +203,13 @@ def test_bad_inputs_get_fit_errors():
     with pytest.raises(FitError, match=r"marker\(s\) \[1\] are never observed"):
         FitData(alpha, blind, shapes[0], LOWER, UPPER, np.array([0, 1]))
     with pytest.raises(FitError, match="needs at least 21"):
-        fit_model(data_for(alpha, shapes), FitConfig(order=5, partition="grid", grid_shape=(10, 8), regions=80))
+        fit_model(
+            data_for(alpha, shapes),
+            FitConfig(order=5, partition="grid", grid_shape=(10, 8), regions=80),
+        )
+    with pytest.raises(FitError, match="determine only 3 of the 6 coefficients"):
+        one_line = np.stack([alpha[:, 0], np.full(alpha.shape[0], 500.0)], axis=1)
+        fit_model(data_for(one_line, shapes), FitConfig(order=2, partition="grid", regions=1))
     with pytest.raises(FitError, match="unknown partition 'voronoi'"):
         FitConfig(partition="voronoi")
 
@@ -195,6 +220,8 @@ def test_neighbour_borrowing_rescues_starved_regions():
     shapes = polynomial_shapes(alpha, 2)
     data = data_for(alpha, shapes)
     for borrow in ("nearest", "margin"):
-        cfg = FitConfig(order=2, partition="grid", grid_shape=(10, 8), regions=80, borrow=borrow, margin=0.2)
+        cfg = FitConfig(
+            order=2, partition="grid", grid_shape=(10, 8), regions=80, borrow=borrow, margin=0.2
+        )
         model = fit_model(data, cfg)
         assert np.abs(model.predict(alpha) - shapes).max() < 1e-9

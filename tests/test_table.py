@@ -15,7 +15,9 @@ def _table(seed: int = 0):
     alpha[0] = 0.0
     shapes = rng.normal(size=(12, 9))
     shapes[3, 3:6] = np.nan
-    return make_table(alpha, shapes, [4, 7, 9], frame="cube", params={"k": 1}, source={"sha256": "0" * 64})
+    return make_table(
+        alpha, shapes, [4, 7, 9], frame="cube", params={"k": 1}, source={"sha256": "0" * 64}
+    )
 
 
 def test_round_trip_preserves_every_value(tmp_path):

@@ -19,13 +19,17 @@ from pipeline.validate.ik import solve_goals
 TIMING = ("fit_s", "ik_query_s")
 
 
-@pytest.mark.parametrize(("partition", "order"), [("tree", 1), ("grid", 1), ("kmeans", 1), ("grid", 2)])
+@pytest.mark.parametrize(
+    ("partition", "order"), [("tree", 1), ("grid", 1), ("kmeans", 1), ("grid", 2)]
+)
 def test_goal_from_the_models_own_prediction_returns_alpha0(partition, order):
     """IK of predict(α0) recovers α0 (well-conditioned, strictly inside a region)."""
     alpha = grid_alpha()
     data = data_for(alpha, polynomial_shapes(alpha, 2, markers=3))
     model = fit_model(data, FitConfig(order=order, partition=partition, regions=4))
-    alpha0 = np.random.default_rng(7).uniform(LOWER + 0.1 * (UPPER - LOWER), UPPER - 0.1 * (UPPER - LOWER), size=(5, 2))
+    alpha0 = np.random.default_rng(7).uniform(
+        LOWER + 0.1 * (UPPER - LOWER), UPPER - 0.1 * (UPPER - LOWER), size=(5, 2)
+    )
     got, residual_mm, _ = solve_goals(model, model.predict(alpha0))
     assert np.abs(got - alpha0).max() < 1e-4
     assert np.nanmax(residual_mm) < 1e-6
@@ -33,14 +37,21 @@ def test_goal_from_the_models_own_prediction_returns_alpha0(partition, order):
 
 def _small_study(**kw):
     return StudyConfig(
-        folds=3, orders=(1, 2), partitions=("grid", "kmeans", "tree"), regions=(1, 4), ik_samples_iterative=3, **kw
+        folds=3,
+        orders=(1, 2),
+        partitions=("grid", "kmeans", "tree"),
+        regions=(1, 4),
+        ik_samples_iterative=3,
+        **kw,
     )
 
 
 def test_cross_validation_is_deterministic_for_a_seed():
     """The same seed gives the same scores, inline or on two workers; another seed differs."""
     alpha = grid_alpha(15, 11)
-    shapes = polynomial_shapes(alpha, 3) + np.random.default_rng(0).normal(scale=1e-4, size=(165, 6))
+    shapes = polynomial_shapes(alpha, 3) + np.random.default_rng(0).normal(
+        scale=1e-4, size=(165, 6)
+    )
     data = data_for(alpha, shapes)
 
     def scores(result):
@@ -77,7 +88,9 @@ def test_local_first_order_models_halve_the_ik_error_on_finger_data(finger_table
 def test_validate_writes_every_output_and_is_then_up_to_date(tmp_path):
     """cv.csv has exactly the issue's columns; fig5.png, report.md and selected.json exist; a rerun does nothing."""
     alpha = grid_alpha(15, 11)
-    shapes = polynomial_shapes(alpha, 2) + np.random.default_rng(1).normal(scale=1e-4, size=(165, 6))
+    shapes = polynomial_shapes(alpha, 2) + np.random.default_rng(1).normal(
+        scale=1e-4, size=(165, 6)
+    )
     table = tmp_path / "t.parquet"
     write_table(table, make_table(alpha, shapes, [0, 1]))
     out, sel = tmp_path / "rep", tmp_path / "models" / "selected.json"
@@ -91,7 +104,10 @@ def test_validate_writes_every_output_and_is_then_up_to_date(tmp_path):
     assert "## Selected" in report and "fig5.png" in report
     doc = json.loads(sel.read_text())
     assert doc["partition"] in ("grid", "kmeans", "tree") and doc["order"] in (1, 2)
-    assert len(doc["table_sha256"]) == 64 and FitConfig(**{**doc["fit"], "grid_shape": None}).order == doc["order"]
+    assert (
+        len(doc["table_sha256"]) == 64
+        and FitConfig(**{**doc["fit"], "grid_shape": None}).order == doc["order"]
+    )
     again = validate_file(table, out, _small_study(), selected=sel, workers=1)
     assert again.up_to_date
 
@@ -101,16 +117,22 @@ def test_bad_inputs_get_clear_errors(tmp_path):
     empty = tmp_path / "empty.parquet"
     write_table(empty, make_table(np.zeros((0, 2)), np.zeros((0, 3)), [0]))
     with pytest.raises(FitError, match="no samples"):
-        validate_file(empty, tmp_path / "r", _small_study(), selected=tmp_path / "s.json", workers=1)
+        validate_file(
+            empty, tmp_path / "r", _small_study(), selected=tmp_path / "s.json", workers=1
+        )
     alpha = grid_alpha(9, 7)
     shapes = polynomial_shapes(alpha, 1)
     shapes[:, 3:6] = np.nan
     blind = tmp_path / "blind.parquet"
     write_table(blind, make_table(alpha, shapes, [3, 8]))
     with pytest.raises(FitError, match=r"marker\(s\) \[8\] are never observed"):
-        validate_file(blind, tmp_path / "r", _small_study(), selected=tmp_path / "s.json", workers=1)
+        validate_file(
+            blind, tmp_path / "r", _small_study(), selected=tmp_path / "s.json", workers=1
+        )
     with pytest.raises(FitError, match="unknown partition 'hexagon'"):
         StudyConfig(partitions=("grid", "hexagon"))
     data = data_for(alpha, polynomial_shapes(alpha, 1))
-    starved = run_study(data, StudyConfig(folds=3, orders=(2,), partitions=("grid",), regions=(1, 6)), workers=1)
+    starved = run_study(
+        data, StudyConfig(folds=3, orders=(2,), partitions=("grid",), regions=(1, 6)), workers=1
+    )
     assert starved.skipped and "needs at least 6" in starved.skipped[0]["reason"]

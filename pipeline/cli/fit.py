@@ -28,16 +28,24 @@ def parse_regions(text: str) -> tuple[int, tuple[int, ...] | None]:
             raise ValueError
         return count, None
     except ValueError as e:
-        raise ConfigError(f"--regions must be a count like 43 or a grid like 7x7; got {text!r}") from e
+        raise ConfigError(
+            f"--regions must be a count like 43 or a grid like 7x7; got {text!r}"
+        ) from e
 
 
 @app.command("fit")
 def fit(
     table: Annotated[Path, typer.Argument(help="Shape table, e.g. data/shapes/finger.parquet.")],
-    out: Annotated[Path, typer.Option("--out", help="Model file to write, e.g. models/finger.model.npz.")],
-    order: Annotated[int, typer.Option("--order", help="Polynomial order k of every region, 1-5.")] = 1,
+    out: Annotated[
+        Path, typer.Option("--out", help="Model file to write, e.g. models/finger.model.npz.")
+    ],
+    order: Annotated[
+        int, typer.Option("--order", help="Polynomial order k of every region, 1-5.")
+    ] = 1,
     partition: Annotated[str, typer.Option("--partition", help="grid, kmeans or tree.")] = "tree",
-    regions: Annotated[str, typer.Option("--regions", help="Number of regions R, or a grid AxB.")] = "1",
+    regions: Annotated[
+        str, typer.Option("--regions", help="Number of regions R, or a grid AxB.")
+    ] = "1",
 ) -> None:
     """Fit local polynomial models over a partition of the motor box ([fit] in params.toml)."""
     from pipeline.models.artifact import config_from_params, fit_file
@@ -45,7 +53,9 @@ def fit(
 
     fit_params = section(_common.params(), "fit")
     count, shape = parse_regions(regions)
-    config = config_from_params(fit_params, order=order, partition=partition, regions=count, grid_shape=shape)
+    config = config_from_params(
+        fit_params, order=order, partition=partition, regions=count, grid_shape=shape
+    )
     result = fit_file(table, out, config, fit_params)
     if result.up_to_date:
         typer.echo(f"{out} is up to date ({result.regions} regions, order {result.order})")

@@ -12,11 +12,27 @@ from pipeline.cli import app
 
 @app.command("import-csv")
 def import_csv(
-    alpha: Annotated[Path, typer.Option("--alpha", help="Motor positions [steps]: P columns, or an index column then P.")],
-    shapes: Annotated[Path, typer.Option("--shapes", help="Marker positions: 3 columns (x, y, z) per marker, no header.")],
-    out: Annotated[Path, typer.Option("--out", help="Shape table to write, e.g. data/shapes/finger.parquet.")],
-    frame: Annotated[str, typer.Option("--frame", help="Frame of the positions: camera or cube.")] = "camera",
-    units: Annotated[str, typer.Option("--units", help="Units of the positions: m, cm or mm.")] = "m",
+    alpha: Annotated[
+        Path,
+        typer.Option(
+            "--alpha", help="Motor positions [steps]: P columns, or an index column then P."
+        ),
+    ],
+    shapes: Annotated[
+        Path,
+        typer.Option(
+            "--shapes", help="Marker positions: 3 columns (x, y, z) per marker, no header."
+        ),
+    ],
+    out: Annotated[
+        Path, typer.Option("--out", help="Shape table to write, e.g. data/shapes/finger.parquet.")
+    ],
+    frame: Annotated[
+        str, typer.Option("--frame", help="Frame of the positions: camera or cube.")
+    ] = "camera",
+    units: Annotated[
+        str, typer.Option("--units", help="Units of the positions: m, cm or mm.")
+    ] = "m",
 ) -> None:
     """Import an alpha/shapes CSV pair (one sample a row) into a Parquet shape table."""
     from pipeline.import_csv import import_csv as run_import

@@ -14,13 +14,19 @@ from pipeline.cli import _common, app
 def validate(
     table: Annotated[Path, typer.Argument(help="Shape table, e.g. data/shapes/finger.parquet.")],
     out: Annotated[Path, typer.Option("--out", help="Report folder, e.g. reports/finger/.")],
-    folds: Annotated[int | None, typer.Option("--folds", help="Number of folds (default [validate] folds).")] = None,
+    folds: Annotated[
+        int | None, typer.Option("--folds", help="Number of folds (default [validate] folds).")
+    ] = None,
     orders: Annotated[str | None, typer.Option("--orders", help="Orders, like 1-5 or 1,5.")] = None,
-    regions: Annotated[str | None, typer.Option("--regions", help="Numbers of regions, like 1,9,43.")] = None,
-    partition: Annotated[str | None, typer.Option("--partition", help="Partitions, like grid,kmeans,tree.")] = None,
-    selected: Annotated[Path, typer.Option("--selected", help="Where to write the chosen configuration.")] = Path(
-        "models/selected.json"
-    ),
+    regions: Annotated[
+        str | None, typer.Option("--regions", help="Numbers of regions, like 1,9,43.")
+    ] = None,
+    partition: Annotated[
+        str | None, typer.Option("--partition", help="Partitions, like grid,kmeans,tree.")
+    ] = None,
+    selected: Annotated[
+        Path, typer.Option("--selected", help="Where to write the chosen configuration.")
+    ] = Path("models/selected.json"),
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
@@ -34,8 +40,12 @@ def validate(
     config = StudyConfig(
         folds=folds if folds is not None else int(v.get("folds", 5)),
         seed=int(v.get("seed", 0)),
-        orders=tuple(_common.parse_ints(orders, "--orders")) if orders else tuple(v.get("orders", (1, 2, 3, 4, 5))),
-        partitions=tuple(s.strip() for s in partition.split(",") if s.strip()) if partition else tuple(v.get("partitions", ("grid", "kmeans", "tree"))),
+        orders=tuple(_common.parse_ints(orders, "--orders"))
+        if orders
+        else tuple(v.get("orders", (1, 2, 3, 4, 5))),
+        partitions=tuple(s.strip() for s in partition.split(",") if s.strip())
+        if partition
+        else tuple(v.get("partitions", ("grid", "kmeans", "tree"))),
         regions=tuple(_common.parse_ints(regions, "--regions")) if regions else tuple(v["regions"]),
         fit=fit,
         ik_samples=int(v.get("ik_samples", 0)),
@@ -44,9 +54,17 @@ def validate(
     workers = int(section(p, "compute").get("workers", 0))
     select_by = str(v.get("select_by", "forward_mean_mm"))
     if quiet:
-        result = validate_file(table, out, config, selected=selected, select_by=select_by, workers=workers)
+        result = validate_file(
+            table, out, config, selected=selected, select_by=select_by, workers=workers
+        )
     else:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         with Progress(
             "[progress.description]{task.description}",
@@ -82,7 +100,9 @@ def validate(
     )
     if s.best_global is not None:
         g = s.best_global
-        typer.echo(f"best global: order {g['order']} — forward {g['mean']['forward_mean_mm']:.3f} mm")
+        typer.echo(
+            f"best global: order {g['order']} — forward {g['mean']['forward_mean_mm']:.3f} mm"
+        )
     for name, cross in s.crossover.items():
         reach = f"{cross['regions']} regions" if cross else "not reached"
         typer.echo(f"first-order {name} reaches it at: {reach}")

@@ -57,7 +57,9 @@ def config_from_params(fit_params: dict[str, Any], **choice: Any) -> FitConfig:
     return FitConfig(**{**{k: fit_params[k] for k in _FIT_KEYS if k in fit_params}, **choice})
 
 
-def fit_provenance(table_sha256: str, config: FitConfig, fit_params: dict[str, Any]) -> dict[str, Any]:
+def fit_provenance(
+    table_sha256: str, config: FitConfig, fit_params: dict[str, Any]
+) -> dict[str, Any]:
     """The manifest fields that decide whether a model file is up to date."""
     return {
         "table_sha256": table_sha256,
@@ -87,14 +89,22 @@ def fit_file(
     """
     out = Path(out)
     fit_params = dict(fit_params or {})
-    provenance = fit_provenance(sha256_file(table_path) if Path(table_path).is_file() else "", config, fit_params)
+    provenance = fit_provenance(
+        sha256_file(table_path) if Path(table_path).is_file() else "", config, fit_params
+    )
     if out.is_file():
         try:
             _, manifest = read_npz(out)
         except BundleError:
             manifest = {}
         if all(manifest.get(k) == v for k, v in provenance.items()):
-            return FitResult(out, True, int(manifest["regions"]), int(manifest["order"]), float(manifest["train_rms_mm"]))
+            return FitResult(
+                out,
+                True,
+                int(manifest["regions"]),
+                int(manifest["order"]),
+                float(manifest["train_rms_mm"]),
+            )
     table = read_table(table_path)
     data = FitData.from_table(table)
     model = fit_model(data, config)

@@ -29,7 +29,16 @@ from pipeline.runtime.model import LocalPolyModel, monomials
 from pipeline.runtime.partition import Partition, normalise
 from pipeline.table import ShapeTable
 
-__all__ = ["PARTITIONS", "BORROW", "FitConfig", "FitData", "build_partition", "grow_tree_for", "fit_on_partition", "fit_model"]
+__all__ = [
+    "PARTITIONS",
+    "BORROW",
+    "FitConfig",
+    "FitData",
+    "build_partition",
+    "grow_tree_for",
+    "fit_on_partition",
+    "fit_model",
+]
 
 PARTITIONS = ("grid", "kmeans", "tree")
 BORROW = ("none", "nearest", "margin")
@@ -65,13 +74,17 @@ class FitConfig:
 
     def __post_init__(self) -> None:
         if self.partition not in PARTITIONS:
-            raise FitError(f"unknown partition {self.partition!r}; use one of {', '.join(PARTITIONS)}")
+            raise FitError(
+                f"unknown partition {self.partition!r}; use one of {', '.join(PARTITIONS)}"
+            )
         if not 1 <= self.order <= 8:
             raise FitError(f"order must be 1..8; got {self.order}")
         if self.regions < 1:
             raise FitError(f"regions must be >= 1; got {self.regions}")
         if self.grid_shape is not None and (self.partition != "grid" or min(self.grid_shape) < 1):
-            raise FitError(f"a grid shape (AxB) needs --partition grid and bins >= 1; got {self.grid_shape}")
+            raise FitError(
+                f"a grid shape (AxB) needs --partition grid and bins >= 1; got {self.grid_shape}"
+            )
         if self.ridge < 0 or self.margin < 0 or self.min_leaf < 0:
             raise FitError("ridge, margin and min_leaf must be >= 0")
         if self.borrow not in BORROW:
@@ -110,7 +123,9 @@ class FitData:
         seen = np.isfinite(self.shapes).reshape(self.shapes.shape[0], -1, 3).all(axis=2).any(axis=0)
         if not seen.all():
             unseen = [int(i) for i in self.marker_ids[~seen]]
-            raise FitError(f"marker(s) {unseen} are never observed (all NaN); drop them or check the extraction")
+            raise FitError(
+                f"marker(s) {unseen} are never observed (all NaN); drop them or check the extraction"
+            )
 
     @classmethod
     def from_table(cls, table: ShapeTable) -> FitData:
@@ -127,7 +142,9 @@ class FitData:
 
     def subset(self, rows: np.ndarray) -> FitData:
         """The samples ``rows``, with the same s0 and limits."""
-        return FitData(self.alpha[rows], self.shapes[rows], self.s0, self.lower, self.upper, self.marker_ids)
+        return FitData(
+            self.alpha[rows], self.shapes[rows], self.s0, self.lower, self.upper, self.marker_ids
+        )
 
     def s0_filled(self) -> np.ndarray:
         """s0 [m], shape (N,), with unobserved entries replaced by the column's mean."""
@@ -140,7 +157,9 @@ class FitData:
         return self.shapes - self.s0_filled()
 
 
-def build_partition(data: FitData, config: FitConfig, growth: TreeGrowth | None = None) -> Partition:
+def build_partition(
+    data: FitData, config: FitConfig, growth: TreeGrowth | None = None
+) -> Partition:
     """The partition ``config`` asks for on ``data`` (``growth``: a tree grown beforehand)."""
     if config.partition == "grid":
         shape = config.grid_shape or grid_shape_for(config.regions, data.alpha)
@@ -157,10 +176,21 @@ def grow_tree_for(data: FitData, config: FitConfig, max_leaves: int) -> TreeGrow
     exponents = monomial_exponents(data.alpha.shape[1], config.order)
     min_leaf = config.min_leaf or exponents.shape[0] + 1
     u = data.displacements()
-    return grow_tree(data.alpha, u, data.lower, data.upper, exponents, max_leaves, min_leaf=min_leaf, ridge=config.ridge)
+    return grow_tree(
+        data.alpha,
+        u,
+        data.lower,
+        data.upper,
+        exponents,
+        max_leaves,
+        min_leaf=min_leaf,
+        ridge=config.ridge,
+    )
 
 
-def _region_rows(data: FitData, config: FitConfig, partition: Partition, n_coef: int) -> list[np.ndarray]:
+def _region_rows(
+    data: FitData, config: FitConfig, partition: Partition, n_coef: int
+) -> list[np.ndarray]:
     own = partition.region_of(data.alpha)
     rows = [np.flatnonzero(own == r) for r in range(partition.n_regions)]
     if config.borrow == "none":
@@ -171,7 +201,9 @@ def _region_rows(data: FitData, config: FitConfig, partition: Partition, n_coef:
         centres = partition.centres
         outside = d - d.min(axis=1, keepdims=True)
     else:
-        zbox = (partition.boxes - ((data.upper + data.lower) / 2)[:, None]) / _half(data)[:, None]  # (R, P, 2)
+        zbox = (partition.boxes - ((data.upper + data.lower) / 2)[:, None]) / _half(data)[
+            :, None
+        ]  # (R, P, 2)
         centres = zbox.mean(axis=2)
         gap = np.maximum(zbox[None, :, :, 0] - z[:, None, :], z[:, None, :] - zbox[None, :, :, 1])
         outside = np.maximum(gap, 0.0).max(axis=2)  # (S, R)
@@ -215,12 +247,16 @@ def fit_on_partition(data: FitData, config: FitConfig, partition: Partition) -> 
         x = monomials((data.alpha[rows] - centre[r]) / scale[r], exponents)
         what = f"region {r} of {partition.kind} {r_count} (order {config.order})"
         coef[r] = solve_region(x, u[rows], config.ridge, what)
-    model = LocalPolyModel(partition, exponents, coef, centre, scale, data.s0_filled(), data.marker_ids)
+    model = LocalPolyModel(
+        partition, exponents, coef, centre, scale, data.s0_filled(), data.marker_ids
+    )
     if config.selector and r_count > 1:
         labels = partition.region_of(data.alpha)
         filled = np.where(np.isfinite(data.shapes), data.shapes, model.predict(data.alpha))
         selector = fit_selector(filled, labels, config.seed)
-        model = LocalPolyModel(partition, exponents, coef, centre, scale, model.s0, data.marker_ids, selector)
+        model = LocalPolyModel(
+            partition, exponents, coef, centre, scale, model.s0, data.marker_ids, selector
+        )
     return model
 
 

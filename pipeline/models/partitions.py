@@ -35,7 +35,9 @@ def grid_partition(lower: np.ndarray, upper: np.ndarray, shape: tuple[int, ...])
     """
     p = lower.shape[0]
     if len(shape) != p or min(shape) < 1:
-        raise FitError(f"grid shape {'x'.join(map(str, shape))} must give >= 1 bin for each of the {p} motors")
+        raise FitError(
+            f"grid shape {'x'.join(map(str, shape))} must give >= 1 bin for each of the {p} motors"
+        )
     width = max(shape) + 1
     edges = np.zeros((p, width))
     for i, bins in enumerate(shape):
@@ -75,7 +77,9 @@ def grid_shape_for(regions: int, alpha: np.ndarray) -> tuple[int, ...]:
     return min(shapes, key=lambda sh: (mismatch[sh], spread[sh], sh))
 
 
-def kmeans_partition(alpha: np.ndarray, lower: np.ndarray, upper: np.ndarray, regions: int, seed: int) -> Partition:
+def kmeans_partition(
+    alpha: np.ndarray, lower: np.ndarray, upper: np.ndarray, regions: int, seed: int
+) -> Partition:
     """Nearest-centre cells of a k-means clustering of the samples in normalised α.
 
     Args:
@@ -90,7 +94,9 @@ def kmeans_partition(alpha: np.ndarray, lower: np.ndarray, upper: np.ndarray, re
     z = normalise(alpha, lower, upper)
     distinct = len(np.unique(z, axis=0))
     if regions > distinct:
-        raise FitError(f"kmeans with {regions} regions needs as many distinct samples; the data has {distinct}")
+        raise FitError(
+            f"kmeans with {regions} regions needs as many distinct samples; the data has {distinct}"
+        )
     km = KMeans(n_clusters=regions, n_init=4, random_state=seed).fit(z)
     centres = km.cluster_centers_.astype(np.float64)
     order = np.lexsort(centres.T[::-1])  # deterministic region numbering: sorted centres

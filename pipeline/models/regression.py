@@ -4,7 +4,9 @@ For k = 1 this is the pseudo-inverse fit J = U A⁺ of the original learning-cub
 normalised α, with the constant as the first feature). Each output (shape-vector entry) is
 fitted on the samples where it was observed: outputs that share an observation pattern are
 solved together. With ridge λ > 0 the solution minimises ‖X c − u‖² + λ‖c₁..‖² (the constant
-is not penalised). Rank-deficient problems get the minimum-norm solution (numpy's ``lstsq``).
+is not penalised). Without ridge, a region whose samples do not determine every coefficient
+(too few distinct positions along a motor for the order) is an error, not a silent
+minimum-norm guess that would extrapolate wildly inside the region.
 """
 
 from __future__ import annotations
@@ -16,16 +18,20 @@ from pipeline.errors import FitError
 __all__ = ["solve_region", "press"]
 
 
-def _solve(x: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
+def _solve(x: np.ndarray, y: np.ndarray, ridge: float) -> tuple[np.ndarray, int]:
+    """Coefficients (T, n_out) and the rank of the problem."""
     if ridge > 0.0:
         penalty = np.full(x.shape[1], ridge)
         penalty[0] = 0.0
         gram = x.T @ x + np.diag(penalty)
-        return np.linalg.lstsq(gram, x.T @ y, rcond=None)[0]
-    return np.linalg.lstsq(x, y, rcond=None)[0]
+        return np.linalg.solve(gram, x.T @ y), x.shape[1]
+    coef, _, rank, _ = np.linalg.lstsq(x, y, rcond=None)
+    return coef, int(rank)
 
 
-def solve_region(x: np.ndarray, u: np.ndarray, ridge: float = 0.0, what: str = "region") -> np.ndarray:
+def solve_region(
+    x: np.ndarray, u: np.ndarray, ridge: float = 0.0, what: str = "region"
+) -> np.ndarray:
     """Coefficients of ``u ≈ x @ coef`` column by column, skipping NaN entries of ``u``.
 
     Args:
@@ -38,7 +44,8 @@ def solve_region(x: np.ndarray, u: np.ndarray, ridge: float = 0.0, what: str = "
         Coefficients, shape (T, N).
 
     Raises:
-        FitError: Some output has fewer observed samples than the model has coefficients.
+        FitError: Some output has fewer observed samples than the model has coefficients, or
+            (without ridge) the samples do not determine every coefficient.
     """
     n, t = x.shape
     seen = np.isfinite(u)  # (n, N)
@@ -52,7 +59,13 @@ def solve_region(x: np.ndarray, u: np.ndarray, ridge: float = 0.0, what: str = "
                 f"{what} has {int(pattern.sum())} samples{outputs}, but a model with {t} coefficients "
                 f"needs at least {t}; use fewer regions, a lower order, or neighbour borrowing"
             )
-        coef[:, cols] = _solve(x[pattern], u[pattern][:, cols], ridge)
+        coef[:, cols], rank = _solve(x[pattern], u[pattern][:, cols], ridge)
+        if rank < t:
+            raise FitError(
+                f"{what}: its {int(pattern.sum())} samples determine only {rank} of the {t} coefficients "
+                "(too few distinct positions along some motor); use fewer regions, a lower order, "
+                "a ridge weight, or neighbour borrowing"
+            )
     return coef
 
 

@@ -18,7 +18,9 @@ from pipeline.runtime.model import Selector
 __all__ = ["fit_selector"]
 
 
-def fit_selector(shapes: np.ndarray, regions: np.ndarray, seed: int, max_depth: int | None = None) -> Selector:
+def fit_selector(
+    shapes: np.ndarray, regions: np.ndarray, seed: int, max_depth: int | None = None
+) -> Selector:
     """Train the selector tree.
 
     Args:

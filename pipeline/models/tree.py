@@ -84,7 +84,12 @@ class TreeGrowth:
 
 
 def _best_split(
-    alpha: np.ndarray, u: np.ndarray, box: np.ndarray, exponents: np.ndarray, min_leaf: int, ridge: float
+    alpha: np.ndarray,
+    u: np.ndarray,
+    box: np.ndarray,
+    exponents: np.ndarray,
+    min_leaf: int,
+    ridge: float,
 ) -> tuple[float, int, float]:
     """(children's PRESS, motor, threshold) of a leaf's best split; (inf, -1, 0) if none."""
     order = int(exponents.sum(axis=1).max())
@@ -103,9 +108,9 @@ def _best_split(
                 continue
             lbox, rbox = box.copy(), box.copy()
             lbox[p, 1] = rbox[p, 0] = thr
-            score = press(_box_features(alpha[go_left], lbox, exponents), u[go_left], ridge) + press(
-                _box_features(alpha[~go_left], rbox, exponents), u[~go_left], ridge
-            )
+            score = press(
+                _box_features(alpha[go_left], lbox, exponents), u[go_left], ridge
+            ) + press(_box_features(alpha[~go_left], rbox, exponents), u[~go_left], ridge)
             if score < best[0]:
                 best = (score, p, float(thr))
     return best
@@ -143,7 +148,10 @@ def grow_tree(
     order: list[int] = []
     leaves = {0}
     while len(leaves) < max_leaves:
-        gains = [(own[n] - cand[n][0] if np.isfinite(cand[n][0]) else -np.inf, -n) for n in sorted(leaves)]
+        gains = [
+            (own[n] - cand[n][0] if np.isfinite(cand[n][0]) else -np.inf, -n)
+            for n in sorted(leaves)
+        ]
         gain, neg = max(gains)
         if gain == -np.inf:
             break

@@ -102,11 +102,18 @@ class LocalPolyModel:
     def __post_init__(self) -> None:
         r, t, n = self.coef.shape
         if r != self.partition.n_regions or self.exponents.shape != (t, self.partition.n_motors):
-            raise ValueError(f"coef (R, T, N) = {self.coef.shape} does not match the partition and exponents")
+            raise ValueError(
+                f"coef (R, T, N) = {self.coef.shape} does not match the partition and exponents"
+            )
         if self.s0.shape != (n,) or 3 * self.marker_ids.shape[0] != n:
             raise ValueError(f"s0 must be (N,) = ({n},) and N = 3 * number of markers")
-        if self.centre.shape != (r, self.exponents.shape[1]) or self.scale.shape != self.centre.shape:
-            raise ValueError(f"centre and scale must have shape (R, P) = ({r}, {self.exponents.shape[1]})")
+        if (
+            self.centre.shape != (r, self.exponents.shape[1])
+            or self.scale.shape != self.centre.shape
+        ):
+            raise ValueError(
+                f"centre and scale must have shape (R, P) = ({r}, {self.exponents.shape[1]})"
+            )
         if not np.all(self.scale > 0):
             raise ValueError("normalisation scales must be > 0")
         for arr in (self.exponents, self.coef, self.centre, self.scale, self.s0, self.marker_ids):
@@ -141,7 +148,9 @@ class LocalPolyModel:
         r = self.partition.region_of(np.atleast_2d(a))
         return int(r[0]) if a.ndim == 1 else r
 
-    def _batch(self, alpha: np.ndarray, region: np.ndarray | int | None) -> tuple[np.ndarray, np.ndarray]:
+    def _batch(
+        self, alpha: np.ndarray, region: np.ndarray | int | None
+    ) -> tuple[np.ndarray, np.ndarray]:
         a = np.atleast_2d(np.asarray(alpha, dtype=np.float64))
         if region is None:
             r = self.partition.region_of(a)
@@ -199,8 +208,12 @@ class LocalPolyModel:
         """
         p = self.partition.n_motors
         if self.order != 1:
-            raise IKError(f"first_order_terms needs an order-1 model; this one has order {self.order}")
-        jac = np.transpose(self.coef[:, 1 : p + 1, :], (0, 2, 1)) / self.scale[:, None, :]  # (R, N, P)
+            raise IKError(
+                f"first_order_terms needs an order-1 model; this one has order {self.order}"
+            )
+        jac = (
+            np.transpose(self.coef[:, 1 : p + 1, :], (0, 2, 1)) / self.scale[:, None, :]
+        )  # (R, N, P)
         c = self.s0 + self.coef[:, 0, :] - np.einsum("rnp,rp->rn", jac, self.centre)  # (R, N)
         return jac, c
 
@@ -218,7 +231,9 @@ class LocalPolyModel:
             IKError: The model was fitted without a selector.
         """
         if self.selector is None:
-            raise IKError("this model has no region selector; use the region of the first-order solution")
+            raise IKError(
+                "this model has no region selector; use the region of the first-order solution"
+            )
         g = np.atleast_2d(np.asarray(goal, dtype=np.float64))
         sel = self.selector
         leaf = walk_tree(sel.feature, sel.threshold, sel.left, sel.right, g, sel.nan_left)
@@ -233,7 +248,11 @@ class LocalPolyModel:
             "partition": self.partition.kind,
             "order": self.order,
             "regions": self.n_regions,
-            "normalisation": {"kind": "per_region", "z": "(alpha - centre[r]) / scale[r]", "arrays": ["centre", "scale"]},
+            "normalisation": {
+                "kind": "per_region",
+                "z": "(alpha - centre[r]) / scale[r]",
+                "arrays": ["centre", "scale"],
+            },
             "motor_limits": np.stack([self.lower, self.upper], axis=1).tolist(),
             "marker_ids": self.marker_ids.tolist(),
             "units": {"alpha": "steps", "position": "m"},
@@ -264,7 +283,10 @@ class LocalPolyModel:
             BundleError: The manifest is of another schema or version, or arrays are missing
                 or inconsistent.
         """
-        if manifest.get("schema") != MODEL_SCHEMA or manifest.get("schema_version") != MODEL_SCHEMA_VERSION:
+        if (
+            manifest.get("schema") != MODEL_SCHEMA
+            or manifest.get("schema_version") != MODEL_SCHEMA_VERSION
+        ):
             raise BundleError(
                 f"not a softik model of schema version {MODEL_SCHEMA_VERSION} "
                 f"(found {manifest.get('schema')!r} version {manifest.get('schema_version')!r}); re-run softik fit"
@@ -272,7 +294,9 @@ class LocalPolyModel:
         try:
             selector = None
             if manifest.get("selector"):
-                selector = Selector(**{n: arrays[f"selector_{n}"] for n in Selector.__dataclass_fields__})
+                selector = Selector(
+                    **{n: arrays[f"selector_{n}"] for n in Selector.__dataclass_fields__}
+                )
             return cls(
                 partition=Partition.from_arrays(manifest["partition"], arrays),
                 exponents=arrays["exponents"],
@@ -284,7 +308,9 @@ class LocalPolyModel:
                 selector=selector,
             )
         except (KeyError, ValueError) as e:
-            raise BundleError(f"model arrays are missing or inconsistent ({e}); re-run softik fit") from e
+            raise BundleError(
+                f"model arrays are missing or inconsistent ({e}); re-run softik fit"
+            ) from e
 
     def save(self, path: str | os.PathLike[str], extra: dict[str, Any] | None = None) -> None:
         """Write the model as a deterministic ``.npz`` with ``extra`` merged into the manifest."""

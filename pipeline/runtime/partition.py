@@ -151,7 +151,9 @@ class Partition:
                 index = index * bins + np.searchsorted(inner, a[:, p], side="left")
             return index
         if self.kind == "tree":
-            leaf = walk_tree(self.tree_feature, self.tree_threshold, self.tree_left, self.tree_right, a)
+            leaf = walk_tree(
+                self.tree_feature, self.tree_threshold, self.tree_left, self.tree_right, a
+            )
             return self.tree_region[leaf]
         z = normalise(a, self.lower, self.upper)
         d2 = ((z[:, None, :] - self.centres[None, :, :]) ** 2).sum(axis=2)  # (B, R)
@@ -166,7 +168,9 @@ class Partition:
         }
 
     @classmethod
-    def from_arrays(cls, kind: str, arrays: dict[str, np.ndarray], prefix: str = "partition_") -> Partition:
+    def from_arrays(
+        cls, kind: str, arrays: dict[str, np.ndarray], prefix: str = "partition_"
+    ) -> Partition:
         """Rebuild a partition from :meth:`to_arrays` output and its kind."""
         names = [n for n in cls.__dataclass_fields__ if n != "kind"]
         missing = [prefix + n for n in names if prefix + n not in arrays]

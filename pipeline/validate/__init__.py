@@ -6,7 +6,14 @@ and :mod:`pipeline.validate.run` (the whole stage, idempotent).
 """
 
 from pipeline.validate.run import ValidateResult, validate_file
-from pipeline.validate.study import CV_COLUMNS, DEFAULT_REGIONS, StudyConfig, StudyResult, fold_of, run_study
+from pipeline.validate.study import (
+    CV_COLUMNS,
+    DEFAULT_REGIONS,
+    StudyConfig,
+    StudyResult,
+    fold_of,
+    run_study,
+)
 from pipeline.validate.summary import Summary, summarise
 
 __all__ = [

@@ -27,15 +27,24 @@ def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> No
 
     partitions = list(dict.fromkeys(c["partition"] for c in summary.configs))
     orders = sorted({c["order"] for c in summary.configs})
-    rows = (("forward_mean_mm", "forward error [mm]"), ("ik_alpha_error", "IK control error [steps]"))
-    fig, axes = plt.subplots(2, len(partitions), figsize=(3.6 * len(partitions), 6.0), squeeze=False, sharey="row")
+    rows = (
+        ("forward_mean_mm", "forward error [mm]"),
+        ("ik_alpha_error", "IK control error [steps]"),
+    )
+    fig, axes = plt.subplots(
+        2, len(partitions), figsize=(3.6 * len(partitions), 6.0), squeeze=False, sharey="row"
+    )
     colours = plt.get_cmap("viridis")
     for j, partition in enumerate(partitions):
         for i, (metric, label) in enumerate(rows):
             ax = axes[i, j]
             for n, order in enumerate(orders):
                 pts = sorted(
-                    (c for c in summary.configs if c["partition"] == partition and c["order"] == order),
+                    (
+                        c
+                        for c in summary.configs
+                        if c["partition"] == partition and c["order"] == order
+                    ),
                     key=lambda c: c["regions"],
                 )
                 if not pts:
@@ -52,7 +61,9 @@ def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> No
                     label=f"order {order}",
                 )
             if summary.best_global is not None:
-                ax.axhline(summary.best_global["mean"][metric], color="0.4", linestyle="--", linewidth=0.8)
+                ax.axhline(
+                    summary.best_global["mean"][metric], color="0.4", linestyle="--", linewidth=0.8
+                )
             ax.set_xscale("log")
             ax.set_yscale("log")
             ax.grid(True, which="both", linewidth=0.3)

@@ -20,7 +20,9 @@ POLICY = "tree"
 """Region choice for higher-order models (see ``pipeline.runtime.higher_order.POLICIES``)."""
 
 
-def solve_goals(model: LocalPolyModel, goals: np.ndarray, policy: str = POLICY) -> tuple[np.ndarray, np.ndarray, float]:
+def solve_goals(
+    model: LocalPolyModel, goals: np.ndarray, policy: str = POLICY
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Solve IK for every goal.
 
     Args:

@@ -27,14 +27,18 @@ def marker_distances_mm(predicted: np.ndarray, measured: np.ndarray) -> np.ndarr
     return np.linalg.norm(diff, axis=2) * 1000.0
 
 
-def forward_errors(model: LocalPolyModel, alpha: np.ndarray, shapes: np.ndarray) -> tuple[float, float]:
+def forward_errors(
+    model: LocalPolyModel, alpha: np.ndarray, shapes: np.ndarray
+) -> tuple[float, float]:
     """Mean and 95th percentile of the forward error [mm] on samples (alpha (B, P), shapes (B, N))."""
     d = marker_distances_mm(model.predict(alpha), shapes)
     d = d[np.isfinite(d)]
     return float(d.mean()), float(np.percentile(d, 95))
 
 
-def ik_errors(alpha_true: np.ndarray, alpha_hat: np.ndarray, residual_mm: np.ndarray) -> tuple[float, float]:
+def ik_errors(
+    alpha_true: np.ndarray, alpha_hat: np.ndarray, residual_mm: np.ndarray
+) -> tuple[float, float]:
     """Mean control error ‖α̂ − α‖ [steps] and mean marker residual [mm].
 
     Args:

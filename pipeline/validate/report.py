@@ -12,7 +12,6 @@ import csv
 import io
 import json
 import os
-from pathlib import Path
 from typing import Any
 
 from pipeline._io import atomic_write_text
@@ -44,7 +43,13 @@ def selected_config(summary: Summary, fit: dict[str, Any]) -> dict[str, Any]:
     """The fit configuration of the selected model (``fit``: the base FitConfig as JSON)."""
     best = summary.best
     shape = [int(v) for v in best["grid_shape"].split("x")] if best["grid_shape"] else None
-    return {**fit, "partition": best["partition"], "order": best["order"], "regions": best["regions"], "grid_shape": shape}
+    return {
+        **fit,
+        "partition": best["partition"],
+        "order": best["order"],
+        "regions": best["regions"],
+        "grid_shape": shape,
+    }
 
 
 def write_selected(
@@ -128,7 +133,10 @@ def write_report(
             f"IK control error {glob['mean']['ik_alpha_error']:.2f} steps."
         )
         lines.append("")
-        lines += ["| partition | first-order regions reaching it | its forward error [mm] | best first-order | its forward error [mm] | its IK error [steps] |", "| --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            "| partition | first-order regions reaching it | its forward error [mm] | best first-order | its forward error [mm] | its IK error [steps] |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
         for partition, cross in summary.crossover.items():
             bf = summary.best_first_order.get(partition)
             reach = f"{cross['regions']}" if cross else "not reached"
@@ -136,7 +144,9 @@ def write_report(
             bf_txt = f"{bf['regions']} regions" if bf else "–"
             lines.append(
                 f"| {partition} | {reach} | {reach_err} | {bf_txt} | "
-                f"{bf['mean']['forward_mean_mm']:.3f} | {bf['mean']['ik_alpha_error']:.2f} |" if bf else f"| {partition} | {reach} | {reach_err} | – | – | – |"
+                f"{bf['mean']['forward_mean_mm']:.3f} | {bf['mean']['ik_alpha_error']:.2f} |"
+                if bf
+                else f"| {partition} | {reach} | {reach_err} | – | – | – |"
             )
         globals_first = [c for c in summary.configs if c["regions"] == 1 and c["order"] == 1]
         firsts = [c for c in summary.best_first_order.values() if c is not None]
@@ -165,7 +175,10 @@ def write_report(
         "| partition | order | regions | forward mean [mm] | forward p95 [mm] | IK control error [steps] | IK residual [mm] | fit [ms] | IK query [µs] |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    lines += [_line(c) for c in sorted(summary.configs, key=lambda c: (c["partition"], c["order"], c["regions"]))]
+    lines += [
+        _line(c)
+        for c in sorted(summary.configs, key=lambda c: (c["partition"], c["order"], c["regions"]))
+    ]
     if result.skipped:
         lines += ["", "## Skipped", ""]
         seen: set[tuple[str, int, int]] = set()
@@ -173,5 +186,7 @@ def write_report(
             key = (s["partition"], s["order"], s["regions"])
             if key not in seen:
                 seen.add(key)
-                lines.append(f"- {s['partition']}, order {s['order']}, {s['regions']} regions: {s['reason']}")
+                lines.append(
+                    f"- {s['partition']}, order {s['order']}, {s['regions']} regions: {s['reason']}"
+                )
     atomic_write_text(path, "\n".join(lines) + "\n")

@@ -98,7 +98,11 @@ def validate_file(
     result = run_study(data, config, workers, progress)
     summary = summarise(result.rows, config.folds, select_by)
     write_cv_csv(out_dir / "cv.csv", result)
-    write_fig5(out_dir / "fig5.png", summary, f"{Path(table_path).name}: {config.folds}-fold cross-validation")
+    write_fig5(
+        out_dir / "fig5.png",
+        summary,
+        f"{Path(table_path).name}: {config.folds}-fold cross-validation",
+    )
     write_report(
         out_dir / "report.md",
         summary,
@@ -109,4 +113,13 @@ def validate_file(
         selected_path=str(selected),
     )
     write_selected(selected, summary, config.fit.to_json(), str(table_path), table_sha, provenance)
-    return ValidateResult(False, out_dir, selected, summary, result.seconds, len(result.rows), len(result.skipped), result.workers)
+    return ValidateResult(
+        False,
+        out_dir,
+        selected,
+        summary,
+        result.seconds,
+        len(result.rows),
+        len(result.skipped),
+        result.workers,
+    )

@@ -27,7 +27,14 @@ import numpy as np
 
 from pipeline.compute import map_tasks
 from pipeline.errors import ConfigError, FitError
-from pipeline.models import FitConfig, FitData, build_partition, fit_on_partition, grow_tree_for, n_terms
+from pipeline.models import (
+    FitConfig,
+    FitData,
+    build_partition,
+    fit_on_partition,
+    grow_tree_for,
+    n_terms,
+)
 from pipeline.models.partitions import grid_shape_for
 from pipeline.runtime.partition import Partition
 from pipeline.validate.ik import solve_goals
@@ -132,13 +139,17 @@ class _Task:
     ik_samples_iterative: int
 
 
-def supported_regions(regions: tuple[int, ...], n_train: int, order: int, n_motors: int) -> tuple[int, ...]:
+def supported_regions(
+    regions: tuple[int, ...], n_train: int, order: int, n_motors: int
+) -> tuple[int, ...]:
     """The R values with at least as many training samples per region as coefficients."""
     t = n_terms(n_motors, order)
     return tuple(r for r in regions if r * t <= n_train)
 
 
-def _score(task: _Task, order: int, partition: Partition, config: FitConfig, build_s: float) -> dict[str, Any]:
+def _score(
+    task: _Task, order: int, partition: Partition, config: FitConfig, build_s: float
+) -> dict[str, Any]:
     t0 = time.perf_counter()
     model = fit_on_partition(task.train, config, partition)
     fit_s = build_s + time.perf_counter() - t0
@@ -168,6 +179,7 @@ def run_task(task: _Task) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     k-means partitions do not depend on the order, so each R is clustered once per task.
     """
     import sklearn.tree  # noqa: F401  (imported before timing, so no fit_s pays for it)
+
     rows: list[dict[str, Any]] = []
     skipped: list[dict[str, Any]] = []
     partitions: dict[int, tuple[Partition, float]] = {}
@@ -202,7 +214,13 @@ def run_task(task: _Task) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
                 row = _score(task, order, partition, config, build_s)
             except FitError as e:
                 skipped.append(
-                    {"partition": task.partition, "order": order, "regions": requested, "fold": task.fold, "reason": str(e)}
+                    {
+                        "partition": task.partition,
+                        "order": order,
+                        "regions": requested,
+                        "fold": task.fold,
+                        "reason": str(e),
+                    }
                 )
                 continue
             row["requested"] = requested
@@ -229,8 +247,12 @@ def run_study(
 
     fold = fold_of(data.alpha.shape[0], config.folds, config.seed)
     tasks = []
-    n_train = data.alpha.shape[0] - math.ceil(data.alpha.shape[0] / config.folds)  # smallest training set
-    sweeps = {k: supported_regions(config.regions, n_train, k, data.alpha.shape[1]) for k in config.orders}
+    n_train = data.alpha.shape[0] - math.ceil(
+        data.alpha.shape[0] / config.folds
+    )  # smallest training set
+    sweeps = {
+        k: supported_regions(config.regions, n_train, k, data.alpha.shape[1]) for k in config.orders
+    }
     orders = tuple(k for k in config.orders if sweeps[k])
     for k in range(config.folds):
         train = data.subset(np.flatnonzero(fold != k))
@@ -252,8 +274,12 @@ def run_study(
             )
     t0 = time.perf_counter()
     total = len(tasks)
-    results = map_tasks(run_task, tasks, workers, (lambda done: progress(done, total)) if progress else None)
+    results = map_tasks(
+        run_task, tasks, workers, (lambda done: progress(done, total)) if progress else None
+    )
     rows = [row for r, _ in results for row in r]
     skipped = [entry for _, failed in results for entry in failed]
-    rows.sort(key=lambda r: (config.partitions.index(r["partition"]), r["order"], r["regions"], r["fold"]))
+    rows.sort(
+        key=lambda r: (config.partitions.index(r["partition"]), r["order"], r["regions"], r["fold"])
+    )
     return StudyResult(rows, skipped, time.perf_counter() - t0, resolve_workers(workers))

@@ -18,7 +18,14 @@ from pipeline.errors import ConfigError
 
 __all__ = ["METRICS", "SELECT_BY", "Summary", "summarise"]
 
-METRICS = ("forward_mean_mm", "forward_p95_mm", "ik_alpha_error", "ik_residual_mm", "fit_s", "ik_query_s")
+METRICS = (
+    "forward_mean_mm",
+    "forward_p95_mm",
+    "ik_alpha_error",
+    "ik_residual_mm",
+    "fit_s",
+    "ik_query_s",
+)
 SELECT_BY = ("forward_mean_mm", "ik_alpha_error")
 
 
@@ -45,7 +52,9 @@ class Summary:
     select_by: str
 
 
-def summarise(rows: list[dict[str, Any]], folds: int, select_by: str = "forward_mean_mm") -> Summary:
+def summarise(
+    rows: list[dict[str, Any]], folds: int, select_by: str = "forward_mean_mm"
+) -> Summary:
     """Group ``rows`` (see :class:`pipeline.validate.study.StudyResult`) and select.
 
     Raises:
@@ -72,7 +81,9 @@ def summarise(rows: list[dict[str, Any]], folds: int, select_by: str = "forward_
         )
     complete = [c for c in configs if c["folds"] == folds]
     if not complete:
-        raise ConfigError("no configuration could be scored on every fold; use fewer regions or lower orders")
+        raise ConfigError(
+            "no configuration could be scored on every fold; use fewer regions or lower orders"
+        )
 
     def score(c: dict[str, Any], metric: str = select_by) -> tuple[float, int, int]:
         return (c["mean"][metric], c["order"], c["regions"])
@@ -83,12 +94,16 @@ def summarise(rows: list[dict[str, Any]], folds: int, select_by: str = "forward_
     crossover: dict[str, dict[str, Any] | None] = {}
     best_first: dict[str, dict[str, Any] | None] = {}
     for partition in dict.fromkeys(c["partition"] for c in configs):
-        first = sorted((c for c in complete if c["partition"] == partition and c["order"] == 1), key=lambda c: c["regions"])
+        first = sorted(
+            (c for c in complete if c["partition"] == partition and c["order"] == 1),
+            key=lambda c: c["regions"],
+        )
         best_first[partition] = min(first, key=score) if first else None
         reach = [
             c
             for c in first
-            if best_global is not None and c["mean"]["forward_mean_mm"] <= best_global["mean"]["forward_mean_mm"]
+            if best_global is not None
+            and c["mean"]["forward_mean_mm"] <= best_global["mean"]["forward_mean_mm"]
         ]
         crossover[partition] = reach[0] if reach else None
     return Summary(configs, best, best_global, crossover, best_first, select_by)
