@@ -2,7 +2,8 @@
 
 One column per partition. Top row: held-out forward error (mean per marker, mm); bottom row:
 IK control error ‖α̂ − α‖ (steps). x is the number of regions on a log scale; each point is
-the mean over folds and its bar spans ± one standard deviation across folds. The dashed line
+the mean over folds and its bar spans ± one standard deviation across folds; configurations
+not scored on every fold (a tree that stopped growing early in some fold) are left out. The dashed line
 is the best global (one-region) model. Named after Figure 5 of the original learning-cube
 study, which plotted the same comparison.
 """
@@ -25,6 +26,8 @@ def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> No
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    folds = max(c["folds"] for c in summary.configs)
+    complete = [c for c in summary.configs if c["folds"] == folds]  # scored on every fold
     partitions = list(dict.fromkeys(c["partition"] for c in summary.configs))
     orders = sorted({c["order"] for c in summary.configs})
     rows = (
@@ -40,11 +43,7 @@ def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> No
             ax = axes[i, j]
             for n, order in enumerate(orders):
                 pts = sorted(
-                    (
-                        c
-                        for c in summary.configs
-                        if c["partition"] == partition and c["order"] == order
-                    ),
+                    (c for c in complete if c["partition"] == partition and c["order"] == order),
                     key=lambda c: c["regions"],
                 )
                 if not pts:

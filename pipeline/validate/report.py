@@ -90,7 +90,7 @@ def _line(c: dict[str, Any]) -> str:
     m, s = c["mean"], c["std"]
     return (
         f"| {c['partition']} | {c['order']} | {c['regions']}"
-        f"{' (' + c['grid_shape'] + ')' if c['grid_shape'] else ''} "
+        f"{' (' + c['grid_shape'] + ')' if c['grid_shape'] else ''} | {c['folds']} "
         f"| {m['forward_mean_mm']:.3f} ± {s['forward_mean_mm']:.3f} | {m['forward_p95_mm']:.3f} "
         f"| {m['ik_alpha_error']:.2f} ± {s['ik_alpha_error']:.2f} | {m['ik_residual_mm']:.3f} "
         f"| {m['fit_s'] * 1e3:.1f} | {m['ik_query_s'] * 1e6:.1f} |"
@@ -139,15 +139,17 @@ def write_report(
         ]
         for partition, cross in summary.crossover.items():
             bf = summary.best_first_order.get(partition)
-            reach = f"{cross['regions']}" if cross else "not reached"
-            reach_err = f"{cross['mean']['forward_mean_mm']:.3f}" if cross else "–"
-            bf_txt = f"{bf['regions']} regions" if bf else "–"
-            lines.append(
-                f"| {partition} | {reach} | {reach_err} | {bf_txt} | "
-                f"{bf['mean']['forward_mean_mm']:.3f} | {bf['mean']['ik_alpha_error']:.2f} |"
-                if bf
-                else f"| {partition} | {reach} | {reach_err} | – | – | – |"
+            reach = (
+                f"{cross['regions']} | {cross['mean']['forward_mean_mm']:.3f}"
+                if cross
+                else "not reached | –"
             )
+            best_txt = (
+                f"{bf['regions']} regions | {bf['mean']['forward_mean_mm']:.3f} | {bf['mean']['ik_alpha_error']:.2f}"
+                if bf
+                else "– | – | –"
+            )
+            lines.append(f"| {partition} | {reach} | {best_txt} |")
         globals_first = [c for c in summary.configs if c["regions"] == 1 and c["order"] == 1]
         firsts = [c for c in summary.best_first_order.values() if c is not None]
         if globals_first and firsts:
@@ -172,8 +174,8 @@ def write_report(
         "",
         "## All configurations (mean ± std over folds)",
         "",
-        "| partition | order | regions | forward mean [mm] | forward p95 [mm] | IK control error [steps] | IK residual [mm] | fit [ms] | IK query [µs] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| partition | order | regions | folds | forward mean [mm] | forward p95 [mm] | IK control error [steps] | IK residual [mm] | fit [ms] | IK query [µs] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     lines += [
         _line(c)

@@ -15,17 +15,11 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
+from pipeline.validate.study import CV_COLUMNS
 
 __all__ = ["METRICS", "SELECT_BY", "Summary", "summarise"]
 
-METRICS = (
-    "forward_mean_mm",
-    "forward_p95_mm",
-    "ik_alpha_error",
-    "ik_residual_mm",
-    "fit_s",
-    "ik_query_s",
-)
+METRICS = CV_COLUMNS[4:]  # every scored column of cv.csv
 SELECT_BY = ("forward_mean_mm", "ik_alpha_error")
 
 
