@@ -11,7 +11,7 @@ from extract_recording import write_recording
 from extract_scenes import default_lens, finger_markers, render, to_camera, wall_scene
 
 from pipeline.errors import ExtractError, RecordingError
-from pipeline.extract.reader import index_recording
+from pipeline.extract.index import index_recording
 from pipeline.extract.stage import run_extract
 from pipeline.extract.tasks import Settings
 from pipeline.table import read_table
@@ -137,7 +137,7 @@ def test_a_file_that_is_not_mcap_is_refused(tmp_path):
 
 def test_a_missing_topic_lists_the_available_ones(recording, tmp_path):
     """Without the sample-event topic the error lists what the recording has."""
-    from pipeline.extract.reader import Layout
+    from pipeline.extract.index import Layout
 
     path = recording[0]
     with pytest.raises(RecordingError, match=r"available: \[.*/cam0/color/image_raw"):

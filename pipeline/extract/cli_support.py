@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.extract.config import settings_from_params
-from pipeline.extract.reader import index_recording
+from pipeline.extract.index import index_recording
 from pipeline.extract.stage import ExtractSummary, run_extract
 
 __all__ = ["run_from_params", "print_summary"]

@@ -19,8 +19,8 @@ from pipeline.extract.body import Body
 from pipeline.extract.centerline import CenterlineConfig
 from pipeline.extract.detect import DetectConfig
 from pipeline.extract.fusion import FusionConfig
+from pipeline.extract.index import RecordingIndex
 from pipeline.extract.markers3d import Marker3DConfig
-from pipeline.extract.reader import RecordingIndex
 from pipeline.extract.registration import RegistrationConfig
 from pipeline.extract.tasks import Settings
 from pipeline.params import section

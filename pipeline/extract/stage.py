@@ -23,7 +23,7 @@ import numpy as np
 from pipeline._io import sha256_file
 from pipeline.errors import ExtractError, TableError
 from pipeline.extract import _parallel
-from pipeline.extract.reader import RecordingIndex, index_recording
+from pipeline.extract.index import RecordingIndex, index_recording
 from pipeline.extract.registration import CameraRegistration
 from pipeline.extract.tasks import (
     SampleResult,

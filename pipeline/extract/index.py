@@ -1,0 +1,362 @@
+"""The index of an MCAP recording: its chunks, complete samples, cameras and metadata.
+
+A recording (see :mod:`pipeline.record`) holds per camera ``/camI/color/image_raw``,
+``/camI/aligned_depth_to_color/image_raw`` and ``/camI/color/camera_info`` in Foxglove's
+protobuf schemas, JSON sample start/end events, and a metadata record describing the rig.
+
+:func:`index_recording` finds every chunk (offset and time range) and every complete sample.
+With an intact summary section its chunk index gives the chunks, and only chunks holding event
+or calibration messages are opened. Without one (a recording cut short) the file is scanned
+record by record up to the last complete record. A chunk that fails its CRC or does not
+decompress is marked bad. :mod:`reader` then seeks straight to the chunks a worker needs.
+
+Reference: the MCAP specification, https://mcap.dev/spec.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
+
+from pipeline.errors import RecordingError
+from pipeline.extract import _decode
+from pipeline.rig.camera import Intrinsics
+
+__all__ = [
+    "Layout",
+    "ChunkRef",
+    "SampleRef",
+    "RecordingIndex",
+    "index_recording",
+    "open_recording",
+    "read_chunk",
+    "chunk_records",
+]
+
+MAGIC = b"\x89MCAP0\r\n"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Topic names of a recording (RealSense ROS naming).
+
+    Attributes:
+        color: Colour topic template, ``{cam}`` replaced by ``cam0``, ``cam1``, ...
+        depth: Aligned-depth topic template.
+        info: Camera-calibration topic template.
+        events: Topic of the JSON sample start/end events.
+    """
+
+    color: str = "/{cam}/color/image_raw"
+    depth: str = "/{cam}/aligned_depth_to_color/image_raw"
+    info: str = "/{cam}/color/camera_info"
+    events: str = "/softik/sample"
+
+    def camera_of(self, topic: str) -> tuple[str, str] | None:
+        """(camera, kind) of a camera topic, kind in ``color``/``depth``/``info``; else None."""
+        for kind in ("color", "depth", "info"):
+            head, _, tail = getattr(self, kind).partition("{cam}")
+            if (
+                topic.startswith(head)
+                and topic.endswith(tail)
+                and len(topic) > len(head) + len(tail)
+            ):
+                cam = topic[len(head) : len(topic) - len(tail)]
+                if "/" not in cam:
+                    return cam, kind
+        return None
+
+
+@dataclass(frozen=True)
+class ChunkRef:
+    """A chunk of the recording: file offset of its record, log-time range [ns], and health."""
+
+    offset: int
+    start: int
+    end: int
+    ok: bool = True
+
+
+@dataclass(frozen=True)
+class SampleRef:
+    """One sample: index, motor positions [steps], split and log-time window [start, end] [ns]."""
+
+    index: int
+    alpha: tuple[float, ...]
+    split: str
+    start: int
+    end: int
+
+
+@dataclass(frozen=True)
+class RecordingIndex:
+    """Everything about a recording except its frames.
+
+    Attributes:
+        path: The recording.
+        size: File size [bytes].
+        chunks: Every chunk found, in file order.
+        samples: Complete samples (start and end events seen), in recording order.
+        cameras: Camera names with colour, depth and calibration topics.
+        lenses: Colour lens per camera (from ``camera_info``).
+        depth_scales: Metres per depth unit per camera.
+        channels: Channel id -> (topic, schema name, message encoding).
+        metadata: The recording's metadata records, by name (values JSON-decoded when possible).
+        topics: Every topic in the recording.
+        planned: Number of samples the recording was meant to hold (-1 if unknown).
+        damage: Human-readable notes on damage found while indexing.
+    """
+
+    path: str
+    size: int
+    chunks: tuple[ChunkRef, ...]
+    samples: tuple[SampleRef, ...]
+    cameras: tuple[str, ...]
+    lenses: dict[str, Intrinsics]
+    depth_scales: dict[str, float]
+    channels: dict[int, tuple[str, str, str]]
+    metadata: dict[str, Any]
+    topics: tuple[str, ...]
+    planned: int = -1
+    damage: tuple[str, ...] = field(default=())
+
+
+def open_recording(path: str | os.PathLike[str]) -> io.BufferedReader:
+    p = Path(path)
+    if not p.is_file():
+        raise RecordingError(
+            f"recording {str(p)!r} not found; record one with `softik record --out {p}`"
+        )
+    fh = open(p, "rb")
+    if fh.read(8) != MAGIC:
+        fh.close()
+        raise RecordingError(
+            f"{p} is not an MCAP file (bad magic bytes); pass a recording made by `softik record`"
+        )
+    return fh
+
+
+def read_chunk(fh: io.BufferedReader, offset: int) -> Chunk:
+    """The chunk record at byte ``offset`` of an open recording."""
+    fh.seek(offset + 9)
+    return Chunk.read(ReadDataStream(fh))
+
+
+def chunk_records(chunk: Chunk) -> list[Any] | None:
+    """The records inside a chunk, or None when it fails its CRC or does not decompress."""
+    try:
+        return breakup_chunk(chunk, validate_crc=True)
+    except Exception:  # noqa: BLE001  (zstd, CRC and parse errors all mean: this chunk is damaged)
+        return None
+
+
+def _scan(
+    fh: io.BufferedReader, size: int
+) -> tuple[list[ChunkRef], list[Metadata], list[Any], list[str]]:
+    """Walk the top-level records from the start: chunks (not opened), metadata, schemas and channels."""
+    chunks: list[ChunkRef] = []
+    metas: list[Metadata] = []
+    defs: list[Any] = []
+    notes: list[str] = []
+    pos = 8
+    head = struct.Struct("<BQ")
+    while pos + 9 <= size:
+        fh.seek(pos)
+        opcode, length = head.unpack(fh.read(9))
+        if pos + 9 + length > size:
+            notes.append(
+                f"record at byte {pos} is cut short ({size - pos - 9} of {length} bytes): the file ends mid-record"
+            )
+            break
+        if opcode == Opcode.CHUNK:
+            start, end = struct.unpack("<QQ", fh.read(16))
+            chunks.append(ChunkRef(pos, start, end))
+        elif opcode == Opcode.METADATA:
+            metas.append(Metadata.read(ReadDataStream(io.BytesIO(fh.read(length)))))
+        elif opcode == Opcode.SCHEMA:
+            defs.append(Schema.read(ReadDataStream(io.BytesIO(fh.read(length)))))
+        elif opcode == Opcode.CHANNEL:
+            defs.append(Channel.read(ReadDataStream(io.BytesIO(fh.read(length)))))
+        elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
+            break
+        elif opcode == 0 or opcode > 0x0F:
+            notes.append(
+                f"unknown record opcode {opcode:#x} at byte {pos}: the file is corrupted from there"
+            )
+            break
+        pos += 9 + length
+    return chunks, metas, defs, notes
+
+
+def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> RecordingIndex:
+    """Index a recording: chunks, complete samples, cameras, calibrations and metadata.
+
+    Raises:
+        RecordingError: The file is missing, not MCAP, or holds no sample or camera topics.
+        ExtractError: A camera stream has an encoding extraction cannot read.
+    """
+    size = os.path.getsize(path)
+    with open_recording(path) as fh:
+        summary = None
+        try:
+            fh.seek(0)
+            summary = SeekingReader(fh).get_summary()
+        except (McapError, ValueError, struct.error, EOFError, OSError):
+            summary = None  # no intact summary (cut short): scan the file instead
+        notes: list[str] = []
+        if summary is not None and summary.chunk_indexes:
+            chunks = [
+                ChunkRef(c.chunk_start_offset, c.message_start_time, c.message_end_time)
+                for c in summary.chunk_indexes
+            ]
+            chunks.sort(key=lambda c: c.offset)
+            channels = dict(summary.channels)
+            schemas = dict(summary.schemas)
+            fh.seek(0)
+            metas = list(SeekingReader(fh).iter_metadata())
+            wanted_chunks = {
+                c.chunk_start_offset
+                for c in summary.chunk_indexes
+                if any(
+                    channels[i].topic == layout.events
+                    or (layout.camera_of(channels[i].topic) or ("", ""))[1] == "info"
+                    for i in c.message_index_offsets
+                    if i in channels
+                )
+            }
+        else:
+            chunks, metas, defs, notes = _scan(fh, size)
+            schemas = {d.id: d for d in defs if isinstance(d, Schema)}
+            channels = {d.id: d for d in defs if isinstance(d, Channel)}
+            wanted_chunks = {c.offset for c in chunks}
+        events: list[dict[str, Any]] = []
+        infos: dict[str, Any] = {}
+        checked: list[ChunkRef] = []
+        for ref in chunks:
+            if ref.offset not in wanted_chunks:
+                checked.append(ref)
+                continue
+            records = chunk_records(read_chunk(fh, ref.offset))
+            if records is None:
+                notes.append(
+                    f"chunk at byte {ref.offset} is damaged (bad CRC or compression); its messages are lost"
+                )
+                checked.append(ChunkRef(ref.offset, ref.start, ref.end, ok=False))
+                continue
+            checked.append(ref)
+            for rec in records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Message) and rec.channel_id in channels:
+                    topic = channels[rec.channel_id].topic
+                    if topic == layout.events:
+                        events.append(_decode.event(rec.data, rec.log_time))
+                    else:
+                        cam = layout.camera_of(topic)
+                        if cam and cam[1] == "info" and cam[0] not in infos:
+                            schema = schemas.get(channels[rec.channel_id].schema_id)
+                            infos[cam[0]] = _decode.calibration(
+                                schema.name if schema else "",
+                                channels[rec.channel_id].message_encoding,
+                                rec.data,
+                                topic,
+                            )
+    chan_info = {
+        cid: (
+            ch.topic,
+            schemas[ch.schema_id].name if ch.schema_id in schemas else "",
+            ch.message_encoding,
+        )
+        for cid, ch in channels.items()
+    }
+    topics = tuple(sorted({t for t, _, _ in chan_info.values()}))
+    metadata = {m.name: {k: _maybe_json(v) for k, v in m.metadata.items()} for m in metas}
+    return _assemble(
+        str(path), size, checked, events, infos, chan_info, metadata, topics, layout, notes
+    )
+
+
+def _maybe_json(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def _assemble(
+    path, size, chunks, events, infos, chan_info, metadata, topics, layout, notes
+) -> RecordingIndex:
+    if not topics and notes:
+        raise RecordingError(
+            f"{path}: nothing usable to extract ({'; '.join(notes)}); re-record it"
+        )
+    if layout.events not in topics:
+        raise RecordingError(
+            f"{path}: topic {layout.events!r} (sample events) not in recording; available: {list(topics)}"
+        )
+    found: dict[str, set[str]] = {}
+    for t in topics:
+        cam = layout.camera_of(t)
+        if cam:
+            found.setdefault(cam[0], set()).add(cam[1])
+    cameras = tuple(sorted(c for c, kinds in found.items() if kinds >= {"color", "depth", "info"}))
+    if not cameras:
+        want = [
+            layout.color.format(cam="cam0"),
+            layout.depth.format(cam="cam0"),
+            layout.info.format(cam="cam0"),
+        ]
+        raise RecordingError(
+            f"{path}: no camera with colour, aligned depth and camera_info topics (like {want}); available: {list(topics)}"
+        )
+    for _cid, (topic, schema, enc) in chan_info.items():
+        cam = layout.camera_of(topic)
+        if cam and cam[1] in ("color", "depth"):
+            _decode.check_image_channel(schema, enc, topic)
+    starts: dict[int, dict[str, Any]] = {}
+    samples: list[SampleRef] = []
+    for ev in sorted(events, key=lambda e: e["log_time"]):
+        if ev["event"] == "start":
+            starts[ev["sample"]] = ev
+        elif ev["event"] == "end" and ev["sample"] in starts:
+            st = starts.pop(ev["sample"])
+            samples.append(
+                SampleRef(
+                    int(ev["sample"]),
+                    tuple(st["alpha"]),
+                    str(st["split"]),
+                    int(st["log_time"]),
+                    int(ev["log_time"]),
+                )
+            )
+    lenses = {cam: infos[cam] for cam in cameras if cam in infos}
+    scales = _decode.depth_scales(metadata, cameras)
+    planned = _decode.planned_samples(metadata)
+    return RecordingIndex(
+        path=path,
+        size=size,
+        chunks=tuple(chunks),
+        samples=tuple(samples),
+        cameras=tuple(c for c in cameras if c in lenses),
+        lenses=lenses,
+        depth_scales=scales,
+        channels=chan_info,
+        metadata=metadata,
+        topics=topics,
+        planned=planned,
+        damage=tuple(notes),
+    )
