@@ -179,11 +179,13 @@ def fit_marker_plane(
         return None
     pix = np.stack([uu[keep] + x0, vv[keep] + y0], axis=1).astype(np.float64)
     rays = lens.pixel_rays(pix)  # (n, 2)
-    a = np.column_stack([rays, np.ones(len(rays))])
-    coef, *_ = np.linalg.lstsq(a, 1.0 / zs[keep], rcond=None)
+    a = np.column_stack([rays, np.ones(len(rays))])  # (n, 3)
+    try:
+        coef = np.linalg.solve(a.T @ a, a.T @ (1.0 / zs[keep]))  # normal equations, 3 unknowns
+    except np.linalg.LinAlgError:
+        return None
     resid = zs[keep] - 1.0 / (a @ coef)
-    sigma = float(_MAD_TO_SIGMA * np.median(np.abs(resid - np.median(resid))))
-    return PlaneFit(coef=coef, sigma=max(sigma, float(np.std(resid)) / 2), n=int(keep.sum()))
+    return PlaneFit(coef=coef, sigma=float(np.std(resid)), n=int(keep.sum()))
 
 
 def _pnp(rays: np.ndarray, size: float) -> list[tuple[np.ndarray, np.ndarray]]:
