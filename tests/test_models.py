@@ -13,7 +13,7 @@ from pipeline.models import FitConfig, FitData, fit_model, grid_partition, kmean
 from pipeline.runtime.model import LocalPolyModel
 from pipeline.table import make_table
 
-CONFIGS = [("grid", 4, None), ("grid", 6, (3, 2)), ("kmeans", 5, None), ("tree", 4, None)]
+CONFIGS = [("grid", 4, None), ("grid", 6, (3, 2)), ("kmeans", 3, None), ("tree", 4, None)]
 
 
 @pytest.mark.parametrize("order", [1, 2, 3, 4, 5])
@@ -193,7 +193,7 @@ def test_artifact_round_trips_with_identical_bytes(tmp_path):
 
 
 def test_bad_inputs_get_fit_errors():
-    """Empty data, an all-NaN marker, a starved region and an unknown partition are refused."""
+    """Empty data, an all-NaN marker, a starved or degenerate region and an unknown partition are refused."""
     alpha = grid_alpha()
     shapes = polynomial_shapes(alpha, 1)
     with pytest.raises(FitError, match="no samples"):
@@ -207,6 +207,9 @@ def test_bad_inputs_get_fit_errors():
             data_for(alpha, shapes),
             FitConfig(order=5, partition="grid", grid_shape=(10, 8), regions=80),
         )
+    with pytest.raises(FitError, match="determine only 3 of the 6 coefficients"):
+        one_line = np.stack([alpha[:, 0], np.full(alpha.shape[0], 500.0)], axis=1)
+        fit_model(data_for(one_line, shapes), FitConfig(order=2, partition="grid", regions=1))
     with pytest.raises(FitError, match="unknown partition 'voronoi'"):
         FitConfig(partition="voronoi")
 
