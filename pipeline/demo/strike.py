@@ -13,7 +13,8 @@ Per ball (``softik demo strike``):
    (:mod:`pipeline.demo.cameras`, extract's registration). Nothing here reads the simulator.
 3. **Solve.** The tip goal is the point of the ball's surface facing the tip: ĉ − r u, u the
    unit vector from the bundle's predicted rest tip to ĉ; ``IKBundle.solve_tip`` gives whole
-   steps.
+   steps. Higher-order bundles are solved with the ``"best"`` region policy: the selector tree
+   is grown on whole shapes and is no guide for a tip-only goal.
 4. **Strike.** The command goes to the virtual motor board over its serial line, exactly as a
    controller would send it; the board reports the settled positions.
 5. **Measure.** The simulator at the board's physical positions gives the tip marker's true
@@ -205,7 +206,8 @@ def run_strikes(
     if balls < 1:
         raise ConfigError(f"--balls must be >= 1; got {balls}")
     config = strike_config(dict(params.get("demo", {}).get("strike", {})), seed=seed)
-    bundle = IKBundle.load(bundle_path)
+    # tip goals leave most of the shape out: the selector tree, grown on whole shapes, is no guide
+    bundle = IKBundle.load(bundle_path, policy="best")
     finger = load_finger(params)
     ids = [int(i) for i in bundle.marker_ids]
     check_bundle_matches(finger, ids, bundle.manifest, str(bundle_path))

@@ -9,7 +9,10 @@ is between the shape the robot then really takes and the target:
   with :mod:`pipeline.models` on the same shape table and solved by the runtime's
   higher-order solver (first-order start, projected Levenberg–Marquardt);
 * **oracle** – IK on the simulator itself (:mod:`pipeline.evaluate.oracle`), warm-started
-  from the bundle's answer: the accuracy limit of the robot at whole steps.
+  from the bundle's answer and from the command of the training sample whose measured shape is
+  nearest to the goal (the better of the two is kept; a slack tendon makes the objective flat
+  along that motor, where one local search can stall): the accuracy limit of the robot at
+  whole steps.
 
 Per target, the *shape error* is the mean distance over the model's markers and the *tip
 error* the distance of the model's tip marker (its last), both in mm. Everything between the
@@ -48,6 +51,7 @@ __all__ = [
 ]
 
 METHODS = ("bundle", "global", "oracle")
+STAGE_VERSION = 2  # bump when the evaluation itself changes, so old reports are redone
 
 
 def stats(values: np.ndarray) -> dict[str, float]:
@@ -146,6 +150,20 @@ def _apply(
     return float(d.mean()), float(d[-1])
 
 
+def _nearest_sample(table: ShapeTable, goal: np.ndarray) -> np.ndarray:
+    """The command of the training sample whose measured shape is nearest to ``goal`` [steps]."""
+    d = np.asarray(table.shapes) - goal  # (S, N), NaN where unseen
+    return np.asarray(table.alpha)[int(np.argmin(np.nanmean(d * d, axis=1)))]
+
+
+def _unique(starts: list[np.ndarray]) -> list[np.ndarray]:
+    out: list[np.ndarray] = []
+    for a in starts:
+        if not any(np.array_equal(a, b) for b in out):
+            out.append(a)
+    return out
+
+
 def _command(finger: VirtualFinger, alpha: np.ndarray) -> np.ndarray:
     """Whole steps within the motor limits."""
     lo, hi = np.array(finger.motors.min_steps), np.array(finger.motors.max_steps)
@@ -203,11 +221,21 @@ def run_closed_loop(
             goal = targets.shapes[i]
             a_bundle = _command(finger, bundle.solve(goal, round_steps=True).alpha)
             a_global = _command(finger, solver.solve(goal, round_steps=True).alpha)
-            oracle = solve_oracle(
-                finger, ids, goal, a_bundle, step=config.oracle_step,
-                iterations=config.oracle_iterations, polish=config.oracle_polish, box=box,
-            )  # fmt: skip
-            sims += oracle.simulations
+            runs = [
+                solve_oracle(
+                    finger,
+                    ids,
+                    goal,
+                    start,
+                    step=config.oracle_step,
+                    iterations=config.oracle_iterations,
+                    polish=config.oracle_polish,
+                    box=box,
+                )  # fmt: skip
+                for start in _unique([a_bundle, _nearest_sample(table, goal)])
+            ]
+            oracle = min(runs, key=lambda r: r.objective)
+            sims += sum(r.simulations for r in runs)
             for m, a in zip(METHODS, (a_bundle, a_global, oracle.alpha), strict=True):
                 cols[m].append((a, *_apply(finger, a, targets, i, ids)))
             step()
@@ -240,6 +268,7 @@ def inputs_provenance(
 ) -> dict[str, Any]:
     """What decides whether a closed-loop report is up to date."""
     return {
+        "stage_version": STAGE_VERSION,
         "bundle": Path(bundle_path).name,
         "bundle_sha256": sha256_file(bundle_path),
         "table": Path(table_path).name,

@@ -87,7 +87,8 @@ def closed_loop_markdown(data: dict[str, Any], describe: str) -> str:
     lines += [
         "",
         f"The oracle searches the simulator itself ({sims:.1f} simulations per target), warm-started "
-        "from the bundle's answer: it is the accuracy limit of the robot at whole motor steps.",
+        "from the bundle's answer and from the nearest training sample: it is the accuracy limit of "
+        "the robot at whole motor steps.",
         "",
         "![closed-loop error histograms](closed_loop.png)",
         "",
