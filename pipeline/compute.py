@@ -4,7 +4,8 @@ A study (cross-validation folds, extraction chunks) is a list of independent tas
 picklable value handed to a pure, top-level function. :func:`map_tasks` runs them on
 ``workers`` processes and returns the results in task order, so the output never depends on
 scheduling. One worker (or one task) runs inline, without a pool. Each worker limits BLAS to
-one thread, so W workers use W cores. The Dask backend plugs in behind the same function.
+one thread, so W workers use W cores. Given a :class:`~pipeline.cluster.ClusterConfig`, the
+same tasks run on a Dask cluster instead (:mod:`pipeline.cluster`), with the same results.
 """
 
 from __future__ import annotations
@@ -12,9 +13,12 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from pipeline.errors import ConfigError
+
+if TYPE_CHECKING:
+    from pipeline.cluster import ClusterConfig
 
 __all__ = ["resolve_workers", "map_tasks"]
 
@@ -42,6 +46,8 @@ def map_tasks(
     tasks: Sequence[T],
     workers: int = 0,
     progress: Callable[[int], Any] | None = None,
+    *,
+    cluster: ClusterConfig | None = None,
 ) -> list[R]:
     """Apply ``fn`` to every task, in parallel, and return the results in task order.
 
@@ -50,11 +56,16 @@ def map_tasks(
         tasks: The tasks, each picklable.
         workers: Processes to use; 0 means one per core, 1 runs inline.
         progress: Called with the number of tasks finished so far, after each one.
+        cluster: Run on this Dask cluster instead (``workers`` is then ignored).
 
     Raises:
         Whatever ``fn`` raised for the first failed task (in task order); the pool is shut
-        down first.
+        down first. On a cluster, see :func:`pipeline.cluster.map_on_cluster`.
     """
+    if cluster is not None:
+        from pipeline.cluster import map_on_cluster
+
+        return map_on_cluster(fn, tasks, cluster, progress)
     n = resolve_workers(workers)
     if n == 1 or len(tasks) <= 1:
         out = []

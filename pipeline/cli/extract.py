@@ -12,7 +12,12 @@ from pipeline.cli import _common, app
 
 @app.command("extract")
 def extract(
-    recording: Annotated[Path, typer.Argument(help="Recording, e.g. data/raw/default.mcap.")],
+    recording: Annotated[
+        str,
+        typer.Argument(
+            help="Recording: a path such as data/raw/default.mcap, or an fsspec URL (file://, s3://)."
+        ),
+    ],
     out: Annotated[
         Path, typer.Option("--out", help="Shape table to write, e.g. data/shapes/default.parquet.")
     ],
@@ -25,11 +30,20 @@ def extract(
             "--workers", help="Worker processes (default: [compute] workers; 0 = all cores)."
         ),
     ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="Run on the Dask cluster at tcp://HOST:PORT (default: [compute] scheduler; '' = local).",
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Extract one shape vector per sample: register the cameras, find the markers, fuse them."""
     from pipeline.extract.cli_support import print_summary, run_from_params
 
     params = _common.params()
-    summary = run_from_params(recording, out, params, mode=mode, workers=workers, quiet=quiet)
+    summary = run_from_params(
+        recording, out, params, mode=mode, workers=workers, scheduler=scheduler, quiet=quiet
+    )
     print_summary(summary, out)

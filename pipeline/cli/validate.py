@@ -21,9 +21,17 @@ def validate(
     selected: Annotated[Path, typer.Option("--selected", help="Where to write the chosen configuration.")] = Path(
         "models/selected.json"
     ),
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="Run the folds on the Dask cluster at tcp://HOST:PORT (default: [compute] scheduler; '' = local).",
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
+    from pipeline.cluster import cluster_from_params
     from pipeline.models.artifact import config_from_params
     from pipeline.params import section
     from pipeline.validate import StudyConfig, validate_file
@@ -42,9 +50,12 @@ def validate(
         ik_samples_iterative=int(v.get("ik_samples_iterative", 10)),
     )
     workers = int(section(p, "compute").get("workers", 0))
+    cluster = cluster_from_params(section(p, "compute"), scheduler)
     select_by = str(v.get("select_by", "forward_mean_mm"))
     if quiet:
-        result = validate_file(table, out, config, selected=selected, select_by=select_by, workers=workers)
+        result = validate_file(
+            table, out, config, selected=selected, select_by=select_by, workers=workers, cluster=cluster
+        )
     else:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
@@ -56,7 +67,7 @@ def validate(
             TimeRemainingColumn(),
             transient=True,
         ) as bar:
-            job = bar.add_task("cross-validating", total=None)
+            job = bar.add_task("cross-validating" if cluster is None else f"cross-validating on {cluster.address}", total=None)
             result = validate_file(
                 table,
                 out,
@@ -65,6 +76,7 @@ def validate(
                 select_by=select_by,
                 workers=workers,
                 progress=lambda done, total: bar.update(job, completed=done, total=total),
+                cluster=cluster,
             )
     if result.up_to_date:
         typer.echo(f"{out} is up to date")
@@ -73,7 +85,8 @@ def validate(
     assert s is not None
     b = s.best
     typer.echo(
-        f"{result.rows} (configuration, fold) scores in {result.seconds:.1f} s on {result.workers} workers"
+        f"{result.rows} (configuration, fold) scores in {result.seconds:.1f} s "
+        f"{f'on {result.workers} workers' if cluster is None else f'on the Dask cluster at {cluster.address}'}"
         f" ({result.skipped} skipped); wrote {out}/cv.csv, fig5.png, report.md and {selected}"
     )
     typer.echo(

@@ -22,15 +22,21 @@ def run_from_params(
     *,
     mode: str | None = None,
     workers: int | None = None,
+    scheduler: str | None = None,
     quiet: bool = False,
 ) -> ExtractSummary:
-    """Run the stage with settings from ``params`` (``mode`` and ``workers`` override them)."""
+    """Run the stage with settings from ``params`` (``mode``, ``workers`` and ``scheduler``
+    override them; a scheduler, from here or ``[compute] scheduler``, runs it on that Dask
+    cluster)."""
+    from pipeline.cluster import cluster_from_params
+
     params = dict(params)
     if mode is not None:
         params["extract"] = {**params.get("extract", {}), "mode": mode}
     index = index_recording(recording)
     mode_, batch, settings, record = settings_from_params(params, index)
     n_workers = int(params.get("compute", {}).get("workers", 0)) if workers is None else workers
+    cluster = cluster_from_params(params.get("compute", {}), scheduler)
 
     def go(progress: Callable[[int, int], None] | None = None) -> ExtractSummary:
         return run_extract(
@@ -43,6 +49,7 @@ def run_from_params(
             batch=batch,
             index=index,
             progress=progress,
+            cluster=cluster,
         )
 
     if quiet or not sys.stderr.isatty():
@@ -56,7 +63,7 @@ def run_from_params(
     )
 
     with Progress(
-        TextColumn("extract"),
+        TextColumn("extract" if cluster is None else f"extract on {cluster.address}"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeRemainingColumn(),

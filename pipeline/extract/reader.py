@@ -13,7 +13,8 @@ whatever the file's size:
    file is scanned record by record up to the last complete chunk. A chunk that fails its CRC
    or does not decompress is marked bad.
 2. :func:`iter_samples` seeks straight to the chunks that cover a range of samples (the
-   ``(path, range)`` task of a worker) and yields each sample's frames as soon as its end
+   ``(path, range)`` task of a worker, which opens ``path`` itself: a local path or an
+   fsspec URL, :mod:`pipeline.extract.source`) and yields each sample's frames as soon as its end
    event has passed. A sample touching a bad chunk is reported lost, not guessed.
 
 Reference: the MCAP specification, https://mcap.dev/spec.
@@ -27,8 +28,7 @@ import os
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -39,7 +39,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from pipeline.errors import RecordingError
-from pipeline.extract import _decode
+from pipeline.extract import _decode, source
 from pipeline.rig.camera import Intrinsics
 
 __all__ = [
@@ -169,22 +169,17 @@ class SampleFrames:
 # ------------------------------------------------------------------------------------ index
 
 
-def _open(path: str | os.PathLike[str]) -> io.BufferedReader:
-    p = Path(path)
-    if not p.is_file():
-        raise RecordingError(
-            f"recording {str(p)!r} not found; record one with `softik record --out {p}`"
-        )
-    fh = open(p, "rb")
+def _open(path: str | os.PathLike[str]) -> IO[bytes]:
+    fh = source.open_binary(path)
     if fh.read(8) != MAGIC:
         fh.close()
         raise RecordingError(
-            f"{p} is not an MCAP file (bad magic bytes); pass a recording made by `softik record`"
+            f"{path} is not an MCAP file (bad magic bytes); pass a recording made by `softik record`"
         )
     return fh
 
 
-def _read_chunk(fh: io.BufferedReader, offset: int) -> Chunk:
+def _read_chunk(fh: IO[bytes], offset: int) -> Chunk:
     fh.seek(offset + 9)
     return Chunk.read(ReadDataStream(fh))
 
@@ -197,7 +192,7 @@ def _chunk_records(chunk: Chunk) -> list[Any] | None:
         return None
 
 
-def _scan(fh: io.BufferedReader, size: int) -> tuple[list[ChunkRef], list[Metadata], list[str]]:
+def _scan(fh: IO[bytes], size: int) -> tuple[list[ChunkRef], list[Metadata], list[str]]:
     """Walk the top-level records from the start: chunks (not opened) and metadata."""
     chunks: list[ChunkRef] = []
     metas: list[Metadata] = []
@@ -235,7 +230,7 @@ def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> 
         RecordingError: The file is missing, not MCAP, or holds no sample or camera topics.
         ExtractError: A camera stream has an encoding extraction cannot read.
     """
-    size = os.path.getsize(path)
+    size = source.size(path)
     with _open(path) as fh:
         summary = None
         try:

@@ -4,7 +4,9 @@
 2. Index the recording (:mod:`reader`); say how many samples were lost to damage.
 3. Register every camera from the reference markers (:func:`tasks.register_task`).
 4. Extract the samples in parallel, in batches of consecutive samples, one task per batch
-   (:func:`tasks.markers_task`); results come back in sample order whatever the worker count.
+   (:func:`tasks.markers_task`), through :func:`pipeline.compute.map_tasks`: on local worker
+   processes or on a Dask cluster, whose workers open the recording themselves (a shared path
+   or an fsspec URL). Results come back in sample order whatever ran them.
 5. Write the shared shape table (:mod:`pipeline.table`) with calibration, per-marker spread,
    parameters and the recording's sha256 in its metadata.
 """
@@ -16,13 +18,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline._io import sha256_file
+from pipeline.compute import map_tasks
 from pipeline.errors import ExtractError, TableError
-from pipeline.extract import _parallel
+from pipeline.extract import source
 from pipeline.extract.reader import RecordingIndex, index_recording
 from pipeline.extract.registration import CameraRegistration
 from pipeline.extract.tasks import (
@@ -36,6 +38,9 @@ from pipeline.params import params_hash
 from pipeline.table import make_table, read_metadata, write_table
 
 __all__ = ["ExtractSummary", "run_extract"]
+
+if TYPE_CHECKING:
+    from pipeline.cluster import ClusterConfig
 
 STAGE_VERSION = 1
 
@@ -78,6 +83,12 @@ def _is_current(out: Path, sha: str, phash: str) -> bool:
     return src.get("sha256") == sha and prm.get("hash") == phash
 
 
+def _run_batch(task: tuple[Any, ...]) -> list[SampleResult]:
+    """One batch: ``(task function, index, first, stop, settings, registrations)``."""
+    fn, *args = task
+    return fn(*args)
+
+
 def run_extract(
     recording: str | os.PathLike[str],
     out: str | os.PathLike[str],
@@ -89,11 +100,12 @@ def run_extract(
     batch: int = 8,
     index: RecordingIndex | None = None,
     progress: Callable[[int, int], None] | None = None,
+    cluster: ClusterConfig | None = None,
 ) -> ExtractSummary:
     """Extract shape vectors from ``recording`` into the shape table ``out``.
 
     Args:
-        recording: The MCAP recording.
+        recording: The MCAP recording: a path, or an fsspec URL (``file://``, ``s3://``).
         out: The Parquet shape table to write.
         settings: Extraction settings, including the rig's marker sizes and reference markers.
         params: The parameters to record (and hash) in the table.
@@ -102,15 +114,20 @@ def run_extract(
         batch: Samples per task.
         index: The recording's index, if already built.
         progress: Called with (samples done, samples total) as batches finish.
+        cluster: Run the batches on this Dask cluster (``workers`` is then ignored); every
+            worker must reach ``recording`` under the same name.
 
     Raises:
         RecordingError: The recording is missing, not MCAP, or misses a topic.
         ExtractError: No sample could be extracted, or a camera could not be registered.
+        ClusterError: The cluster is unreachable (RecordingError naming the worker when a
+            worker cannot read the recording).
     """
     t0 = time.perf_counter()
-    recording, out = Path(recording), Path(out)
+    recording = str(recording) if source.is_url(recording) else Path(recording)
+    out = Path(out)
     index = index if index is not None else index_recording(recording, settings.layout)
-    sha = sha256_file(recording)
+    sha = source.sha256(recording)
     phash = params_hash({"stage_version": STAGE_VERSION, "mode": mode, "params": params})
     if _is_current(out, sha, phash):
         os.utime(out)  # content is current; a newer mtime tells make so too
@@ -123,13 +140,16 @@ def run_extract(
     regs = register_task(index, settings)
     warnings = [w for r in regs.values() for w in r.warnings] + list(index.damage)
     n = len(index.samples)
-    tasks = [(index, a, min(a + batch, n), settings, regs) for a in range(0, n, batch)]
-    results: list[SampleResult] = []
     task_fn = centerline_task if mode == "centerline" else markers_task
-    for chunk in _parallel.map_ordered(task_fn, tasks, workers=workers):
-        results.extend(chunk)
-        if progress is not None:
-            progress(len(results), n)
+    tasks = [(task_fn, index, a, min(a + batch, n), settings, regs) for a in range(0, n, batch)]
+    chunks = map_tasks(
+        _run_batch,
+        tasks,
+        workers,
+        (lambda done: progress(min(done * batch, n), n)) if progress is not None else None,
+        cluster=cluster,
+    )
+    results: list[SampleResult] = [r for chunk in chunks for r in chunk]
     good = [r for r in results if not r.lost]
     lost = tuple((r.sample, r.lost) for r in results if r.lost)
     planned = max(index.planned, n)
@@ -161,7 +181,7 @@ def run_extract(
         calibration={"cameras": [regs[c].to_json() for c in sorted(regs)]},
         params={"hash": phash, "stage_version": STAGE_VERSION, "values": params},
         source={
-            "path": recording.name,
+            "path": source.name(recording),
             "sha256": sha,
             "samples_planned": planned,
             "samples_lost": [int(s) for s, _ in lost],

@@ -108,7 +108,8 @@ def write_report(
         f"# Cross-validation of `{table}`",
         "",
         f"{folds}-fold cross-validation; table sha256 `{table_sha256[:16]}…`; "
-        f"{len(result.rows)} scored (configuration, fold) pairs in {result.seconds:.1f} s on {result.workers} worker(s).",
+        f"{len(result.rows)} scored (configuration, fold) pairs in {result.seconds:.1f} s "
+        f"{f'on {result.workers} worker(s)' if result.workers else 'on a Dask cluster'}.",
         "",
         "![validation error against number of models](fig5.png)",
         "",

@@ -14,7 +14,7 @@ import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline._io import sha256_file
 from pipeline.models import FitData
@@ -24,6 +24,9 @@ from pipeline.validate.figure import write_fig5
 from pipeline.validate.report import write_cv_csv, write_report, write_selected
 from pipeline.validate.study import StudyConfig, run_study
 from pipeline.validate.summary import Summary, summarise
+
+if TYPE_CHECKING:
+    from pipeline.cluster import ClusterConfig
 
 __all__ = ["ValidateResult", "validate_file"]
 
@@ -42,7 +45,7 @@ class ValidateResult:
         seconds: Wall time of the study [s] (0 when up to date).
         rows: Scored (configuration, fold) pairs.
         skipped: Configurations that could not be fitted.
-        workers: Worker processes used.
+        workers: Local worker processes used (0 on a Dask cluster).
     """
 
     up_to_date: bool
@@ -81,8 +84,12 @@ def validate_file(
     select_by: str = "forward_mean_mm",
     workers: int = 0,
     progress: Callable[[int, int], Any] | None = None,
+    cluster: ClusterConfig | None = None,
 ) -> ValidateResult:
     """Cross-validate the table at ``table_path``; write the reports and the selection.
+
+    With ``cluster``, the study's tasks run on that Dask cluster; this process still reads
+    the table and writes every output, so the workers need no access to either.
 
     Raises:
         TableError: The table is unreadable.
@@ -95,7 +102,7 @@ def validate_file(
     if table_sha and _is_up_to_date(out_dir, selected, provenance):
         return ValidateResult(True, out_dir, selected, None, 0.0, 0, 0, 0)
     data = FitData.from_table(read_table(table_path))
-    result = run_study(data, config, workers, progress)
+    result = run_study(data, config, workers, progress, cluster)
     summary = summarise(result.rows, config.folds, select_by)
     write_cv_csv(out_dir / "cv.csv", result)
     write_fig5(out_dir / "fig5.png", summary, f"{Path(table_path).name}: {config.folds}-fold cross-validation")

@@ -12,7 +12,8 @@ includes that growth; a ``grid`` R is realised as the nearest grid shape
 (:func:`pipeline.models.grid_shape_for`) and reported with its real cell count. An R the
 data cannot support (fewer training samples per region than the order has coefficients) is
 dropped from the sweep; a configuration whose fit still fails (a starved region) is recorded
-as skipped, with the reason. Tasks run through :func:`pipeline.compute.map_tasks`.
+as skipped, with the reason. Tasks run through :func:`pipeline.compute.map_tasks`, on local
+processes or on a Dask cluster; the rows are sorted afterwards, so the result is the same.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from pipeline.models.partitions import grid_shape_for
 from pipeline.runtime.partition import Partition
 from pipeline.validate.ik import solve_goals
 from pipeline.validate.metrics import forward_errors, ik_errors
+
+if TYPE_CHECKING:
+    from pipeline.cluster import ClusterConfig
 
 __all__ = ["DEFAULT_REGIONS", "CV_COLUMNS", "StudyConfig", "StudyResult", "fold_of", "run_study"]
 
@@ -99,7 +103,7 @@ class StudyResult:
             plus ``requested`` (the R asked for) and ``grid_shape`` (grid only).
         skipped: One dict per configuration that could not be fitted, with ``reason``.
         seconds: Wall time of the whole study [s].
-        workers: Worker processes used.
+        workers: Local worker processes used; 0 when the study ran on a Dask cluster.
     """
 
     rows: list[dict[str, Any]]
@@ -216,6 +220,7 @@ def run_study(
     config: StudyConfig,
     workers: int = 0,
     progress: Callable[[int, int], Any] | None = None,
+    cluster: ClusterConfig | None = None,
 ) -> StudyResult:
     """Run the whole study on ``data``.
 
@@ -224,6 +229,7 @@ def run_study(
         config: What to compare.
         workers: Processes (0: one per core).
         progress: Called with (tasks done, tasks total).
+        cluster: Run the tasks on this Dask cluster instead of local processes.
     """
     from pipeline.compute import resolve_workers
 
@@ -252,8 +258,10 @@ def run_study(
             )
     t0 = time.perf_counter()
     total = len(tasks)
-    results = map_tasks(run_task, tasks, workers, (lambda done: progress(done, total)) if progress else None)
+    results = map_tasks(
+        run_task, tasks, workers, (lambda done: progress(done, total)) if progress else None, cluster=cluster
+    )
     rows = [row for r, _ in results for row in r]
     skipped = [entry for _, failed in results for entry in failed]
     rows.sort(key=lambda r: (config.partitions.index(r["partition"]), r["order"], r["regions"], r["fold"]))
-    return StudyResult(rows, skipped, time.perf_counter() - t0, resolve_workers(workers))
+    return StudyResult(rows, skipped, time.perf_counter() - t0, resolve_workers(workers) if cluster is None else 0)
