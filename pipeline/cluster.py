@@ -204,9 +204,14 @@ def map_on_cluster(
             except Exception as e:  # noqa: BLE001  (Dask's KilledWorker, a task's own bug)
                 for f in futures:
                     f.cancel()
+                why = (
+                    "every worker that ran it died (out of memory?)"
+                    if type(e).__name__ == "KilledWorker"
+                    else f"on every attempt ({1 + config.retries})"
+                )
                 raise ClusterError(
-                    f"task {i} of {len(tasks)} ({name}) failed on the cluster at {config.address} "
-                    f"after {config.retries} retries: {type(e).__name__}: {e}"
+                    f"task {i} of {len(tasks)} ({name}) failed on the cluster at {config.address}, "
+                    f"{why}: {type(e).__name__}: {e}"
                 ) from e
             if not ok:
                 for f in futures:

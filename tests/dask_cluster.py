@@ -2,7 +2,8 @@
 
 The scheduler listens on a free port it picks itself (``--port 0``) and publishes its address
 in a scheduler file; every worker is a separate ``dask worker`` process without a nanny (so a
-killed worker stays dead), with one thread, that imports this checkout's ``pipeline``.
+killed worker stays dead), with one thread, that imports this checkout's ``pipeline`` (and
+the test helpers, so tests can send their own functions).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ class LocalDaskCluster:
         self.timeout_s = timeout_s
         self.env = {
             **os.environ,
-            "PYTHONPATH": str(REPO),
+            "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests")]),
             "OMP_NUM_THREADS": "1",
             "MPLBACKEND": "Agg",
         }
@@ -119,3 +120,16 @@ class LocalDaskCluster:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def fail_once(marker: str) -> str:
+    """A task that fails unexpectedly (OSError) the first time it runs, then succeeds."""
+    if not os.path.exists(marker):
+        open(marker, "w").close()
+        raise OSError(f"flaky share: {marker} was not there yet")
+    return marker
+
+
+def always_fail(x: int) -> int:
+    """A task with a bug: it fails on every attempt."""
+    return x // 0

@@ -153,6 +153,16 @@ def test_a_worker_that_cannot_read_the_recording_names_itself_and_the_path(
         map_tasks(_run_batch, tasks, cluster=ClusterConfig(dask_cluster.address))
 
 
+def test_an_unexpected_failure_is_retried_and_then_reported(dask_cluster, tmp_path):
+    """A task failing once is retried and succeeds; one failing every time is a ClusterError."""
+    from dask_cluster import always_fail, fail_once
+
+    marker = str(tmp_path / "seen")
+    assert map_tasks(fail_once, [marker], cluster=ClusterConfig(dask_cluster.address)) == [marker]
+    with pytest.raises(ClusterError, match=r"failed on the cluster .* on every attempt \(2\)"):
+        map_tasks(always_fail, [1, 2], cluster=ClusterConfig(dask_cluster.address, retries=1))
+
+
 def _cv_without_timing(path) -> list[dict[str, str]]:
     return [
         {k: v for k, v in row.items() if k not in TIMING}
