@@ -23,10 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.errors import ConfigError
+from pipeline.extract.body import Body
 from pipeline.extract.registration import CameraRegistration
 from pipeline.rig.camera import Intrinsics
 
-__all__ = ["CenterlineConfig", "Body", "axis_points", "fit_centerline", "Centerline"]
+__all__ = ["CenterlineConfig", "axis_points", "fit_centerline", "Centerline"]
 
 _MAD_TO_SIGMA = 1.4826
 _MAX_POINTS = 3000
@@ -63,25 +64,6 @@ class CenterlineConfig:
             raise ConfigError(
                 "extract.centerline: wall_margin_m >= 0 and chroma_tolerance > 0 are required"
             )
-
-
-@dataclass(frozen=True)
-class Body:
-    """What the rig's build says about the robot and the cube.
-
-    Attributes:
-        base: Clamped base of the backbone [m], cube frame, shape (3,).
-        radius: Outer radius of the robot [m].
-        color: The robot's RGB albedo, shape (3,).
-        cube_lower: Lower corner of the cube's inside [m], shape (3,).
-        cube_upper: Upper corner [m], shape (3,).
-    """
-
-    base: tuple[float, float, float]
-    radius: float
-    color: tuple[float, float, float]
-    cube_lower: tuple[float, float, float]
-    cube_upper: tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -176,7 +158,7 @@ def fit_centerline(points: np.ndarray, body: Body, config: CenterlineConfig) -> 
     for _ in range(config.iterations):
         a = _design(t[keep], config.degree)
         coef, *_ = np.linalg.lstsq(a, d[keep], rcond=None)  # (deg, 3)
-        t_max = float(np.max(t[keep])) * 1.05
+        t_max = float(np.percentile(t[keep], 99.5)) * 1.05
         grid = np.linspace(0.0, t_max, 400)
         curve = _design(grid, config.degree) @ coef  # (400, 3)
         dist2 = ((d[:, None, :] - curve[None, :, :]) ** 2).sum(axis=2)
@@ -187,7 +169,7 @@ def fit_centerline(points: np.ndarray, body: Body, config: CenterlineConfig) -> 
         keep = resid <= 3.0 * scale
         if keep.sum() < 4 * config.degree:
             return None
-    t_end = float(np.max(t[keep]))
+    t_end = float(np.percentile(t[keep], 99.5))  # a stray far point must not stretch the curve
     grid = np.linspace(0.0, t_end, 1000)
     curve = base + _design(grid, config.degree) @ coef
     seg = np.linalg.norm(np.diff(curve, axis=0), axis=1)
