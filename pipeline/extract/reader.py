@@ -192,9 +192,7 @@ def _chunk_records(chunk: Chunk) -> list[Any] | None:
         return None
 
 
-def _scan(
-    fh: IO[bytes], size: int
-) -> tuple[list[ChunkRef], list[Metadata], list[Any], list[str]]:
+def _scan(fh: IO[bytes], size: int) -> tuple[list[ChunkRef], list[Metadata], list[Any], list[str]]:
     """Walk the top-level records from the start: chunks (not opened), metadata, schemas and channels."""
     chunks: list[ChunkRef] = []
     metas: list[Metadata] = []
