@@ -25,7 +25,7 @@ import numpy as np
 from pipeline.compute import map_tasks
 from pipeline.errors import ExtractError, TableError
 from pipeline.extract import source
-from pipeline.extract.reader import RecordingIndex, index_recording
+from pipeline.extract.index import RecordingIndex, index_recording
 from pipeline.extract.registration import CameraRegistration
 from pipeline.extract.tasks import (
     SampleResult,
