@@ -247,3 +247,22 @@ def test_unfinished_segments_of_other_params_are_refused(params, tmp_path):
     p = {**params, "record": {**params["record"], "random": 3}}
     with pytest.raises(RecordingError, match="unfinished recording of other parameters"):
         record(p, out, rig_factory=tiny_rig)
+
+
+def test_damaged_segment_is_dropped_and_recorded_again(params, reference, tmp_path):
+    """A segment whose bytes were damaged fails its CRC at the merge, is removed, and the next run re-records it."""
+    out = tmp_path / "damaged.mcap"
+    with pytest.raises(BoardTimeoutError):
+        record(params, out, faults=Faults(die_at=20), rig_factory=tiny_rig)
+    part = out.with_name("damaged.mcap.parts") / "sample-000000.mcap"
+    data = bytearray(part.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # inside the chunk holding the images
+    part.write_bytes(bytes(data))
+    with pytest.raises(
+        RecordingError,
+        match="sample-000000.mcap is damaged .* it was removed: run the same command again",
+    ):
+        record(params, out, rig_factory=tiny_rig)
+    assert not part.exists() and not out.exists()
+    r = record(params, out, rig_factory=tiny_rig)
+    assert r.recorded >= 1 and out.read_bytes() == reference[0].read_bytes()
