@@ -135,16 +135,14 @@ def main(recording: Path = RECORDING) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
+    top = max(worst * 1.2, 1e-3)
     for j, i in enumerate(ids):
-        ax.hist(
-            err[:, j][np.isfinite(err[:, j])],
-            bins=40,
-            range=(0, max(1.5, p95 * 1.5)),
-            histtype="step",
-            label=f"marker {i}",
-        )
-    ax.axvline(0.5, color="k", ls="--", lw=0.8)
-    ax.axvline(1.5, color="k", ls=":", lw=0.8)
+        col = err[:, j][np.isfinite(err[:, j])]
+        ax.hist(col, bins=40, range=(0, top), histtype="step", label=f"marker {i}")
+    for target, style in ((0.5, "--"), (1.5, ":")):
+        if target <= top:
+            ax.axvline(target, color="k", ls=style, lw=0.8)
+    ax.set_title(f"median {med:.3f} mm (target 0.5), p95 {p95:.3f} mm (target 1.5)", fontsize=9)
     ax.set_xlabel("marker position error vs simulator truth [mm]")
     ax.set_ylabel("samples")
     ax.legend(fontsize=7)

@@ -16,6 +16,7 @@ from pipeline.extract.registration import (
     kabsch,
     register_camera,
 )
+from pipeline.rig.state import MarkerPose
 
 DIST = (0.06, -0.08, 0.0008, -0.0005, 0.02)
 
@@ -130,3 +131,41 @@ def test_registration_recovers_the_camera_pose():
     np.testing.assert_allclose(
         reg.to_cube(r_cam @ (refs[0].center - pos)), refs[0].center, atol=1e-3
     )
+
+
+def test_registration_warns_about_too_few_reference_markers():
+    """With two reference markers in view the pose is still found, with a warning saying so."""
+    lens = default_lens()
+    refs, r_cc, pos = wall_scene()
+    views = ReferenceViews("cam0", lens, refs, Marker3DConfig())
+    color, depth = render(lens, to_camera(refs[:2], r_cc, pos), background_z=0.6)
+    views.add(MarkerDetector(DetectConfig())(color, lens), depth)
+    reg = register_camera(views, RegistrationConfig(warn_markers=3))
+    assert reg.marker_ids == (refs[0].id, refs[1].id)
+    assert any("sees only 2 usable reference markers" in w for w in reg.warnings)
+    assert (
+        np.linalg.norm(reg.position - pos) < 5e-3
+    )  # two coplanar markers: a weak, but usable, pose
+
+
+def test_registration_leaves_out_a_reference_marker_that_moved():
+    """A reference marker glued 1 cm away from its listed pose is left out, with a warning."""
+    lens = default_lens()
+    refs, r_cc, pos = wall_scene()
+    moved = [
+        *refs[:-1],
+        MarkerPose(
+            refs[-1].id,
+            refs[-1].center + [0.01, 0, 0],
+            refs[-1].normal,
+            refs[-1].x_axis,
+            refs[-1].size,
+        ),
+    ]
+    views = ReferenceViews("cam0", lens, refs, Marker3DConfig())
+    color, depth = render(lens, to_camera(moved, r_cc, pos), background_z=0.6)
+    views.add(MarkerDetector(DetectConfig())(color, lens), depth)
+    reg = register_camera(views, RegistrationConfig(warn_markers=3))
+    assert refs[-1].id not in reg.marker_ids
+    assert any(f"reference marker {refs[-1].id} disagrees" in w for w in reg.warnings)
+    assert np.linalg.norm(reg.position - pos) < 1e-3

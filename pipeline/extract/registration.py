@@ -218,9 +218,9 @@ def _solve(
 def register_camera(views: ReferenceViews, config: RegistrationConfig) -> CameraRegistration:
     """Estimate one camera's pose from its pooled reference-marker views.
 
-    A reference marker whose own reprojection RMS is more than three times the median and above
-    ``max_reprojection_px`` (partly hidden, or seen at a grazing angle) is left out and the pose
-    solved again, as long as ``warn_markers`` markers remain.
+    While the reprojection RMS exceeds ``max_reprojection_px`` and more than ``warn_markers``
+    markers remain, the marker whose removal at least halves the RMS of the others (partly
+    hidden, seen at a grazing angle, or not where the cube's description puts it) is left out.
 
     Raises:
         ExtractError: The camera saw fewer than ``config.min_markers`` reference markers.
@@ -234,24 +234,33 @@ def register_camera(views: ReferenceViews, config: RegistrationConfig) -> Camera
         )
     warnings: list[str] = []
     keep = np.ones(len(ids), dtype=bool)
-    while True:
-        rows = np.repeat(keep, 4)
+
+    def fit(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        rows = np.repeat(mask, 4)
         pose = _solve(cube[rows], pix[rows], cam_pts[rows], lens, config)
         if pose is None:
             raise ExtractError(
-                f"camera {views.camera}: solvePnP failed on {int(keep.sum())} reference markers"
+                f"camera {views.camera}: solvePnP failed on {int(mask.sum())} reference markers"
             )
-        r_cam, t_cam = pose
-        err = np.linalg.norm(lens.project(cube @ r_cam.T + t_cam) - pix, axis=1).reshape(-1, 4)
-        per_marker = np.sqrt(np.mean(err**2, axis=1))  # (M,) [px]
-        worst = int(np.argmax(np.where(keep, per_marker, -1.0)))
-        limit = max(3.0 * float(np.median(per_marker[keep])), config.max_reprojection_px)
-        if per_marker[worst] <= limit or keep.sum() <= config.warn_markers:
+        err = np.linalg.norm(lens.project(cube[rows] @ pose[0].T + pose[1]) - pix[rows], axis=1)
+        return pose[0], pose[1], float(np.sqrt(np.mean(err**2)))
+
+    r_cam, t_cam, rms = fit(keep)
+    while rms > config.max_reprojection_px and keep.sum() > config.warn_markers:
+        # leave one out: the marker whose removal leaves the others most consistent
+        trials = []
+        for k in np.flatnonzero(keep):
+            mask = keep.copy()
+            mask[k] = False
+            trials.append((fit(mask), k))
+        (r2, t2, rms2), k = min(trials, key=lambda tr: tr[0][2])
+        if rms2 > 0.5 * rms:
             break
-        keep[worst] = False
+        keep[k] = False
         warnings.append(
-            f"camera {views.camera}: reference marker {ids[worst]} disagrees with the others ({per_marker[worst]:.2f} px); left out"
+            f"camera {views.camera}: reference marker {ids[k]} disagrees with the others (reprojection RMS {rms:.2f} px with it, {rms2:.2f} px without); left out"
         )
+        r_cam, t_cam, rms = r2, t2, rms2
     used = [i for i, k in zip(ids, keep, strict=True) if k]
     rows = np.repeat(keep, 4)
     proj = lens.project(cube[rows] @ r_cam.T + t_cam)
