@@ -151,3 +151,24 @@ def test_an_unexpected_image_encoding_is_refused(recording, tmp_path):
     write_recording(odd, frames[:1], lens, [[0.0, 0.0]], color_encoding="yuv422")
     with pytest.raises(RecordingError, match="/cam0/color/image_raw.*'yuv422' not supported"):
         run_extract(odd, tmp_path / "t.parquet", settings, {}, workers=1)
+
+
+def test_a_worker_reads_only_the_chunks_of_its_samples(recording, monkeypatch):
+    """iter_samples over one sample seeks to the chunks overlapping it, not through the file."""
+    from pipeline.extract import reader
+
+    path = recording[0]
+    index = index_recording(path)
+    seen: list[int] = []
+    original = reader.read_chunk
+
+    def counting(fh, offset):
+        seen.append(offset)
+        return original(fh, offset)
+
+    monkeypatch.setattr(reader, "read_chunk", counting)
+    s = index.samples[3]
+    (sf,) = list(reader.iter_samples(index, 3, 4))
+    assert not sf.lost and len(sf.frames["cam0"]) == 2
+    overlapping = {c.offset for c in index.chunks if c.end >= s.start and c.start <= s.end}
+    assert set(seen) == overlapping and len(seen) < len(index.chunks) / 2
