@@ -14,6 +14,8 @@ import json
 import os
 from typing import Any
 
+import numpy as np
+
 from pipeline._io import atomic_write_text
 from pipeline.validate.study import CV_COLUMNS, StudyResult
 from pipeline.validate.summary import Summary
@@ -161,6 +163,18 @@ def write_report(
                 f"{g1['mean']['ik_alpha_error']:.2f} steps — {g1['mean']['ik_alpha_error'] / b1['mean']['ik_alpha_error']:.1f}× "
                 f"the IK error of the best first-order local models ({_name(b1)}).",
             ]
+    hits = [
+        r["selector_hit"]
+        for r in result.rows
+        if r["order"] > 1 and r.get("selector_hit") is not None
+    ]
+    if hits:
+        lines += [
+            "",
+            f"Region selector (shape → region tree, used by higher-order IK): on held-out shapes it names the "
+            f"region holding the sample's own α {100 * float(np.mean(hits)):.0f} % of the time "
+            f"(mean over the {len(hits)} higher-order (configuration, fold) pairs with more than one region).",
+        ]
     kmeans = [c for c in summary.configs if c["partition"] == "kmeans" and c["folds"] == folds]
     if kmeans and best["partition"] != "kmeans":
         km = min(kmeans, key=lambda c: c["mean"][summary.select_by])

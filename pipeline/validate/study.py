@@ -103,7 +103,9 @@ class StudyResult:
 
     Attributes:
         rows: One dict per (partition, order, regions, fold) with :data:`CV_COLUMNS` keys
-            plus ``requested`` (the R asked for) and ``grid_shape`` (grid only).
+            plus ``requested`` (the R asked for), ``grid_shape`` (grid only) and
+            ``selector_hit`` (share of held-out shapes the selector tree sends to the region
+            holding their own α; None without a selector).
         skipped: One dict per configuration that could not be fitted, with ``reason``.
         seconds: Wall time of the whole study [s].
         workers: Worker processes used.
@@ -170,7 +172,15 @@ def _score(
         "ik_residual_mm": resid,
         "fit_s": fit_s,
         "ik_query_s": query_s,
+        "selector_hit": _selector_hit(model, task.test_alpha, task.test_shapes),
     }
+
+
+def _selector_hit(model: Any, alpha: np.ndarray, shapes: np.ndarray) -> float | None:
+    """Share of held-out shapes the selector tree sends to the region of their own α (None if no tree)."""
+    if model.selector is None:
+        return None
+    return float(np.mean(model.select_region(shapes) == model.region_of(alpha)))
 
 
 def run_task(task: _Task) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
