@@ -57,3 +57,11 @@ def test_frame_rejects_wrong_dtype() -> None:
         RGBDFrame(
             np.zeros((3, 4, 3), np.uint8), np.zeros((3, 4)), 1e-4, intr, "x", 0, 0.0, "simulation"
         )
+
+
+def test_intrinsics_survive_a_dict_round_trip() -> None:
+    """from_dict(to_dict()) gives equal intrinsics; a missing field is refused."""
+    intr = Intrinsics(640, 480, 615.0, 612.0, 321.3, 238.7, "brown_conrady", COEFFS)
+    assert Intrinsics.from_dict(intr.to_dict()) == intr
+    with pytest.raises(ValueError, match="fx"):
+        Intrinsics.from_dict({"width": 640, "height": 480})

@@ -16,8 +16,9 @@ mappings are solved by fixed-point iteration, as librealsense does.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -176,6 +177,25 @@ class Intrinsics:
         return np.stack(
             [r[..., 0] * z, r[..., 1] * z, np.broadcast_to(z, r[..., 0].shape)], axis=-1
         )
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Intrinsics:
+        """Rebuild from :meth:`to_dict` output (e.g. a snapshot's JSON or a recording's metadata)."""
+        try:
+            return cls(
+                width=int(d["width"]),
+                height=int(d["height"]),
+                fx=float(d["fx"]),
+                fy=float(d["fy"]),
+                ppx=float(d["ppx"]),
+                ppy=float(d["ppy"]),
+                model=str(d.get("model", "none")),
+                coeffs=tuple(d.get("coeffs", (0.0,) * 5)),
+            )
+        except (KeyError, TypeError) as e:
+            raise ValueError(
+                f"intrinsics need width, height, fx, fy, ppx, ppy (model, coeffs); got {d!r}"
+            ) from e
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready fields, named as in ``rs2_intrinsics``."""
