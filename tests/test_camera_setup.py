@@ -83,3 +83,14 @@ def test_realsense_backend_without_pyrealsense2_names_install_command(params, mo
     params["cameras"]["backend"] = "realsense"
     with pytest.raises(CameraError, match=r"pip install 'softik\[realsense\]'"):
         load_cameras(params)
+
+
+def test_clock_stamps_virtual_frames(params) -> None:
+    """Frames carry the given clock's time and increasing frame numbers; by default frame / fps."""
+    times = iter([1.25, 1.5])
+    cam = load_cameras(params, count=1, clock=lambda: next(times))[0]
+    a, b = cam.capture(), cam.capture()
+    assert (a.timestamp, b.timestamp, a.frame_number, b.frame_number) == (1.25, 1.5, 0, 1)
+    plain = load_cameras(params, count=1)[0]
+    plain.seek(30)
+    assert plain.capture().timestamp == 30 / params["cameras"]["fps"]
