@@ -2,9 +2,9 @@
 
 Depth (after Intel's D400 datasheet and "Tuning depth cameras for best performance"): the RMS
 depth error of active stereo grows with the square of the distance,
-sigma_z = k z^2 with k = subpixel / (focal_px * baseline): 0.08 / (500 px * 18 mm) = 0.009 /m
-for a short-range D405 (a D415, 55 mm baseline, gives 0.0024 /m but sees nothing closer than
-~0.3 m), independent from pixel to pixel here. Stereo matching fails at
+sigma_z = k z^2 with k = subpixel / (focal_px * baseline): 0.08 / (600 px * 55 mm) = 0.0024 /m
+for a D415, 0.08 / (500 px * 18 mm) = 0.009 /m for a short-range D405; independent from pixel
+to pixel here. Stereo matching fails at
 silhouette edges, on grazing surfaces and here and there at random: those pixels read 0.
 At depth edges some pixels are "flying": they read a depth between the near and the far side.
 
@@ -80,7 +80,7 @@ class NoiseModel:
     """
 
     enabled: bool = True
-    depth_k: float = 0.009
+    depth_k: float = 0.0024
     invalid_random: float = 0.002
     invalid_edge: float = 0.5
     flying: float = 0.3
