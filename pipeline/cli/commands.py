@@ -16,3 +16,4 @@ from pipeline.cli import rig  # noqa: F401
 from pipeline.cli import rig_shape  # noqa: F401
 from pipeline.cli import rig_snapshot  # noqa: F401
 from pipeline.cli import solve  # noqa: F401
+from pipeline.cli import validate  # noqa: F401
