@@ -33,6 +33,7 @@ from pipeline.runtime.first_order import (
     build_first_order,
     solve_first_order,
     solve_one,
+    solve_regions,
 )
 from pipeline.runtime.higher_order import POLICIES, refine
 from pipeline.runtime.model import LocalPolyModel
@@ -182,8 +183,6 @@ class ModelSolver:
     def _higher(
         self, pb: FirstOrderProblem, goal: np.ndarray, w: np.ndarray
     ) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
-        from pipeline.runtime.first_order import solve_regions
-
         starts, lin_obj = solve_regions(pb, goal)  # each region's first-order optimum, (R, P), (R,)
         if self.policy == "tree":
             candidates = [int(self.model.select_region(np.where(w > 0, goal, np.nan)))]
