@@ -221,6 +221,12 @@ def solve_box_qp_pd(
         The minimiser, shape (P,).
     """
     p = f.shape[0]
+    try:
+        x = np.linalg.solve(H, -f)  # the common case: the unconstrained minimiser is inside
+        if np.all((x >= lo) & (x <= hi)):
+            return x
+    except np.linalg.LinAlgError:
+        pass
     x = np.clip(np.zeros(p), lo, hi)
     fixed = np.zeros(p, dtype=np.int8)  # −1 at lo, +1 at hi, 0 free
     try:
