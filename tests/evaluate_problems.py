@@ -10,7 +10,9 @@ real export stage.
 
 from __future__ import annotations
 
+import atexit
 import functools
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +42,7 @@ class SmallRig:
 def small_rig() -> SmallRig:
     """Build the small rig once (about 10 s); later calls return the same folder."""
     root = Path(tempfile.mkdtemp(prefix="softik-eval-"))
+    atexit.register(shutil.rmtree, root, True)  # removed when the test session ends
     params_path = root / "params.toml"
     text = (REPO / "params.toml").read_text(encoding="utf-8")
     text = text.replace("anchor_spacing = 100", "anchor_spacing = 200").replace(
