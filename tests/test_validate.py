@@ -136,3 +136,15 @@ def test_bad_inputs_get_clear_errors(tmp_path):
         data, StudyConfig(folds=3, orders=(2,), partitions=("grid",), regions=(1, 6)), workers=1
     )
     assert starved.skipped and "needs at least 6" in starved.skipped[0]["reason"]
+
+
+def test_validate_cli_refuses_a_missing_table_in_one_line(tmp_path, capsys):
+    """softik validate on a missing table: exit 1 and one error line naming the fix."""
+    from pipeline.cli import run
+
+    assert (
+        run(["validate", str(tmp_path / "none.parquet"), "--out", str(tmp_path / "r"), "--quiet"])
+        == 1
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run extract or import-csv first" in err[0]

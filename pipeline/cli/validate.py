@@ -32,6 +32,7 @@ def validate(
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
     from pipeline.models.artifact import config_from_params
     from pipeline.params import section
+    from pipeline.table import read_metadata
     from pipeline.validate import StudyConfig, validate_file
 
     p = _common.params()
@@ -51,6 +52,7 @@ def validate(
         ik_samples=int(v.get("ik_samples", 0)),
         ik_samples_iterative=int(v.get("ik_samples_iterative", 10)),
     )
+    read_metadata(table)  # a missing or foreign table fails here, before the progress bar
     workers = int(section(p, "compute").get("workers", 0))
     select_by = str(v.get("select_by", "forward_mean_mm"))
     if quiet:
