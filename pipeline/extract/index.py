@@ -8,7 +8,8 @@ protobuf schemas, JSON sample start/end events, and a metadata record describing
 With an intact summary section its chunk index gives the chunks, and only chunks holding event
 or calibration messages are opened. Without one (a recording cut short) the file is scanned
 record by record up to the last complete record. A chunk that fails its CRC or does not
-decompress is marked bad. :mod:`reader` then seeks straight to the chunks a worker needs.
+decompress is marked bad. :mod:`reader` then seeks straight to the chunks a worker needs; the
+recording is a path or an fsspec URL (:mod:`source`), opened by whichever process reads it.
 
 Reference: the MCAP specification, https://mcap.dev/spec.
 """
@@ -20,8 +21,7 @@ import json
 import os
 import struct
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -31,7 +31,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from pipeline.errors import RecordingError
-from pipeline.extract import _decode
+from pipeline.extract import _decode, source
 from pipeline.rig.camera import Intrinsics
 
 __all__ = [
@@ -133,22 +133,22 @@ class RecordingIndex:
     damage: tuple[str, ...] = field(default=())
 
 
-def open_recording(path: str | os.PathLike[str]) -> io.BufferedReader:
-    p = Path(path)
-    if not p.is_file():
-        raise RecordingError(
-            f"recording {str(p)!r} not found; record one with `softik record --out {p}`"
-        )
-    fh = open(p, "rb")
+def open_recording(path: str | os.PathLike[str]) -> IO[bytes]:
+    """Open a recording (a path or an fsspec URL, :mod:`source`) and check its magic bytes.
+
+    Raises:
+        RecordingError: It is missing, unreadable, or not MCAP.
+    """
+    fh = source.open_binary(path)
     if fh.read(8) != MAGIC:
         fh.close()
         raise RecordingError(
-            f"{p} is not an MCAP file (bad magic bytes); pass a recording made by `softik record`"
+            f"{path} is not an MCAP file (bad magic bytes); pass a recording made by `softik record`"
         )
     return fh
 
 
-def read_chunk(fh: io.BufferedReader, offset: int) -> Chunk:
+def read_chunk(fh: IO[bytes], offset: int) -> Chunk:
     """The chunk record at byte ``offset`` of an open recording."""
     fh.seek(offset + 9)
     return Chunk.read(ReadDataStream(fh))
@@ -162,9 +162,7 @@ def chunk_records(chunk: Chunk) -> list[Any] | None:
         return None
 
 
-def _scan(
-    fh: io.BufferedReader, size: int
-) -> tuple[list[ChunkRef], list[Metadata], list[Any], list[str]]:
+def _scan(fh: IO[bytes], size: int) -> tuple[list[ChunkRef], list[Metadata], list[Any], list[str]]:
     """Walk the top-level records from the start: chunks (not opened), metadata, schemas and channels."""
     chunks: list[ChunkRef] = []
     metas: list[Metadata] = []
@@ -207,7 +205,7 @@ def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> 
         RecordingError: The file is missing, not MCAP, or holds no sample or camera topics.
         ExtractError: A camera stream has an encoding extraction cannot read.
     """
-    size = os.path.getsize(path)
+    size = source.size(path)
     with open_recording(path) as fh:
         summary = None
         try:
