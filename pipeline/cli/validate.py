@@ -40,6 +40,7 @@ def validate(
     from pipeline.cluster import cluster_from_params
     from pipeline.models.artifact import config_from_params
     from pipeline.params import section
+    from pipeline.table import read_metadata
     from pipeline.validate import StudyConfig, validate_file
 
     p = _common.params()
@@ -59,6 +60,7 @@ def validate(
         ik_samples=int(v.get("ik_samples", 0)),
         ik_samples_iterative=int(v.get("ik_samples_iterative", 10)),
     )
+    read_metadata(table)  # a missing or foreign table fails here, before the progress bar
     workers = int(section(p, "compute").get("workers", 0))
     cluster = cluster_from_params(section(p, "compute"), scheduler)
     select_by = str(v.get("select_by", "forward_mean_mm"))
