@@ -112,6 +112,21 @@ def test_validate_writes_every_output_and_is_then_up_to_date(tmp_path):
     assert again.up_to_date
 
 
+def test_selection_is_byte_identical_across_runs(tmp_path):
+    """Two runs of the same study write the same selected.json bytes: no timings leak into it."""
+    alpha = grid_alpha(15, 11)
+    shapes = polynomial_shapes(alpha, 2) + np.random.default_rng(2).normal(scale=1e-4, size=(165, 6))
+    table = tmp_path / "t.parquet"
+    write_table(table, make_table(alpha, shapes, [0, 1]))
+    docs = []
+    for run in ("a", "b"):
+        sel = tmp_path / run / "selected.json"
+        validate_file(table, tmp_path / run / "rep", _small_study(), selected=sel, workers=1)
+        docs.append(sel.read_text().replace(str(tmp_path / run), "RUN"))
+    assert docs[0] == docs[1]
+    assert "fit_s" not in json.loads(docs[0])["cv"]["mean"]
+
+
 def test_bad_inputs_get_clear_errors(tmp_path):
     """An empty table, an all-NaN marker and an unknown partition are refused; starved regions are skipped."""
     empty = tmp_path / "empty.parquet"

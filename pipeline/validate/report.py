@@ -18,7 +18,7 @@ import numpy as np
 
 from pipeline._io import atomic_write_text
 from pipeline.validate.study import CV_COLUMNS, StudyResult
-from pipeline.validate.summary import Summary
+from pipeline.validate.summary import TIMING_METRICS, Summary
 
 __all__ = ["SELECTED_SCHEMA", "write_cv_csv", "write_selected", "write_report"]
 
@@ -75,10 +75,19 @@ def write_selected(
         "table": table,
         "table_sha256": table_sha256,
         "select_by": summary.select_by,
-        "cv": {"mean": best["mean"], "std": best["std"], "folds": best["folds"]},
+        "cv": {
+            "mean": _accuracy(best["mean"]),
+            "std": _accuracy(best["std"]),
+            "folds": best["folds"],
+        },
         "provenance": provenance,
     }
     atomic_write_text(path, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+
+
+def _accuracy(metrics: dict[str, float]) -> dict[str, float]:
+    """The metrics without the wall-clock timings, which differ from run to run."""
+    return {k: v for k, v in metrics.items() if k not in TIMING_METRICS}
 
 
 def _name(c: dict[str, Any] | None) -> str:

@@ -17,9 +17,12 @@ import numpy as np
 from pipeline.errors import ConfigError
 from pipeline.validate.study import CV_COLUMNS
 
-__all__ = ["METRICS", "SELECT_BY", "Summary", "summarise"]
+__all__ = ["METRICS", "TIMING_METRICS", "SELECT_BY", "Summary", "summarise"]
 
 METRICS = CV_COLUMNS[4:]  # every scored column of cv.csv
+# Wall-clock measurements: reported in cv.csv and report.md, never written into selected.json
+# (and so into bundles), which must be byte-identical for the same inputs.
+TIMING_METRICS = ("fit_s", "ik_query_s")
 SELECT_BY = ("forward_mean_mm", "ik_alpha_error")
 
 
