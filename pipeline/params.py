@@ -32,7 +32,9 @@ def find_params_file(path: str | os.PathLike[str] | None = None) -> Path:
     else:
         p = Path("params.toml")
     if not p.is_file():
-        raise ConfigError(f"params file {str(p)!r} not found; run from the softik checkout or pass --params FILE")
+        raise ConfigError(
+            f"params file {str(p)!r} not found; run from the softik checkout or pass --params FILE"
+        )
     return p
 
 
@@ -61,10 +63,14 @@ def section(params: dict[str, Any], dotted: str) -> dict[str, Any]:
         if not isinstance(node, dict) or key not in node:
             have = sorted(node) if isinstance(node, dict) else []
             where = ".".join(dotted.split(".")[:i]) or "top level"
-            raise ConfigError(f"params.toml has no table [{dotted}] (missing {key!r} under {where}; present: {have})")
+            raise ConfigError(
+                f"params.toml has no table [{dotted}] (missing {key!r} under {where}; present: {have})"
+            )
         node = node[key]
     if not isinstance(node, dict):
-        raise ConfigError(f"params.toml entry {dotted!r} must be a table, not {type(node).__name__}")
+        raise ConfigError(
+            f"params.toml entry {dotted!r} must be a table, not {type(node).__name__}"
+        )
     return node
 
 

@@ -34,7 +34,11 @@ def test_default_configuration_gives_two_registrable_cameras(params) -> None:
 
 def test_camera_seeing_no_reference_marker_is_refused(params) -> None:
     """A camera aimed where no reference marker is gets a ConfigError naming it and the fix."""
-    params["cameras"]["poses"][0]["look_at"] = [-0.04, -0.14, 0.0]  # straight down at the bare floor
+    params["cameras"]["poses"][0]["look_at"] = [
+        -0.04,
+        -0.14,
+        0.0,
+    ]  # straight down at the bare floor
     params["cameras"]["poses"][0]["up"] = [0.0, 1.0, 0.0]
     with pytest.raises(ConfigError, match=r"virtual-0.*sees 0 reference marker.*aim it"):
         load_cameras(params)

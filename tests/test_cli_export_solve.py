@@ -12,7 +12,9 @@ from pipeline.cli import run
 
 def export(params_file, selection, out) -> int:
     """Run `softik export --model SELECTION --out OUT` and return its exit code."""
-    return run(["--params", str(params_file), "export", "--model", str(selection), "--out", str(out)])
+    return run(
+        ["--params", str(params_file), "export", "--model", str(selection), "--out", str(out)]
+    )
 
 
 @pytest.fixture(scope="module")

@@ -14,9 +14,30 @@ from pipeline.rig.scene import aruco_detector
 def test_snapshot_writes_pngs_a_detector_can_read(tmp_path, params_file) -> None:
     """Colour, 16-bit depth, colourised depth and intrinsics are written; the finger's markers are in the PNG."""
     out = tmp_path / "snap"
-    assert run(["--params", str(params_file), "rig", "snapshot", "--alpha", "300,0", "--out", str(out), "--cameras", "1"]) == 0
+    assert (
+        run(
+            [
+                "--params",
+                str(params_file),
+                "rig",
+                "snapshot",
+                "--alpha",
+                "300,0",
+                "--out",
+                str(out),
+                "--cameras",
+                "1",
+            ]
+        )
+        == 0
+    )
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["cam0_color.png", "cam0_depth.png", "cam0_depth_color.png", "cam0_intrinsics.json"]
+    assert names == [
+        "cam0_color.png",
+        "cam0_depth.png",
+        "cam0_depth_color.png",
+        "cam0_intrinsics.json",
+    ]
     depth = cv2.imread(str(out / "cam0_depth.png"), cv2.IMREAD_UNCHANGED)
     assert depth.dtype == np.uint16 and depth.shape == (480, 640)
     meta = json.loads((out / "cam0_intrinsics.json").read_text())
@@ -31,6 +52,20 @@ def test_snapshot_writes_pngs_a_detector_can_read(tmp_path, params_file) -> None
 def test_snapshot_rejects_out_of_limit_alpha(tmp_path, params_file, capsys) -> None:
     """An alpha outside the motor limits exits 1 with one error line and writes nothing."""
     out = tmp_path / "snap"
-    assert run(["--params", str(params_file), "rig", "snapshot", "--alpha", "99999,0", "--out", str(out)]) == 1
+    assert (
+        run(
+            [
+                "--params",
+                str(params_file),
+                "rig",
+                "snapshot",
+                "--alpha",
+                "99999,0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 1
+    )
     assert capsys.readouterr().err.startswith("error: ")
     assert not out.exists()

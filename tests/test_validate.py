@@ -115,7 +115,9 @@ def test_validate_writes_every_output_and_is_then_up_to_date(tmp_path):
 def test_selection_is_byte_identical_across_runs(tmp_path):
     """Two runs of the same study write the same selected.json bytes: no timings leak into it."""
     alpha = grid_alpha(15, 11)
-    shapes = polynomial_shapes(alpha, 2) + np.random.default_rng(2).normal(scale=1e-4, size=(165, 6))
+    shapes = polynomial_shapes(alpha, 2) + np.random.default_rng(2).normal(
+        scale=1e-4, size=(165, 6)
+    )
     table = tmp_path / "t.parquet"
     write_table(table, make_table(alpha, shapes, [0, 1]))
     docs = []

@@ -22,7 +22,6 @@ from pipeline.errors import SoftIKError
 __all__ = ["app", "main", "run"]
 
 
-
 def _usage_error_types() -> tuple[type[Exception], ...]:
     """Click's UsageError, from the copy Typer vendors (Typer >= 0.20) and from Click itself."""
     found: list[type[Exception]] = []
@@ -54,10 +53,14 @@ def _version(value: bool) -> None:
 @app.callback()
 def _root(
     params: Annotated[
-        Path | None, typer.Option("--params", help="Parameter file (default: $SOFTIK_PARAMS or ./params.toml).")
+        Path | None,
+        typer.Option("--params", help="Parameter file (default: $SOFTIK_PARAMS or ./params.toml)."),
     ] = None,
     version: Annotated[
-        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print the version and exit."
+        ),
     ] = False,
 ) -> None:
     """softik: record, extract, fit, validate and export soft-robot IK models."""

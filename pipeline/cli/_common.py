@@ -34,7 +34,9 @@ def parse_floats(text: str, what: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip() != ""]
     except ValueError as e:
-        raise ConfigError(f"{what} must be comma-separated numbers, like 300,0; got {text!r}") from e
+        raise ConfigError(
+            f"{what} must be comma-separated numbers, like 300,0; got {text!r}"
+        ) from e
     if not values:
         raise ConfigError(f"{what} must hold at least one number, like 300,0; got {text!r}")
     return values
@@ -53,7 +55,9 @@ def parse_ints(text: str, what: str) -> list[int]:
             else:
                 out.append(int(part))
     except ValueError as e:
-        raise ConfigError(f"{what} must be integers or ranges, like 1-5 or 1,3,9; got {text!r}") from e
+        raise ConfigError(
+            f"{what} must be integers or ranges, like 1-5 or 1,3,9; got {text!r}"
+        ) from e
     if not out:
         raise ConfigError(f"{what} must hold at least one integer; got {text!r}")
     return out

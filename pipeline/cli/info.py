@@ -13,7 +13,9 @@ from pipeline.params import params_hash, section
 
 @app.command("params")
 def show_params(
-    table: Annotated[str | None, typer.Argument(help="A table such as rig.finger; all tables when omitted.")] = None,
+    table: Annotated[
+        str | None, typer.Argument(help="A table such as rig.finger; all tables when omitted.")
+    ] = None,
 ) -> None:
     """Print the parameters (as JSON) and their hash, as a stage would record them."""
     p = _common.params()

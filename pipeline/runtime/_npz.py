@@ -32,13 +32,17 @@ _EPOCH = (1980, 1, 1, 0, 0, 0)
 
 def _npy_bytes(arr: np.ndarray) -> bytes:
     if arr.dtype.hasobject:
-        raise BundleError(f"array of dtype {arr.dtype} cannot be stored without pickle; use a numeric dtype")
+        raise BundleError(
+            f"array of dtype {arr.dtype} cannot be stored without pickle; use a numeric dtype"
+        )
     buf = io.BytesIO()
     np.lib.format.write_array(buf, np.ascontiguousarray(arr), allow_pickle=False)
     return buf.getvalue()
 
 
-def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], manifest: Mapping[str, Any]) -> None:
+def write_npz(
+    path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], manifest: Mapping[str, Any]
+) -> None:
     """Write ``arrays`` and ``manifest`` to ``path`` atomically and deterministically.
 
     Args:
@@ -55,7 +59,11 @@ def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], ma
         arr = np.asarray(arrays[name])
         data = _npy_bytes(arr)
         members[f"{name}.npy"] = data
-        checksums[name] = {"sha256": hashlib.sha256(data).hexdigest(), "dtype": arr.dtype.str, "shape": list(arr.shape)}
+        checksums[name] = {
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "dtype": arr.dtype.str,
+            "shape": list(arr.shape),
+        }
     full = dict(manifest)
     full["arrays"] = checksums
     members[MANIFEST_MEMBER] = canonical_json(full).encode("utf-8")
@@ -68,7 +76,9 @@ def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], ma
                 zf.writestr(info, members[name])
 
 
-def read_npz(path: str | os.PathLike[str], *, read_only: bool = True) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def read_npz(
+    path: str | os.PathLike[str], *, read_only: bool = True
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read an ``.npz`` written by :func:`write_npz`, checking every checksum.
 
     Returns:
@@ -83,11 +93,15 @@ def read_npz(path: str | os.PathLike[str], *, read_only: bool = True) -> tuple[d
     except FileNotFoundError as e:
         raise BundleError(f"{path}: no such file; run the stage that writes it first") from e
     except (zipfile.BadZipFile, OSError) as e:
-        raise BundleError(f"{path}: not a valid .npz (truncated or corrupted zip: {e}); re-create it") from e
+        raise BundleError(
+            f"{path}: not a valid .npz (truncated or corrupted zip: {e}); re-create it"
+        ) from e
     with zf:
         names = set(zf.namelist())
         if MANIFEST_MEMBER not in names:
-            raise BundleError(f"{path}: no {MANIFEST_MEMBER}; this is not a softik file, re-create it with softik")
+            raise BundleError(
+                f"{path}: no {MANIFEST_MEMBER}; this is not a softik file, re-create it with softik"
+            )
         try:
             manifest = json.loads(zf.read(MANIFEST_MEMBER).decode("utf-8"))
         except (zipfile.BadZipFile, OSError, ValueError, UnicodeDecodeError) as e:
@@ -97,22 +111,32 @@ def read_npz(path: str | os.PathLike[str], *, read_only: bool = True) -> tuple[d
             raise BundleError(f"{path}: manifest lists no arrays; re-create the file")
         extra = sorted(n for n in names - {MANIFEST_MEMBER} if n[:-4] not in listed)
         if extra:
-            raise BundleError(f"{path}: members {extra} are not in the manifest; the file was tampered with")
+            raise BundleError(
+                f"{path}: members {extra} are not in the manifest; the file was tampered with"
+            )
         arrays: dict[str, np.ndarray] = {}
         for name, meta in listed.items():
             member = f"{name}.npy"
             if member not in names:
-                raise BundleError(f"{path}: array {name!r} listed in the manifest is missing; re-create the file")
+                raise BundleError(
+                    f"{path}: array {name!r} listed in the manifest is missing; re-create the file"
+                )
             try:
                 data = zf.read(member)
             except (zipfile.BadZipFile, OSError, EOFError) as e:
-                raise BundleError(f"{path}: array {name!r} is unreadable ({e}); re-create the file") from e
+                raise BundleError(
+                    f"{path}: array {name!r} is unreadable ({e}); re-create the file"
+                ) from e
             if hashlib.sha256(data).hexdigest() != meta.get("sha256"):
-                raise BundleError(f"{path}: checksum mismatch for array {name!r}; the file was modified or corrupted")
+                raise BundleError(
+                    f"{path}: checksum mismatch for array {name!r}; the file was modified or corrupted"
+                )
             try:
                 arr = np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
             except ValueError as e:
-                raise BundleError(f"{path}: array {name!r} needs pickle to load, which softik refuses") from e
+                raise BundleError(
+                    f"{path}: array {name!r} needs pickle to load, which softik refuses"
+                ) from e
             if read_only:
                 arr.setflags(write=False)
             arrays[name] = arr
