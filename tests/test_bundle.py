@@ -223,6 +223,18 @@ def test_higher_order_bundle_recovers_alpha(bundles):
             np.testing.assert_allclose(ik.predict(res.alpha), model.predict(a0), atol=1e-6)
 
 
+def test_partial_goal_under_tree_policy_refines_the_best_regions(bundles):
+    """A tip-only goal is not routed by the whole-shape selector: "tree" answers it as "best"."""
+    path, model = bundles["cubic"]
+    tree, best = IKBundle.load(path, policy="tree"), IKBundle.load(path, policy="best")
+    rng = np.random.default_rng(11)
+    for a0 in rng.uniform(model.lower + 40, model.upper - 40, (6, 2)):
+        tip = model.predict(a0)[-3:]
+        a, b = tree.solve_tip(tip), best.solve_tip(tip)
+        assert a.region == b.region and a.objective == pytest.approx(b.objective, abs=1e-15)
+        np.testing.assert_allclose(a.alpha, b.alpha)
+
+
 @pytest.mark.parametrize(
     "goal, match",
     [

@@ -11,7 +11,9 @@
   centre, then projected Levenberg–Marquardt (:mod:`pipeline.runtime.higher_order`) inside the
   region chosen by ``policy``: ``"tree"`` (the stored selector's pick, O(depth)),
   ``"first_order"`` (the first-order solution's region) or ``"best"`` (the ``best_k`` regions
-  with the lowest first-order objective, keeping the best refined one).
+  with the lowest first-order objective, keeping the best refined one). The selector is
+  grown on whole shape vectors, so under ``"tree"`` a partial goal (markers left out, zero
+  weights, a tip point) is answered as under ``"best"``.
 
 Problems for goals that leave markers out (NaN) or carry weights are built on first use and
 cached; the cache is guarded by a lock, and all arrays are read-only, so a solver can be
@@ -184,9 +186,14 @@ class ModelSolver:
         self, pb: FirstOrderProblem, goal: np.ndarray, w: np.ndarray
     ) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
         starts, lin_obj = solve_regions(pb, goal)  # each region's first-order optimum, (R, P), (R,)
-        if self.policy == "tree":
-            candidates = [int(self.model.select_region(np.where(w > 0, goal, np.nan)))]
-        elif self.policy == "first_order":
+        policy = self.policy
+        if policy == "tree" and not np.all(w > 0):
+            # The selector was grown on whole shape vectors: a partial goal (some markers, a
+            # tip point) would walk it on missing features, so refine the best few regions.
+            policy = "best"
+        if policy == "tree":
+            candidates = [int(self.model.select_region(goal))]
+        elif policy == "first_order":
             candidates = [int(np.argmin(lin_obj))]
         else:
             candidates = [int(r) for r in np.argsort(lin_obj, kind="stable")[: self.best_k]]
