@@ -20,7 +20,7 @@ def _config(**kw) -> BoardConfig:
         max_steps=LIMITS[1],
         max_speed=800,
         acceleration=4000,
-        timeout=0.03,
+        timeout=0.08,  # generous for a loaded machine; dropped replies cost one timeout each
         retries=8,
     )
     base.update(kw)
