@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-all: $(STAMP) $(RAW) data/shapes/default.parquet models/ik_bundle.npz reports/default/closed_loop.md ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle and its closed-loop report
+all: $(STAMP) $(RAW) data/shapes/default.parquet models/default.model.npz models/ik_bundle.npz reports/default/closed_loop.md ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle and its closed-loop report
 
 # record does nothing when the recording is up to date for its tables; touch keeps make quiet.
 # A finished recording of other [record] parameters is refused (raw data is immutable).

@@ -41,6 +41,9 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Help texts name params tables and units in brackets ([export], [steps]): print them as
+    # written, not as Rich markup.
+    rich_markup_mode=None,
 )
 
 

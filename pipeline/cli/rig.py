@@ -13,6 +13,8 @@ from pipeline.cli import app
 __all__ = ["rig_app"]
 
 rig_app = typer.Typer(
-    help="Inspect the learning cube: the robot's state and the cameras' view.", no_args_is_help=True
+    help="Inspect the learning cube: the robot's state and the cameras' view.",
+    no_args_is_help=True,
+    rich_markup_mode=None,
 )
 app.add_typer(rig_app, name="rig")
