@@ -1,7 +1,10 @@
 """IK runtime benchmark: latency, throughput and exactness of the bundle, side by side.
 
-Cases: the default bundle (``models/ik_bundle.npz``, from ``make all``) and the model selected
-on the shared finger data (``models/finger_bundle.npz`` from ``make finger``; when that is
+Cases: the default first-order bundle (``models/default.model.npz`` from ``make all``, a
+first-order tree with 46 regions, exported here), the bundle validate selected on the default
+table (``models/ik_bundle.npz``; for a higher-order selection only latency, throughput and
+size are measured, since the OSQP and BVLS references solve first-order problems), and the
+model selected on the shared finger data (``models/finger_bundle.npz`` from ``make finger``; when that is
 missing, a first-order tree with 40 regions fitted here on the shared data). For each case,
 in one run:
 
@@ -203,6 +206,13 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
     )
     _row("  same, thread CPU time", f"{cpu:.1f} µs", "≤ 30 µs median")
     n_osqp = 10 if QUICK else 40
+    if m["order"] > 1:
+        # OSQP and BVLS solve the first-order problem: they are references for order-1 bundles.
+        print(
+            f"  (order {m['order']}: projected LM per region; first-order reference rows skipped)"
+        )
+        _batch_and_size(ik, goals, loads, path)
+        return
     with _quiet_stdout():
         osqp_us, osqp_obj = _osqp_loop(ik, goals[:n_osqp])
     _row("OSQP loop over the regions, per goal", f"{osqp_us:.0f} µs", "")
@@ -224,7 +234,13 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
     )
     osqp_rel = np.abs(ours[:n_osqp] - osqp_obj) / np.maximum(ref[:n_osqp], 1e-300)
     _row("objective vs OSQP loop, max rel. diff", f"{osqp_rel.max():.1e}", "(OSQP's own accuracy)")
-    batch = np.tile(goals, (max(1, (50_000 if QUICK else 300_000) // len(goals)), 1))
+    _batch_and_size(ik, goals, loads, path)
+
+
+def _batch_and_size(ik: IKBundle, goals: np.ndarray, loads: list[float], path: Path) -> None:
+    per_goal_s = 1e-6 if ik.manifest["order"] == 1 else 1e-3
+    total = int(min(300_000, 20.0 / per_goal_s)) if not QUICK else 50_000
+    batch = np.tile(goals, (max(1, total // len(goals)), 1))[: max(total, 1)]
     ik.solve_batch(batch[:1000])
     t0, c0 = time.perf_counter(), time.thread_time()
     ik.solve_batch(batch)
@@ -285,6 +301,17 @@ def _numpy_call_us() -> float:
     return float(np.median(runs))
 
 
+def _default_table(bundle: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """The shape table a default bundle was fitted on, for the global fifth-order comparison."""
+    name = IKBundle.load(bundle).manifest["provenance"].get("table_name")
+    if not name or not (ROOT / "data" / "shapes" / name).is_file():
+        return None
+    from pipeline.table import read_table
+
+    t = read_table(ROOT / "data" / "shapes" / name)
+    return np.asarray(t.alpha), np.asarray(t.shapes)
+
+
 def main() -> None:
     load = os.getloadavg()[0]
     print(
@@ -299,19 +326,23 @@ def main() -> None:
             np.loadtxt(FINGER / "alpha.csv", delimiter=","),
             np.loadtxt(FINGER / "shapes.csv", delimiter=","),
         )
-    default = ROOT / "models" / "ik_bundle.npz"
-    if default.is_file():
-        ik = IKBundle.load(default)
-        table = None
-        name = ik.manifest["provenance"].get("table_name")
-        if name and (ROOT / "data" / "shapes" / name).is_file():
-            from pipeline.table import read_table
+    selected = ROOT / "models" / "ik_bundle.npz"
+    first_order = ROOT / "models" / "default.model.npz"  # `make all`: tree, 46 regions, order 1
+    with tempfile.TemporaryDirectory() as tmp:
+        if first_order.is_file():
+            from pipeline.export import export_bundle
 
-            t = read_table(ROOT / "data" / "shapes" / name)
-            table = (np.asarray(t.alpha), np.asarray(t.shapes))
-        bench_case("default bundle", default, table)
-    else:
-        print(f"\n[default bundle] {default} not built yet: run `make all` first (skipped)")
+            bundle = Path(tmp) / "default_first_order.npz"
+            export_bundle(first_order, bundle)
+            bench_case("default first-order bundle", bundle, _default_table(bundle))
+        else:
+            print(
+                f"\n[default first-order bundle] {first_order} not built yet: run `make all` (skipped)"
+            )
+        if selected.is_file():
+            bench_case("default bundle selected by validate", selected, _default_table(selected))
+        else:
+            print(f"\n[default bundle] {selected} not built yet: run `make all` first (skipped)")
     finger_bundle = ROOT / "models" / "finger_bundle.npz"
     with tempfile.TemporaryDirectory() as tmp:
         if not finger_bundle.is_file() and finger is not None:
