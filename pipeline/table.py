@@ -226,20 +226,39 @@ def _column_names(p: int, marker_ids: tuple[int, ...]) -> list[str]:
     return names
 
 
+# Columns are built from their buffers: pa.array() imports pandas on its first call (to check
+# for pandas objects), a quarter of a second of every extract run spent on nothing.
+def _numbers(values: np.ndarray, kind: Any) -> Any:
+    """A null-free Arrow column of ``kind`` (int64 or float64) holding ``values``, shape (S,)."""
+    import pyarrow as pa
+
+    data = np.ascontiguousarray(values, dtype=kind.to_pandas_dtype())
+    return pa.Array.from_buffers(kind, len(data), [None, pa.py_buffer(data)])
+
+
+def _strings(values: np.ndarray) -> Any:
+    """A null-free Arrow string column holding ``values`` (str), shape (S,)."""
+    import pyarrow as pa
+
+    encoded = [str(v).encode("utf-8") for v in values]
+    offsets = np.zeros(len(encoded) + 1, dtype=np.int32)
+    np.cumsum([len(e) for e in encoded], out=offsets[1:])
+    return pa.Array.from_buffers(
+        pa.string(), len(encoded), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))]
+    )
+
+
 def write_table(path: str | os.PathLike[str], table: ShapeTable) -> None:
     """Write ``table`` to ``path`` as Parquet, atomically and with deterministic bytes."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     p, ids = table.alpha.shape[1], table.marker_ids
-    cols: list[Any] = [
-        pa.array(table.sample, pa.int64()),
-        pa.array(table.split.tolist(), pa.string()),
-    ]
-    cols += [pa.array(table.alpha[:, i], pa.float64()) for i in range(p)]
+    cols: list[Any] = [_numbers(table.sample, pa.int64()), _strings(table.split)]
+    cols += [_numbers(table.alpha[:, i], pa.float64()) for i in range(p)]
     for j in range(len(ids)):
-        cols += [pa.array(table.shapes[:, 3 * j + c], pa.float64()) for c in range(3)]
-        cols.append(pa.array(table.counts[:, j], pa.int64()))
+        cols += [_numbers(table.shapes[:, 3 * j + c], pa.float64()) for c in range(3)]
+        cols.append(_numbers(table.counts[:, j], pa.int64()))
     meta = {METADATA_KEY: canonical_json(table.metadata).encode("utf-8")}
     arrow = pa.Table.from_arrays(cols, names=_column_names(p, ids)).replace_schema_metadata(meta)
     with atomic_path(path) as tmp:

@@ -1,6 +1,7 @@
 """The extract stage: a recording in, a shape table out, with a summary of what happened.
 
-1. Hash the recording and the parameters; if the output already records both, do nothing.
+1. Hash the parameters and the recording (on a thread, beside steps 3-4: hashlib releases the
+   GIL); if the output already records both, do nothing.
 2. Index the recording (:mod:`reader`); say how many samples were lost to damage.
 3. Register every camera from the reference markers (:func:`tasks.register_task`).
 4. Extract the samples in parallel, in batches of consecutive samples, one task per batch
@@ -16,6 +17,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -72,7 +74,9 @@ class ExtractSummary:
     warnings: tuple[str, ...] = ()
 
 
-def _is_current(out: Path, sha: str, phash: str) -> bool:
+def _is_current(out: Path, sha: Future[str], phash: str) -> bool:
+    """Whether ``out`` records these params and this recording (whose hash is waited for only
+    when the params match, so a fresh run hashes the recording while it extracts)."""
     if not out.is_file():
         return False
     try:
@@ -80,7 +84,7 @@ def _is_current(out: Path, sha: str, phash: str) -> bool:
     except TableError:
         return False
     src, prm = meta.get("source") or {}, meta.get("params") or {}
-    return src.get("sha256") == sha and prm.get("hash") == phash
+    return prm.get("hash") == phash and src.get("sha256") == sha.result()
 
 
 def _run_batch(task: tuple[Any, ...]) -> list[SampleResult]:
@@ -141,9 +145,12 @@ def run_extract(
     recording = str(recording) if source.is_url(recording) else Path(recording)
     out = Path(out)
     index = index if index is not None else index_recording(recording, settings.layout)
-    sha = source.sha256(recording)
+    # hashlib releases the GIL, so the recording is hashed on a thread beside the extraction
+    hasher = ThreadPoolExecutor(1, thread_name_prefix="extract-sha256")
+    sha_job = hasher.submit(source.sha256, recording)
+    hasher.shutdown(wait=False)  # the thread ends when the hash is done
     phash = params_hash({"stage_version": STAGE_VERSION, "mode": mode, "params": params})
-    if _is_current(out, sha, phash):
+    if _is_current(out, sha_job, phash):
         os.utime(out)  # content is current; a newer mtime tells make so too
         return ExtractSummary(
             True, len(index.samples), len(index.samples), seconds=time.perf_counter() - t0
@@ -184,6 +191,7 @@ def run_extract(
     positions = np.stack([r.positions.reshape(-1) for r in good])  # (S, 3M)
     counts = np.stack([r.counts for r in good])  # (S, M)
     spread = np.stack([r.spread for r in good])
+    sha = sha_job.result()
     table = make_table(
         alpha=np.stack([r.alpha for r in good]),
         shapes=positions,
