@@ -170,11 +170,9 @@ def _cv_without_timing(path) -> list[dict[str, str]]:
     ]
 
 
-def _selected_without_timing(path) -> dict:
+def _selected(path) -> dict:
     doc = json.loads(path.read_text())
-    for stat in ("mean", "std"):
-        for k in TIMING:
-            doc["cv"][stat].pop(k)
+    assert not set(TIMING) & set(doc["cv"]["mean"])  # a selection carries no wall-clock figures
     return doc
 
 
@@ -195,15 +193,13 @@ def _assert_same_outputs(local, remote) -> None:
     assert _cv_without_timing(local / "report" / "cv.csv") == _cv_without_timing(
         remote / "report" / "cv.csv"
     )
-    assert _selected_without_timing(local / "selected.json") == _selected_without_timing(
-        remote / "selected.json"
-    )
+    assert _selected(local / "selected.json") == _selected(remote / "selected.json")
 
 
 def test_validate_on_the_cluster_matches_the_local_run(
     dask_cluster, finger_table, local_validate, tmp_path
 ):
-    """Finger data: fig5.png is byte-identical; cv.csv and selected.json are, apart from the timing columns."""
+    """Finger data: fig5.png and selected.json are identical; cv.csv is, apart from its timing columns."""
     local, a = local_validate
     b = validate_file(finger_table, tmp_path / "report", STUDY, selected=tmp_path / "selected.json",
                       cluster=ClusterConfig(dask_cluster.address))  # fmt: skip
