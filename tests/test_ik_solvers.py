@@ -140,6 +140,20 @@ def test_batch_equals_single_goal_solves():
         np.testing.assert_allclose(alpha, batch.alpha[b], atol=1e-9)
 
 
+def test_batch_of_far_goals_matches_bvls_goal_by_goal():
+    """A batch whose goals no region reaches (every region clamped) equals BVLS per goal."""
+    pb = steps_scaled_regions(8, r=46, n=18)
+    prob = build_first_order(pb["J"], pb["c"], pb["lo"], pb["hi"])
+    goals = np.random.default_rng(9).normal(scale=0.05, size=(300, 18))
+    batch = solve_first_order(prob, goals)
+    ones = np.ones(18)
+    for b in range(0, 300, 23):
+        x, obj, k = lsq_reference(pb["J"], pb["c"], pb["lo"], pb["hi"], goals[b], ones)
+        assert batch.region[b] == k
+        np.testing.assert_allclose(batch.alpha[b], x, atol=1e-8)
+        assert abs(batch.objective[b] - obj) <= 1e-9 * max(1.0, obj)
+
+
 def test_outside_workspace_gives_closest_reachable():
     """A goal no region reaches returns the exact closest reachable α with a positive objective."""
     pb = steps_scaled_regions(6)
