@@ -1,4 +1,4 @@
-"""A rich progress bar for long evaluation runs, or nothing when quiet."""
+"""A rich progress bar on stderr for long runs (evaluate, validate, extract), or nothing when quiet."""
 
 from __future__ import annotations
 
@@ -20,6 +20,13 @@ class Bar:
             return lambda: None
         task_id = self._progress.add_task(description, total=total)
         return lambda: self._progress.advance(task_id)
+
+    def counter(self, description: str, total: int | None = None) -> Callable[[int, int], None]:
+        """A new task; returns the function ``(done, total)`` that sets how far it has come."""
+        if self._progress is None:
+            return lambda done, total: None
+        task_id = self._progress.add_task(description, total=total)
+        return lambda done, total: self._progress.update(task_id, completed=done, total=total)
 
 
 @contextmanager

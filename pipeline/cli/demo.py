@@ -11,7 +11,9 @@ from pipeline.cli import _common, app
 
 __all__ = ["demo_app"]
 
-demo_app = typer.Typer(help="Demonstrations on the virtual rig.", no_args_is_help=True, rich_markup_mode=None)
+demo_app = typer.Typer(
+    help="Demonstrations on the virtual rig.", no_args_is_help=True, rich_markup_mode=None
+)
 app.add_typer(demo_app, name="demo")
 
 

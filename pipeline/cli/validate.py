@@ -64,7 +64,10 @@ def validate(
     workers = int(section(p, "compute").get("workers", 0))
     cluster = cluster_from_params(section(p, "compute"), scheduler)
     select_by = str(v.get("select_by", "forward_mean_mm"))
-    if quiet:
+    from pipeline._progress import progress_bar
+
+    where = "" if cluster is None else f" on {cluster.address}"
+    with progress_bar(quiet) as bar:
         result = validate_file(
             table,
             out,
@@ -72,39 +75,9 @@ def validate(
             selected=selected,
             select_by=select_by,
             workers=workers,
+            progress=bar.counter(f"cross-validating{where}"),
             cluster=cluster,
         )
-    else:
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        with Progress(
-            "[progress.description]{task.description}",
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            transient=True,
-        ) as bar:
-            job = bar.add_task(
-                "cross-validating" if cluster is None else f"cross-validating on {cluster.address}",
-                total=None,
-            )
-            result = validate_file(
-                table,
-                out,
-                config,
-                selected=selected,
-                select_by=select_by,
-                workers=workers,
-                progress=lambda done, total: bar.update(job, completed=done, total=total),
-                cluster=cluster,
-            )
     if result.up_to_date:
         typer.echo(f"{out} is up to date")
         return

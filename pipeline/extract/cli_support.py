@@ -52,25 +52,11 @@ def run_from_params(
             cluster=cluster,
         )
 
-    if quiet or not sys.stderr.isatty():
-        return go()
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
+    from pipeline._progress import progress_bar
 
-    with Progress(
-        TextColumn("extract" if cluster is None else f"extract on {cluster.address}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        transient=True,
-    ) as bar:
-        task = bar.add_task("samples", total=len(index.samples))
-        return go(lambda done, total: bar.update(task, completed=done, total=total))
+    label = "extract" if cluster is None else f"extract on {cluster.address}"
+    with progress_bar(quiet or not sys.stderr.isatty()) as bar:
+        return go(bar.counter(label, total=len(index.samples)))
 
 
 def print_summary(s: ExtractSummary, out: str | os.PathLike[str]) -> None:
