@@ -121,6 +121,20 @@ def register_task(index: RecordingIndex, settings: Settings) -> dict[str, Camera
     return {cam: register_camera(v, settings.registration) for cam, v in views.items()}
 
 
+def _unseen(sample, alpha: np.ndarray, m: int, frames: int = 0, lost: str = "") -> SampleResult:
+    """A sample in which none of its m points was seen (NaN, no observations)."""
+    return SampleResult(
+        sample.index,
+        alpha,
+        sample.split,
+        np.full((m, 3), np.nan),
+        np.zeros(m, np.int64),
+        np.full(m, np.nan),
+        frames,
+        lost,
+    )
+
+
 def markers_task(
     index: RecordingIndex,
     first: int,
@@ -144,18 +158,7 @@ def markers_task(
         s = sf.sample
         alpha = np.asarray(s.alpha, dtype=float)
         if sf.lost:
-            out.append(
-                SampleResult(
-                    s.index,
-                    alpha,
-                    s.split,
-                    np.full((m, 3), np.nan),
-                    np.zeros(m, int),
-                    np.full(m, np.nan),
-                    0,
-                    sf.lost,
-                )
-            )
+            out.append(_unseen(s, alpha, m, lost=sf.lost))
             continue
         pts: dict[int, list[np.ndarray]] = {i: [] for i in ids}
         wts: dict[int, list[float]] = {i: [] for i in ids}
@@ -204,9 +207,8 @@ def centerline_task(
     for sf in iter_samples(index, first, stop, settings.layout):
         s = sf.sample
         alpha = np.asarray(s.alpha, dtype=float)
-        nan = (np.full((k, 3), np.nan), np.zeros(k, np.int64), np.full(k, np.nan))
         if sf.lost:
-            out.append(SampleResult(s.index, alpha, s.split, *nan, 0, sf.lost))
+            out.append(_unseen(s, alpha, k, lost=sf.lost))
             continue
         pts, n_frames = [], 0
         for cam in sorted(sf.frames):
@@ -224,7 +226,7 @@ def centerline_task(
                 )
         fit = fit_centerline(np.concatenate(pts) if pts else np.zeros((0, 3)), settings.body, cfg)
         if fit is None:
-            out.append(SampleResult(s.index, alpha, s.split, *nan, n_frames))
+            out.append(_unseen(s, alpha, k, frames=n_frames))
         else:
             out.append(
                 SampleResult(
