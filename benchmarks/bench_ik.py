@@ -242,10 +242,18 @@ def _batch_and_size(ik: IKBundle, goals: np.ndarray, loads: list[float], path: P
     total = int(min(300_000, 20.0 / per_goal_s)) if not QUICK else 50_000
     batch = np.tile(goals, (max(1, total // len(goals)), 1))[: max(total, 1)]
     ik.solve_batch(batch[:1000])
-    t0, c0 = time.perf_counter(), time.thread_time()
-    ik.solve_batch(batch)
-    rate, cpu_rate = len(batch) / (time.perf_counter() - t0), len(batch) / (time.thread_time() - c0)
-    _row("batched throughput, solve_batch (wall)", f"{rate:,.0f} goals/s", "≥ 200,000 goals/s")
+    walls, cpus = [], []
+    for _ in range(1 if per_goal_s > 1e-6 else 3):  # median of three for the fast bundles
+        t0, c0 = time.perf_counter(), time.thread_time()
+        ik.solve_batch(batch)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.thread_time() - c0)
+    rate, cpu_rate = len(batch) / np.median(walls), len(batch) / np.median(cpus)
+    _row(
+        f"batched throughput, solve_batch of {len(batch):,} (wall)",
+        f"{rate:,.0f} goals/s",
+        "≥ 200,000 goals/s",
+    )
     _row("  same, per thread CPU second", f"{cpu_rate:,.0f} goals/s", "≥ 200,000 goals/s")
     _row("load time, IKBundle.load (median)", f"{np.median(loads) * 1e3:.1f} ms", "")
     _row("bundle size", f"{path.stat().st_size / 1024:.1f} KiB", "")

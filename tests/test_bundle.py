@@ -304,6 +304,22 @@ def test_batch_matches_single_solves_with_mixed_masks(bundles):
         assert one.status.value == batch.status[i]
 
 
+def test_batch_of_complete_goals_matches_single_solves(bundles):
+    """A batch with every coordinate given (the unweighted fast path) equals solve goal by goal."""
+    path, model = bundles["tree"]
+    ik = IKBundle.load(path)
+    rng = np.random.default_rng(6)
+    goals = model.predict(rng.uniform(model.lower, model.upper, (40, 2)))
+    goals[::2] += rng.normal(scale=0.003, size=(20, 9))  # half reachable, half not
+    batch = ik.solve_batch(goals)
+    for i in range(40):
+        one = ik.solve(goals[i])
+        assert one.region == batch.region[i] and one.status.value == batch.status[i]
+        np.testing.assert_allclose(one.alpha, batch.alpha[i], atol=1e-6)
+        np.testing.assert_allclose(one.residual_mm, batch.residual_mm[i], rtol=1e-9, atol=1e-12)
+    assert set(batch.status) == {"optimal", "outside_workspace"}
+
+
 def test_concurrent_solves_agree_and_arrays_are_read_only(bundles):
     """Threads sharing one bundle get the serial answers; its arrays and results are read-only."""
     path, model = bundles["tree"]

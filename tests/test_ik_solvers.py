@@ -154,6 +154,36 @@ def test_batch_of_far_goals_matches_bvls_goal_by_goal():
         assert abs(batch.objective[b] - obj) <= 1e-9 * max(1.0, obj)
 
 
+@pytest.mark.parametrize("correlation", [0.0, 0.9, 0.999])
+def test_two_motor_closed_form_is_exact_in_every_case(correlation):
+    """P = 2 closed form = BVLS with u inside, one axis out, both out, on correlated motors."""
+    from pipeline.runtime._plane import _values, solve_plane
+
+    rng = np.random.default_rng(int(correlation * 1000))
+    cases = set()
+    for _ in range(60):
+        base = rng.normal(size=(12, 2))
+        base[:, 1] = correlation * base[:, 0] + np.sqrt(1 - correlation**2) * base[:, 1]
+        J, c = base[None] * rng.uniform(0.5, 2.0), rng.normal(size=(1, 12))
+        lo, hi = np.array([[-1.0, -0.5]]), np.array([[0.5, 1.0]])
+        prob = build_first_order(J, c, lo, hi)
+        goals = (
+            J[0] @ rng.uniform(-3.0, 3.0, (2, 8)) + c[0][:, None] + 0.1 * rng.normal(size=(12, 8))
+        )
+        goals = goals.T
+        u = np.linalg.lstsq(J[0], (goals - c[0]).T, rcond=None)[0].T  # unconstrained minimisers
+        out = (u < lo) | (u > hi)
+        cases.update(out.sum(axis=1).tolist())
+        batch, _ = solve_plane(prob.plane, goals)
+        total = _values(prob.plane, goals, None)[3][:, 0] + 0.5 * np.sum(goals * goals, axis=1)
+        for b, g in enumerate(goals):
+            x, obj, _ = lsq_reference(J, c, lo, hi, g, np.ones(12))
+            np.testing.assert_allclose(batch[b], x, atol=1e-9)
+            assert total[b] == pytest.approx(obj, rel=1e-9, abs=1e-12)  # picks the region
+            np.testing.assert_allclose(solve_plane(prob.plane, g)[0], x, atol=1e-9)
+    assert cases == {0, 1, 2}  # every case was exercised
+
+
 def test_outside_workspace_gives_closest_reachable():
     """A goal no region reaches returns the exact closest reachable α with a positive objective."""
     pb = steps_scaled_regions(6)

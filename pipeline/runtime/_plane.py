@@ -2,22 +2,24 @@
 
 With H = JᵀWJ positive definite, the objective over region r splits as
 
-    ½‖W^½(Jα + c − g)‖² = φ_r(g) + ½ (α − u)ᵀ H (α − u),
+    ½‖W^½(Jα + c − g)‖² = ½gᵀWg + φ_r(g) + ½ (α − u)ᵀ H (α − u),
 
-where u = H⁻¹JᵀW(g − c) is the unconstrained minimiser and φ_r(g) the unconstrained
-objective. If u lies in the box it is the answer. Otherwise the optimum lies on the boundary,
-the union of the four edges; on an edge (coordinate i at a bound β, j free) the objective is a
-convex 1-D quadratic, so its minimiser is the clipped stationary point
-x_j = clip(σ_j, lo_j, hi_j) with σ_j = u_j − (H_ij/H_jj)(β − u_i), and its value is
+where u = H⁻¹JᵀW(g − c) is the unconstrained minimiser and ½gᵀWg + φ_r(g) its objective.
+If u violates bounds of the box, the optimum lies on the edge of one of the violated bounds
+(a convex QP whose optimum kept every violated bound inactive would have u as its optimum).
+So for each axis i (j the other one) take the point with α_i = clip(u_i) and the best α_j
+along that line, x_j = clip(σ_j, lo_j, hi_j) with σ_j = u_j − (H_ij/H_jj)(α_i − u_i). Both
+points are feasible, the one of a violated axis is optimal, and if u is inside the box both
+are u. The smaller of their values
 
-    ½ S_i (β − u_i)² + ½ H_jj (x_j − σ_j)²,   S_i = H_ii − H_ij²/H_jj > 0.
+    ½ S_i (α_i − u_i)² + ½ H_jj (x_j − σ_j)²,   S_i = H_ii − H_ij²/H_jj > 0,
 
-The best of the four edge points is exact. Every quantity before the clip is affine in the
-goal, so one matrix product gives them all, already scaled by √(S_i/2) and √(H_jj/2); the
-rest is about twenty element-wise operations on (…, 4R) arrays. This is the fast path of
-:mod:`pipeline.runtime.first_order`.
+is therefore the exact box optimum, with no branch. Every quantity before a clip is affine in
+the goal, so one matrix product gives them all, already scaled by √(S_i/2) and √(H_jj/2); the
+rest is about twenty element-wise operations on (B, 2R) arrays, the same for every goal.
 
-numpy and the standard library only.
+This is the fast path of :mod:`pipeline.runtime.first_order`. numpy and the standard library
+only.
 """
 
 from __future__ import annotations
@@ -26,44 +28,45 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PlaneTerms", "plane_terms", "solve_plane"]
+__all__ = ["PlaneTerms", "PlaneWork", "plane_terms", "solve_plane"]
 
 
 @dataclass(frozen=True, eq=False)
 class PlaneTerms:
     """Goal-independent terms of the P = 2 closed form, R regions, N shape entries.
 
-    One product z = g @ gain + offset gives, in blocks of R (edges k = 0..3 are
-    (lo, i=0), (lo, i=1), (hi, i=0), (hi, i=1)):
+    One product z = g @ gain + offset gives, in blocks of R (axis i = 0 then 1, j = 1 − i):
 
-    * q_k = ±√(S_i/2) (β_k − u_i), the sign making q_k ≤ 0 on the inner side (4R);
-    * t_k = √(H_jj/2) σ_j (4R);
-    * ½‖Lᵀu‖² as the squares of v/√2, two blocks (2R), with H = LLᵀ;
-    * ½ cᵀWc − gᵀWc per region (R);
-    * u itself, two blocks (2R).
+    * p_i = √(S_i/2) u_i (2R), clipped to √(S_i/2)·[lo_i, hi_i] by ``p_lo``, ``p_hi``;
+    * m_i = √(H_jj/2) u_j (2R): the line's σ_j, scaled, is m_i − κ_i (clip(p_i) − p_i);
+    * Lᵀu/√2 with H = LLᵀ (2R), whose squares sum to ½uᵀHu;
+    * ½cᵀWc − gᵀWc per region (R).
 
     Attributes:
-        gain: shape (N, 13R).  offset: shape (13R,).
-        t_lo, t_hi: Clip bounds of t per edge, √(H_jj/2)·(lo_j, hi_j), shape (4R,).
-        t_unscale: 1/√(H_jj/2) per edge, shape (4R,).
+        gain: shape (N, 7R).  offset: shape (7R,).
+        p_lo, p_hi: Clip bounds of p [√m²], shape (2R,).
+        kappa: κ_i = √(H_jj/2)·H_ij / (H_jj √(S_i/2)), shape (2R,).
+        m_lo, m_hi: Clip bounds of the scaled σ_j, √(H_jj/2)·(lo_j, hi_j), shape (2R,).
+        p_unscale, m_unscale: Back to steps: 1/√(S_i/2) and 1/√(H_jj/2), shape (2R,).
         lo, hi: Region bounds [steps], shape (R, 2).
-        bound: β per edge [steps], shape (4, R).
-        box: ((lo0, lo1), (hi0, hi1)) per region as Python floats, for the scalar fast path.
     """
 
     gain: np.ndarray
     offset: np.ndarray
-    t_lo: np.ndarray
-    t_hi: np.ndarray
-    t_unscale: np.ndarray
+    p_lo: np.ndarray
+    p_hi: np.ndarray
+    kappa: np.ndarray
+    m_lo: np.ndarray
+    m_hi: np.ndarray
+    p_unscale: np.ndarray
+    m_unscale: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-    bound: np.ndarray
-    box: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
 
-
-EDGE_SIDE = np.array([0, 0, 1, 1])
-EDGE_AXIS = np.array([0, 1, 0, 1])
+    @property
+    def n_regions(self) -> int:
+        """Number of regions R."""
+        return int(self.lo.shape[0])
 
 
 def plane_terms(
@@ -88,129 +91,125 @@ def plane_terms(
     hinv = np.linalg.inv(H)  # (R, 2, 2)
     gu, ou = hinv @ M, -np.einsum("rpq,rq->rp", hinv, k)  # u = ou + gu g: (R, 2, N), (R, 2)
     diag = np.stack([h00, h11], axis=1)  # (R, 2)
-    gains, offsets, t_lo, t_hi, t_unscale = [], [], [], [], []
-    bounds = np.stack([lo, hi])  # (2, R, 2): side, region, axis
-    for side, i in zip(EDGE_SIDE, EDGE_AXIS, strict=True):  # q_k blocks
-        j = 1 - i
-        sign = 1.0 if side == 0 else -1.0
-        root = np.sqrt(0.5 * (diag[:, i] - h01 * h01 / diag[:, j]))  # √(S_i / 2), (R,)
-        gains.append(-(sign * root)[:, None] * gu[:, i])
-        offsets.append(sign * root * (bounds[side, :, i] - ou[:, i]))
-    for side, i in zip(EDGE_SIDE, EDGE_AXIS, strict=True):  # t_k blocks
-        j = 1 - i
-        ratio = h01 / diag[:, j]
-        root = np.sqrt(0.5 * diag[:, j])
-        gains.append(root[:, None] * (gu[:, j] + ratio[:, None] * gu[:, i]))
-        offsets.append(root * (ou[:, j] - ratio * (bounds[side, :, i] - ou[:, i])))
-        t_lo.append(root * lo[:, j])
-        t_hi.append(root * hi[:, j])
-        t_unscale.append(1.0 / root)
+    i, j = np.array([0, 1]), np.array([1, 0])
+    s = np.sqrt(0.5 * (diag[:, i] - (h01 * h01)[:, None] / diag[:, j]))  # √(S_i/2), (R, 2)
+    t = np.sqrt(0.5 * diag[:, j])  # √(H_jj/2), (R, 2)
+    kappa = t * h01[:, None] / (diag[:, j] * s)
     lt = np.swapaxes(np.linalg.cholesky(H), 1, 2) / np.sqrt(2.0)  # Lᵀ/√2, (R, 2, 2)
     gv, ov = lt @ gu, np.einsum("rpq,rq->rp", lt, ou)
-    gains += [gv[:, 0], gv[:, 1], -wc, gu[:, 0], gu[:, 1]]
-    offsets += [ov[:, 0], ov[:, 1], 0.5 * cwc, ou[:, 0], ou[:, 1]]
+
+    def blocks(per_axis: np.ndarray) -> np.ndarray:  # (R, 2, ...) → axis-major (2R, ...)
+        return np.concatenate([per_axis[:, 0], per_axis[:, 1]])
+
+    gains = [blocks(s[:, :, None] * gu), blocks(t[:, :, None] * gu[:, j]), blocks(gv), -wc]
+    offsets = [blocks(s * ou), blocks(t * ou[:, j]), blocks(ov), 0.5 * cwc]
     out = PlaneTerms(
         gain=np.ascontiguousarray(np.concatenate(gains).T),
         offset=np.concatenate(offsets),
-        t_lo=np.concatenate(t_lo),
-        t_hi=np.concatenate(t_hi),
-        t_unscale=np.concatenate(t_unscale),
-        lo=np.array(lo),
-        hi=np.array(hi),
-        bound=np.stack([bounds[side, :, i] for side, i in zip(EDGE_SIDE, EDGE_AXIS, strict=True)]),
-        box=tuple((tuple(a), tuple(b)) for a, b in zip(lo.tolist(), hi.tolist(), strict=True)),
+        p_lo=blocks(s * lo),
+        p_hi=blocks(s * hi),
+        kappa=blocks(kappa),
+        m_lo=blocks(t * lo[:, j]),
+        m_hi=blocks(t * hi[:, j]),
+        p_unscale=blocks(1.0 / s),
+        m_unscale=blocks(1.0 / t),
+        lo=np.array(lo, dtype=float),
+        hi=np.array(hi, dtype=float),
     )
     for a in vars(out).values():
-        if isinstance(a, np.ndarray):
-            a.setflags(write=False)
+        a.setflags(write=False)
     return out
 
 
-def solve_plane(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+_GEMM_SINGLE = 65536 * 4
+"""OpenBLAS runs a matrix product on several threads above m·n·k = 262,144. On a busy machine
+waiting for the second thread halved batch throughput, so batches multiply in row blocks
+below that size (single-threaded, and as fast per row when the machine is idle)."""
+
+
+class PlaneWork:
+    """Scratch arrays for :func:`solve_plane` on up to B goals, reused from chunk to chunk.
+
+    Reusing them keeps a long batch from allocating (and page-faulting) megabytes per chunk.
+    Not shared between threads: each batch solve makes its own.
+    """
+
+    def __init__(self, n_regions: int, b: int) -> None:
+        r = n_regions
+        self.z = np.empty((b, 7 * r))
+        self.pc, self.d, self.x, self.sigma = (np.empty((b, 2 * r)) for _ in range(4))
+        self.total, self.best = np.empty((b, r)), np.empty((b, r))
+
+
+def _values(t: PlaneTerms, g: np.ndarray, work: PlaneWork | None) -> tuple[np.ndarray, ...]:
+    """The closed form's arrays for goals g (…, N), in ``work`` (B ≤ its size) or new arrays.
+
+    Returns:
+        pc, x: each axis's point, scaled (clip(p_i), x_j), shape (…, 2R); val: its value
+        ½(α − u)ᵀH(α − u), shape (…, 2R); total: each region's exact optimum − ½gᵀWg, (…, R).
+    """
+    r = t.n_regions
+    b = g.shape[0] if g.ndim == 2 else 1
+    shape = g.shape[:-1]
+
+    def buf(name: str) -> np.ndarray | None:
+        if work is None:  # one goal: numpy's own small allocations are cheaper
+            return None
+        a = getattr(work, name)
+        return a[:b].reshape(*shape, a.shape[1])
+
+    z = buf("z")
+    if z is None or g.ndim == 1:
+        z = np.matmul(g, t.gain, out=z)
+    else:
+        step = max(8, _GEMM_SINGLE // t.gain.size)
+        for i in range(0, b, step):
+            np.matmul(g[i : i + step], t.gain, out=z[i : i + step])
+    z += t.offset  # (…, 7R)
+    p, m, v, w = z[..., : 2 * r], z[..., 2 * r : 4 * r], z[..., 4 * r : 6 * r], z[..., 6 * r :]
+    pc = np.maximum(p, t.p_lo, out=buf("pc"))
+    np.minimum(pc, t.p_hi, out=pc)  # α_i = clip(u_i), scaled
+    d = np.subtract(pc, p, out=buf("d"))
+    sigma = np.multiply(t.kappa, d, out=buf("sigma"))
+    np.subtract(m, sigma, out=sigma)  # σ_j, scaled
+    x = np.maximum(sigma, t.m_lo, out=buf("x"))
+    np.minimum(x, t.m_hi, out=x)  # x_j, scaled
+    e = np.subtract(x, sigma, out=sigma)
+    val = np.multiply(d, d, out=d)
+    val += np.multiply(e, e, out=e)  # (…, 2R)
+    np.multiply(v, v, out=v)
+    total = np.subtract(w, v[..., :r], out=buf("total"))
+    total -= v[..., r:]  # φ_r = ½cᵀWc − gᵀWc − ½uᵀHu
+    total += np.minimum(val[..., :r], val[..., r:], out=buf("best"))
+    return pc, x, val, total
+
+
+def solve_plane(
+    t: PlaneTerms, g: np.ndarray, work: PlaneWork | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Best region and its exact box minimiser for one goal or a batch.
 
     Args:
         t: From :func:`plane_terms`.
         g: Goals (weight-masked entries set to 0) [m], shape (N,) or (B, N).
+        work: Scratch arrays for at least B goals (None: new arrays).
 
     Returns:
         alpha [steps], shape (2,) or (B, 2), and the winning region, shape () or (B,).
     """
-    if g.ndim == 2:
-        return _solve_batch(t, g)
-    r = t.lo.shape[0]
-    z = g @ t.gain + t.offset  # (13R,)
-    v0, v1 = z[8 * r : 9 * r], z[9 * r : 10 * r]
-    phi = z[10 * r : 11 * r] - v0 * v0 - v1 * v1  # unconstrained objective − ½gᵀWg, (R,)
-    rr = int(phi.argmin())
-    if z[rr] <= 0.0 and z[r + rr] <= 0.0 and z[2 * r + rr] <= 0.0 and z[3 * r + rr] <= 0.0:
-        # The region with the lowest unconstrained objective holds its own minimiser: no other
-        # region can do better (their constrained objectives are at least their φ).
-        (lo0, lo1), (hi0, hi1) = t.box[rr]
-        a0, a1 = float(z[11 * r + rr]), float(z[12 * r + rr])
-        return np.array((min(max(a0, lo0), hi0), min(max(a1, lo1), hi1))), rr
-    q, tt = z[: 4 * r], z[4 * r : 8 * r]
-    tc = np.minimum(np.maximum(tt, t.t_lo), t.t_hi)
-    ec = tc - tt
-    val = q * q + ec * ec  # (4R,): ½(α − u)ᵀH(α − u) at each edge's point
-    box = np.minimum(
-        np.minimum(val[:r], val[r : 2 * r]), np.minimum(val[2 * r : 3 * r], val[3 * r :])
-    )
-    qmax = np.maximum(np.maximum(q[:r], q[r : 2 * r]), np.maximum(q[2 * r : 3 * r], q[3 * r :]))
-    rr = int((phi + box * (qmax > 0.0)).argmin())
-    if qmax[rr] > 0.0:
-        k = int(val[rr::r].argmin())
-        i = int(EDGE_AXIS[k])
-        alpha = np.empty(2)
-        alpha[i] = t.bound[k, rr]
-        alpha[1 - i] = tc[k * r + rr] * t.t_unscale[k * r + rr]
-    else:
-        alpha = z[11 * r + rr :: r]
-    return np.minimum(np.maximum(alpha, t.lo[rr]), t.hi[rr]), rr
-
-
-def _solve_batch(t: PlaneTerms, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Batch path with pruning: edges are evaluated only where they could win.
-
-    A region whose unconstrained minimiser u lies in its box is solved exactly by u; its value
-    φ_r bounds the goal's optimum from above. Any other region's value is at least its φ_r,
-    so only regions with φ_r below that bound need their four edges. The result is the same
-    exact optimum as the full evaluation, at a fraction of the work for reachable goals.
-    """
-    r = t.lo.shape[0]
-    b = g.shape[0]
-    z = g @ t.gain + t.offset  # (B, 13R)
-    q = z[:, : 4 * r]
-    qmax = np.maximum(
-        np.maximum(q[:, :r], q[:, r : 2 * r]), np.maximum(q[:, 2 * r : 3 * r], q[:, 3 * r : 4 * r])
-    )
-    v0, v1 = z[:, 8 * r : 9 * r], z[:, 9 * r : 10 * r]
-    phi = z[:, 10 * r : 11 * r] - v0 * v0 - v1 * v1  # (B, R): unconstrained objective − ½gᵀWg
-    inside = qmax <= 0.0
-    total = np.where(inside, phi, np.inf)
-    bound = total.min(axis=1)  # (B,)
-    bi, ri = np.nonzero(~inside & (phi < bound[:, None]))
-    edge_k = np.zeros((b, r), dtype=np.int64)
-    edge_x = np.zeros((b, r))
-    if bi.size:
-        cols = ri[:, None] + r * np.arange(4)  # (C, 4)
-        qc = q[bi[:, None], cols]
-        tt = z[bi[:, None], 4 * r + cols]
-        tc = np.minimum(np.maximum(tt, t.t_lo[cols]), t.t_hi[cols])
-        ec = tc - tt
-        val = qc * qc + ec * ec  # (C, 4)
-        k = np.argmin(val, axis=1)
-        c = np.arange(bi.size)
-        total[bi, ri] = phi[bi, ri] + val[c, k]
-        edge_k[bi, ri] = k
-        edge_x[bi, ri] = tc[c, k] * t.t_unscale[cols[c, k]]
-    region = np.argmin(total, axis=1)
-    rows = np.arange(b)
-    alpha = np.stack([z[rows, 11 * r + region], z[rows, 12 * r + region]], axis=1)
-    on = np.flatnonzero(~inside[rows, region])
-    if on.size:
-        k = edge_k[on, region[on]]
-        i = EDGE_AXIS[k]
-        alpha[on, i] = t.bound[k, region[on]]
-        alpha[on, 1 - i] = edge_x[on, region[on]]
+    r = t.n_regions
+    pc, x, val, total = _values(t, g, work)
+    if g.ndim == 1:
+        k = int(total.argmin())
+        c = k + r if val[k + r] < val[k] else k  # the better axis's point
+        a_i, a_j = float(pc[c] * t.p_unscale[c]), float(x[c] * t.m_unscale[c])
+        alpha = np.array((a_j, a_i) if c >= r else (a_i, a_j))
+        return np.minimum(np.maximum(alpha, t.lo[k]), t.hi[k]), k
+    region = total.argmin(axis=1)  # (B,)
+    rows = np.arange(g.shape[0])
+    second = val[rows, region + r] < val[rows, region]  # axis 1's point is the better one
+    col = region + r * second
+    a_i = pc[rows, col] * t.p_unscale[col]
+    a_j = x[rows, col] * t.m_unscale[col]
+    alpha = np.stack([np.where(second, a_j, a_i), np.where(second, a_i, a_j)], axis=1)
     return np.minimum(np.maximum(alpha, t.lo[region]), t.hi[region]), region

@@ -12,7 +12,10 @@ with the lowest objective wins; the constraint keeps the answer consistent with 
 solve enumerates the faces of each box (see :mod:`pipeline.runtime.boxqp`): each face's
 candidate is an affine function of the goal, α = a_rk + G_rk g, so the build stores
 a (R, K, P) and G (R, K, P, N) and a solve is one matrix product, a feasibility mask and an
-argmin over all R·K candidates. Larger P falls back to the vectorised active-set method.
+argmin over all R·K candidates. Larger P falls back to the vectorised active-set method. Two
+motors with every H positive definite (the usual case) take the branch-free closed form of
+:mod:`pipeline.runtime._plane` instead, in chunks of 1024 goals that reuse one set of scratch
+arrays.
 
 numpy and the standard library only.
 """
@@ -21,10 +24,11 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
-from pipeline.runtime._plane import PlaneTerms, plane_terms, solve_plane
+from pipeline.runtime._plane import PlaneTerms, PlaneWork, plane_terms, solve_plane
 from pipeline.runtime.boxqp import ENUMERATE_MAX_P, faces, free_sets, solve_box_qp
 
 __all__ = [
@@ -37,7 +41,11 @@ __all__ = [
 ]
 
 _CHUNK = 128
-"""Goals per chunk in batched solves, so the (B, R, K, P) candidates stay in cache."""
+"""Goals per chunk in enumerated batch solves, so the (B, R, K, P) candidates stay in cache."""
+
+_PLANE_CHUNK = 1024
+"""Goals per chunk in P = 2 closed-form batch solves: about 7 MB of (B, 7R) work arrays for
+R ≈ 40, large enough that numpy's per-call cost is small beside the arithmetic."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,15 +236,28 @@ def solve_first_order(problem: FirstOrderProblem, goals: np.ndarray) -> FirstOrd
     w = problem.weights
     if np.any(w == 0):
         g = np.where(w > 0, g, 0.0)  # ignored coordinates: any finite value
-    if problem.plane is not None or problem.enumerates:
-        one = _solve_plane if problem.plane is not None else _solve_enumerated
-        if g.shape[0] <= _CHUNK:
-            return one(problem, g)
-        parts = [one(problem, g[i : i + _CHUNK]) for i in range(0, g.shape[0], _CHUNK)]
-        return FirstOrderSolution(
-            *(np.concatenate(x) for x in zip(*(_fields(s) for s in parts), strict=True))
-        )
-    return _solve_active_set(problem, g)
+    b = g.shape[0]
+    if problem.plane is not None:
+        work = PlaneWork(problem.plane.n_regions, min(b, _PLANE_CHUNK))
+        one, chunk = partial(_solve_plane, work=work), _PLANE_CHUNK
+    elif problem.enumerates:
+        one, chunk = _solve_enumerated, _CHUNK
+    else:
+        return _solve_active_set(problem, g)
+    if b <= chunk:
+        return one(problem, g)
+    out = FirstOrderSolution(
+        np.empty((b, problem.J.shape[2])),
+        np.empty(b),
+        np.empty(b, dtype=np.int64),
+        np.empty_like(g),
+        np.ones(b, dtype=bool),
+    )
+    for i in range(0, b, chunk):
+        part = one(problem, g[i : i + chunk])
+        for whole, piece in zip(_fields(out), _fields(part), strict=True):
+            whole[i : i + chunk] = piece
+    return out
 
 
 def solve_regions(problem: FirstOrderProblem, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -286,13 +307,18 @@ def _finish(
     pb: FirstOrderProblem, g: np.ndarray, a: np.ndarray, region: np.ndarray
 ) -> FirstOrderSolution:
     """The exact objective and residual at the chosen α, from the model itself."""
-    resid = np.einsum("bnp,bp->bn", pb.J[region], a) + pb.c[region] - g  # (B, N)
-    obj = 0.5 * np.einsum("bn,n,bn->b", resid, pb.weights, resid)
+    resid = np.einsum("bnp,bp->bn", pb.J[region], a)
+    resid += pb.c[region]
+    resid -= g  # (B, N)
+    wr = resid if pb.unit_weights else resid * pb.weights
+    obj = 0.5 * np.einsum("bn,bn->b", resid, wr)
     return FirstOrderSolution(a, obj, region, resid, np.ones(g.shape[0], dtype=bool))
 
 
-def _solve_plane(pb: FirstOrderProblem, g: np.ndarray) -> FirstOrderSolution:
-    a, region = solve_plane(pb.plane, g)
+def _solve_plane(
+    pb: FirstOrderProblem, g: np.ndarray, work: PlaneWork | None = None
+) -> FirstOrderSolution:
+    a, region = solve_plane(pb.plane, g, work)
     return _finish(pb, g, a, region)
 
 

@@ -66,8 +66,13 @@ def check_goal(
     return np.where(seen, g, 0.0), w
 
 
-def check_goals(goals: object, n: int, weights: object = None) -> tuple[np.ndarray, np.ndarray]:
+def check_goals(
+    goals: object, n: int, weights: object = None
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Validate a batch of goals, shape (B, N); returns goals (B, N) and weights (B, N).
+
+    As for :func:`check_goal`, complete goals without weights come back as they are, with
+    weights None.
 
     Raises:
         BadGoalError: A goal is malformed; the message names its row.
@@ -78,6 +83,8 @@ def check_goals(goals: object, n: int, weights: object = None) -> tuple[np.ndarr
         raise BadGoalError(f"goals must be a (B, {n}) array of numbers") from e
     if g.ndim != 2 or g.shape[1] != n:
         raise BadGoalError(f"goals must have shape (B, {n}), got {g.shape}")
+    if weights is None and math.isfinite(g.sum()):  # one pass: no NaN, no inf
+        return g, None
     if np.isinf(g).any():
         row = int(np.flatnonzero(np.isinf(g).any(axis=1))[0])
         raise BadGoalError(f"goal {row} has infinite entries; use NaN to leave a coordinate out")

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -119,9 +120,9 @@ class LocalPolyModel:
         for arr in (self.exponents, self.coef, self.centre, self.scale, self.s0, self.marker_ids):
             arr.setflags(write=False)
 
-    @property
+    @cached_property
     def order(self) -> int:
-        """Total degree k of the polynomials."""
+        """Total degree k of the polynomials (computed once: solvers ask on every goal)."""
         return int(self.exponents.sum(axis=1).max())
 
     @property

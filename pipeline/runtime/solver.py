@@ -142,9 +142,14 @@ class ModelSolver:
             return self._polytope(goal, weights)
         return self._higher(pb, goal, weights)
 
-    def solve_many(self, goals: np.ndarray, weights: np.ndarray) -> RawSolution:
-        """Checked goals (B, N) with weights (B, N); vectorised where the model allows."""
+    def solve_many(self, goals: np.ndarray, weights: np.ndarray | None) -> RawSolution:
+        """Checked goals (B, N) with weights (B, N) (None: all ones); vectorised where the model allows."""
         b = goals.shape[0]
+        if self.model.order == 1 and self.constraints.is_box and weights is None:
+            s = solve_first_order(self._full, goals)
+            return RawSolution(s.alpha, s.region, s.residual, s.objective, np.ones(b, dtype=bool))
+        if weights is None:
+            weights = np.broadcast_to(self._ones, goals.shape)
         if self.model.order == 1 and self.constraints.is_box:
             alpha = np.empty((b, self.J.shape[2]))
             region = np.empty(b, dtype=np.int64)
