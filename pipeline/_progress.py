@@ -1,4 +1,4 @@
-"""A rich progress bar on stderr for long runs (evaluate, validate, extract), or nothing when quiet."""
+"""A rich progress bar on stderr for long runs (record, extract, validate, evaluate), or nothing when quiet."""
 
 from __future__ import annotations
 
@@ -14,11 +14,12 @@ class Bar:
     def __init__(self, progress: object | None) -> None:
         self._progress = progress
 
-    def task(self, description: str, total: int) -> Callable[[], None]:
-        """A new task; returns the function that advances it by one."""
+    def task(self, description: str, total: int, done: int = 0) -> Callable[[], None]:
+        """A new task, ``done`` of ``total`` already finished (a resumed run); returns the
+        function that advances it by one."""
         if self._progress is None:
             return lambda: None
-        task_id = self._progress.add_task(description, total=total)
+        task_id = self._progress.add_task(description, total=total, completed=done)
         return lambda: self._progress.advance(task_id)
 
     def counter(self, description: str, total: int | None = None) -> Callable[[int, int], None]:

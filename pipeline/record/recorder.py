@@ -24,6 +24,7 @@ import numpy as np
 
 from pipeline import __version__
 from pipeline._io import atomic_write_text, canonical_json
+from pipeline._progress import progress_bar
 from pipeline.errors import RecordingError, SoftIKError
 from pipeline.params import params_hash, section
 from pipeline.record import layout
@@ -268,18 +269,18 @@ def record(
     todo = [k for k in range(len(plan)) if k not in done]
     channels = manifest_channels(manifest)
     retried = 0
-    with _Progress(quiet) as progress:
+    with progress_bar(quiet) as bar:
         try:
             rig_desc = _load_rig_description(parts)
             if todo:
-                task = progress.add("recording", len(plan), len(done))
+                advance = bar.task("recording", len(plan), done=len(done))
                 rig = rig_factory(eff, seed=seed, faults=faults)
                 try:
                     rig_desc = _check_rig(parts, rig.description(), rig_desc)
                     clock = _Clock(_timeline(plan, cfg, eff), rig.virtual)
                     for k in todo:
                         parts.write(k, channels, _sample_messages(rig, plan, k, cfg, clock))
-                        progress.advance(task)
+                        advance()
                 finally:
                     retried = rig.board.retried
                     rig.close()
@@ -287,14 +288,14 @@ def record(
                 raise RecordingError(
                     f"{parts.folder} has every sample but no rig.json; pass --force to record again"
                 )
-            task = progress.add("merging", len(plan), 0)
+            merged = bar.task("merging", len(plan))
             merge(
                 parts,
                 len(plan),
                 channels,
                 _metadata(manifest, rig_desc),
                 cfg.chunk_size,
-                lambda k: progress.advance(task),
+                lambda k: merged(),
             )
         except SoftIKError as e:
             kept = len(list(parts.folder.glob("sample-*.mcap")))
@@ -325,49 +326,3 @@ def _check_rig(parts: Parts, now: dict[str, Any], before: dict[str, Any] | None)
             "reconnect the same rig, or pass --force to start over"
         )
     return before
-
-
-class _Progress:
-    """A rich progress bar with ETA, or nothing when quiet."""
-
-    def __init__(self, quiet: bool) -> None:
-        self._bar = None
-        if not quiet:
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
-
-            self._bar = Progress(
-                TextColumn("{task.description}"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TimeElapsedColumn(),
-                TextColumn("ETA"),
-                TimeRemainingColumn(),
-                transient=False,
-            )
-
-    def __enter__(self) -> _Progress:
-        if self._bar is not None:
-            self._bar.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._bar is not None:
-            self._bar.stop()
-
-    def add(self, name: str, total: int, completed: int) -> int | None:
-        return (
-            self._bar.add_task(name, total=total, completed=completed)
-            if self._bar is not None
-            else None
-        )
-
-    def advance(self, task: int | None) -> None:
-        if self._bar is not None and task is not None:
-            self._bar.advance(task)
