@@ -27,7 +27,7 @@ from typing import Any
 
 from pipeline._io import sha256_file
 from pipeline.errors import BundleError, ConfigError
-from pipeline.params import params_hash
+from pipeline.params import check_keys, params_hash
 from pipeline.runtime._npz import read_npz, write_npz
 from pipeline.runtime.bundle import (
     BUNDLE_SCHEMA,
@@ -168,9 +168,7 @@ def export_bundle(
     """
     source, out = Path(source), Path(out)
     export_params = dict(export_params or {})
-    unknown = sorted(set(export_params) - set(_EXPORT_KEYS))
-    if unknown:
-        raise ConfigError(f"[export] has unknown keys {unknown}; known: {list(_EXPORT_KEYS)}")
+    check_keys(export_params, _EXPORT_KEYS, "export")
     tolerance = float(export_params.get("reach_tolerance_mm", DEFAULT_TOLERANCE_MM))
     if not tolerance > 0:
         raise ConfigError(f"[export] reach_tolerance_mm must be > 0; got {tolerance}")

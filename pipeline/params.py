@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import os
 import tomllib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -20,7 +21,14 @@ from pipeline.errors import ConfigError
 
 T = TypeVar("T")
 
-__all__ = ["find_params_file", "from_table", "load_params", "section", "params_hash"]
+__all__ = [
+    "check_keys",
+    "find_params_file",
+    "from_table",
+    "load_params",
+    "section",
+    "params_hash",
+]
 
 
 def find_params_file(path: str | os.PathLike[str] | None = None) -> Path:
@@ -79,6 +87,19 @@ def params_hash(obj: Any) -> str:
     return hashlib.sha256(canonical_json(obj).encode("utf-8")).hexdigest()
 
 
+def check_keys(table: dict[str, Any], known: Iterable[str], where: str) -> None:
+    """Refuse keys of the params table ``[where]`` that are not in ``known`` (a misspelling
+    would otherwise fall back to the default silently).
+
+    Raises:
+        ConfigError: One line naming the unknown keys, the table and the known keys.
+    """
+    names = set(known)
+    unknown = sorted(set(table) - names)
+    if unknown:
+        raise ConfigError(f"[{where}] has unknown keys {unknown}; known: {sorted(names)}")
+
+
 def from_table(cls: type[T], table: dict[str, Any], where: str, **overrides: Any) -> T:
     """Build the config dataclass ``cls`` from the params table ``[where]``.
 
@@ -91,10 +112,7 @@ def from_table(cls: type[T], table: dict[str, Any], where: str, **overrides: Any
     Raises:
         ConfigError: Unknown keys, or values the dataclass refuses.
     """
-    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ConfigError(f"[{where}] has unknown keys {unknown}; known: {sorted(known)}")
+    check_keys(table, (f.name for f in dataclasses.fields(cls)), where)  # type: ignore[arg-type]
     values = {**table, **{k: v for k, v in overrides.items() if v is not None}}
     try:
         return cls(**values)

@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import json
 import tomllib
-from dataclasses import fields
-from typing import Any
+from typing import Any, TypeVar
 
 from pipeline.errors import ConfigError
 from pipeline.extract.body import Body
@@ -23,23 +22,13 @@ from pipeline.extract.index import RecordingIndex
 from pipeline.extract.markers3d import Marker3DConfig
 from pipeline.extract.registration import RegistrationConfig
 from pipeline.extract.tasks import Settings
-from pipeline.params import section
+from pipeline.params import from_table, section
 
-__all__ = ["MODES", "build", "recorded_params", "settings_from_params"]
+__all__ = ["MODES", "recorded_params", "settings_from_params"]
 
 MODES = ("markers", "centerline")
 
-
-def build(cls: type, table: dict[str, Any], where: str) -> Any:
-    """Instantiate the frozen config ``cls`` from a params table, naming unknown keys."""
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ConfigError(f"[{where}] has unknown keys {unknown}; known: {sorted(known)}")
-    try:
-        return cls(**table)
-    except TypeError as e:
-        raise ConfigError(f"[{where}]: {e}") from e
+T = TypeVar("T")
 
 
 def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
@@ -105,17 +94,19 @@ def settings_from_params(
         raise ConfigError(f"extract.batch must be >= 1, got {batch}")
     rig_params = (recorded_params(index) if index is not None else None) or params
     sizes, refs, body = _rig(rig_params)
+
+    def table(cls: type[T], name: str) -> T:
+        return from_table(cls, ext.get(name, {}), f"extract.{name}")
+
     settings = Settings(
         finger_sizes=sizes,
         references=refs,
-        detect=build(DetectConfig, dict(ext.get("detect", {})), "extract.detect"),
-        markers=build(Marker3DConfig, dict(ext.get("markers", {})), "extract.markers"),
-        fusion=build(FusionConfig, dict(ext.get("fusion", {})), "extract.fusion"),
-        registration=build(
-            RegistrationConfig, dict(ext.get("registration", {})), "extract.registration"
-        ),
+        detect=table(DetectConfig, "detect"),
+        markers=table(Marker3DConfig, "markers"),
+        fusion=table(FusionConfig, "fusion"),
+        registration=table(RegistrationConfig, "registration"),
         registration_samples=int(ext.get("registration_samples", 3)),
-        centerline=build(CenterlineConfig, dict(ext.get("centerline", {})), "extract.centerline"),
+        centerline=table(CenterlineConfig, "centerline"),
         body=body,
     )
     if mode == "centerline" and body is None:

@@ -18,7 +18,7 @@ import numpy as np
 from pipeline._io import sha256_file
 from pipeline.errors import BundleError
 from pipeline.models.fit import FitConfig, FitData, fit_model
-from pipeline.params import params_hash
+from pipeline.params import check_keys, params_hash
 from pipeline.runtime._npz import read_npz
 from pipeline.runtime.model import LocalPolyModel
 from pipeline.table import read_table
@@ -49,11 +49,7 @@ class FitResult:
 
 def config_from_params(fit_params: dict[str, Any], **choice: Any) -> FitConfig:
     """A :class:`FitConfig` from the ``[fit]`` params table and the command-line choice."""
-    unknown = sorted(set(fit_params) - set(_FIT_KEYS))
-    if unknown:
-        from pipeline.errors import ConfigError
-
-        raise ConfigError(f"[fit] has unknown keys {unknown}; known: {list(_FIT_KEYS)}")
+    check_keys(fit_params, _FIT_KEYS, "fit")
     return FitConfig(**{**{k: fit_params[k] for k in _FIT_KEYS if k in fit_params}, **choice})
 
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from pipeline.errors import ConfigError
+from pipeline.params import from_table
 from pipeline.record.layout import COLOR_FORMATS, DEPTH_FORMATS
 
 __all__ = ["RecordConfig"]
@@ -69,15 +70,7 @@ class RecordConfig:
         Raises:
             ConfigError: An unknown key or a bad value.
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(table) - known)
-        if unknown:
-            raise ConfigError(f"[record] has unknown keys {unknown}; known: {sorted(known)}")
-        values = {**table, **{k: v for k, v in overrides.items() if v is not None}}
-        try:
-            return cls(**values)
-        except TypeError as e:
-            raise ConfigError(f"[record]: {e}") from e
+        return from_table(cls, table, "record", **overrides)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.params import section
+from pipeline.params import from_table, section
 from pipeline.rig.camera import Camera, Intrinsics
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import Appearance, CubeGeometry, Scene
@@ -147,17 +147,7 @@ def load_scene(params: dict[str, Any]) -> Scene:
 
 def load_noise(params: dict[str, Any]) -> NoiseModel:
     """The sensor noise model from ``[cameras.noise]`` (defaults for missing keys)."""
-    table = dict(section(params, "cameras").get("noise", {}))
-    known = set(NoiseModel.__dataclass_fields__)
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ConfigError(
-            f"[cameras.noise] has unknown keys {unknown}; known keys are {sorted(known)}"
-        )
-    try:
-        return NoiseModel(**table)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"[cameras.noise]: {e}") from e
+    return from_table(NoiseModel, section(params, "cameras").get("noise", {}), "cameras.noise")
 
 
 def _intrinsics(cam: dict[str, Any], pose_table: dict[str, Any], where: str) -> Intrinsics:

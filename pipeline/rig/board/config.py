@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
+from pipeline.params import check_keys
 
 __all__ = ["BoardConfig", "PROTOCOLS", "BACKENDS"]
 
@@ -127,13 +128,11 @@ class BoardConfig:
             "poll_interval",
         }
         kwargs = {k: v for k, v in table.items() if k in known}
-        unknown = sorted(k for k, v in table.items() if k not in known and not isinstance(v, dict))
-        if unknown:
-            raise ConfigError(f"[serial] has unknown keys {unknown}; known: {sorted(known)}")
+        extra = {k: v for k, v in table.items() if isinstance(v, dict)}  # [serial.virtual]: the backend's own
+        check_keys({k: v for k, v in table.items() if k not in extra}, known, "serial")
         missing = sorted({"max_speed", "acceleration"} - set(kwargs))
         if missing:
             raise ConfigError(f"[serial] is missing {missing} [steps/s, steps/s²]")
-        extra = {k: v for k, v in table.items() if isinstance(v, dict)}
         return cls(
             min_steps=np.asarray(min_steps), max_steps=np.asarray(max_steps), extra=extra, **kwargs
         )
