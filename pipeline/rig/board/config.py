@@ -128,7 +128,8 @@ class BoardConfig:
             "poll_interval",
         }
         kwargs = {k: v for k, v in table.items() if k in known}
-        extra = {k: v for k, v in table.items() if isinstance(v, dict)}  # [serial.virtual]: the backend's own
+        # sub-tables such as [serial.virtual] belong to a backend, not to the board
+        extra = {k: v for k, v in table.items() if isinstance(v, dict)}
         check_keys({k: v for k, v in table.items() if k not in extra}, known, "serial")
         missing = sorted({"max_speed", "acceleration"} - set(kwargs))
         if missing:
