@@ -1,14 +1,36 @@
-"""Helpers shared by the CLI command modules: the params file and argument parsing."""
+"""Helpers shared by the CLI command modules: the params file, options several commands
+take, argument parsing, and the line a stage prints when it is done."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+import typer
 
 from pipeline.errors import ConfigError
 from pipeline.params import load_params
 
-__all__ = ["set_params_path", "params", "params_path", "parse_floats", "parse_ints"]
+__all__ = [
+    "Quiet",
+    "RigSeed",
+    "echo_outcome",
+    "params",
+    "params_path",
+    "parse_floats",
+    "parse_ints",
+    "scheduler_option",
+    "set_params_path",
+]
+
+Quiet = Annotated[bool, typer.Option("--quiet", help="No progress bar.")]
+"""``--quiet``: the option of every command that shows a progress bar."""
+
+RigSeed = Annotated[
+    int | None,
+    typer.Option("--seed", help="Rig instance: robot perturbation and sensor noise."),
+]
+"""``--seed``: which instance of the virtual rig (robot and camera noise) to use."""
 
 _params_path: Path | None = None
 
@@ -27,6 +49,21 @@ def params_path() -> Path | None:
 def params() -> dict[str, Any]:
     """The parsed params file chosen by ``--params``, ``$SOFTIK_PARAMS`` or ``./params.toml``."""
     return load_params(_params_path)
+
+
+def scheduler_option(work: str = "") -> Any:
+    """The ``--scheduler`` option of a command that can run its ``work`` (e.g. ``"the folds"``)
+    on a Dask cluster."""
+    run = f"Run {work} " if work else "Run "
+    return typer.Option(
+        "--scheduler",
+        help=f"{run}on the Dask cluster at tcp://HOST:PORT (default: [compute] scheduler; '' = local).",
+    )
+
+
+def echo_outcome(out: object, up_to_date: bool, detail: str, wrote: str) -> None:
+    """Print ``OUT is up to date (DETAIL)`` when the stage found nothing to do, else ``wrote``."""
+    typer.echo(f"{out} is up to date ({detail})" if up_to_date else wrote)
 
 
 def parse_floats(text: str, what: str) -> list[float]:

@@ -27,7 +27,7 @@ def strike(
         "reports/default/strike.mcap"
     ),
     seed: Annotated[int | None, typer.Option("--seed", help="Override [demo.strike] seed.")] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    quiet: _common.Quiet = False,
 ) -> None:
     """See a ball with the cameras, solve tip IK toward it, drive the motors, report the miss."""
     from pipeline.demo.strike import run_strikes

@@ -26,7 +26,7 @@ def evaluate(
         int | None, typer.Option("--targets", help="Override [evaluate] targets.")
     ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Override [evaluate] seed.")] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    quiet: _common.Quiet = False,
 ) -> None:
     """Solve held-out targets with the bundle, a global 5th-order model and an oracle; drive the simulator."""
     from pipeline.evaluate import evaluate as run
@@ -34,12 +34,12 @@ def evaluate(
     result = run(
         bundle, out, _common.params(), table_path=table, targets=targets, seed=seed, quiet=quiet
     )
-    if result.up_to_date:
-        typer.echo(f"{result.report} is up to date ({result.targets} targets)")
-    else:
-        typer.echo(
-            f"wrote {result.report} and closed_loop.png, closed_loop.json: {result.targets} targets"
-        )
+    _common.echo_outcome(
+        result.report,
+        result.up_to_date,
+        f"{result.targets} targets",
+        f"wrote {result.report} and closed_loop.png, closed_loop.json: {result.targets} targets",
+    )
     typer.echo(
         f"{'[mm]':<44} {'shape mean':>10} {'median':>8} {'p95':>8} {'tip mean':>9} {'p95':>8}"
     )

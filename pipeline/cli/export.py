@@ -30,7 +30,4 @@ def export(
     p = _common.params()
     result = export_bundle(model, out, section(p, "export"), p.get("fit", {}))
     what = f"{result.partition}, {result.regions} regions, order {result.order}, {result.size_bytes / 1024:.1f} KiB"
-    if result.up_to_date:
-        typer.echo(f"{out} is up to date ({what})")
-    else:
-        typer.echo(f"wrote {out}: {what}")
+    _common.echo_outcome(out, result.up_to_date, what, f"wrote {out}: {what}")

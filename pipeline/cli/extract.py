@@ -30,14 +30,8 @@ def extract(
             "--workers", help="Worker processes (default: [compute] workers; 0 = all cores)."
         ),
     ] = None,
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            help="Run on the Dask cluster at tcp://HOST:PORT (default: [compute] scheduler; '' = local).",
-        ),
-    ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    scheduler: Annotated[str | None, _common.scheduler_option()] = None,
+    quiet: _common.Quiet = False,
 ) -> None:
     """Extract one shape vector per sample: register the cameras, find the markers, fuse them."""
     from pipeline.extract.cli_support import print_summary, run_from_params

@@ -57,10 +57,10 @@ def fit(
         fit_params, order=order, partition=partition, regions=count, grid_shape=shape
     )
     result = fit_file(table, out, config, fit_params)
-    if result.up_to_date:
-        typer.echo(f"{out} is up to date ({result.regions} regions, order {result.order})")
-        return
-    typer.echo(
+    _common.echo_outcome(
+        out,
+        result.up_to_date,
+        f"{result.regions} regions, order {result.order}",
         f"wrote {out}: {partition}, {result.regions} regions, order {result.order}, "
-        f"training RMS {result.train_rms_mm:.3f} mm per marker"
+        f"training RMS {result.train_rms_mm:.3f} mm per marker",
     )

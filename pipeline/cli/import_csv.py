@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from pipeline.cli import app
+from pipeline.cli import _common, app
 
 
 @app.command("import-csv")
@@ -38,10 +38,10 @@ def import_csv(
     from pipeline.import_csv import import_csv as run_import
 
     result = run_import(alpha, shapes, out, frame=frame, units=units)
-    if result.up_to_date:
-        typer.echo(f"{out} is up to date ({result.samples} samples)")
-        return
     index = " (first alpha column was an index, dropped)" if result.index_column else ""
-    typer.echo(
-        f"wrote {out}: {result.samples} samples, {result.motors} motors, {result.markers} markers{index}"
+    _common.echo_outcome(
+        out,
+        result.up_to_date,
+        f"{result.samples} samples",
+        f"wrote {out}: {result.samples} samples, {result.motors} motors, {result.markers} markers{index}",
     )

@@ -29,14 +29,11 @@ def record_command(
     cameras: Annotated[
         int | None, typer.Option("--cameras", help="Number of cameras (default: cameras.count).")
     ] = None,
-    seed: Annotated[
-        int | None,
-        typer.Option("--seed", help="Rig instance: robot perturbation and sensor noise."),
-    ] = None,
+    seed: _common.RigSeed = None,
     force: Annotated[
         bool, typer.Option("--force", help="Replace a finished recording of other parameters.")
     ] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    quiet: _common.Quiet = False,
 ) -> None:
     """Record the sampling plan: command the motors, wait, capture RGB-D frames, log it all to MCAP.
 
@@ -55,11 +52,11 @@ def record_command(
         quiet=quiet,
     )
     mb = r.size / 1e6
-    if r.up_to_date:
-        typer.echo(f"{r.out} is up to date ({r.samples} samples, {mb:.1f} MB)")
-        return
     resumed = f", {r.resumed} resumed" if r.resumed else ""
-    typer.echo(
+    _common.echo_outcome(
+        r.out,
+        r.up_to_date,
+        f"{r.samples} samples, {mb:.1f} MB",
         f"recorded {r.recorded} samples{resumed} in {r.seconds:.1f} s -> {r.out} "
-        f"({r.samples} samples, {mb:.1f} MB, {mb / r.samples:.2f} MB/sample)"
+        f"({r.samples} samples, {mb:.1f} MB, {mb / r.samples:.2f} MB/sample)",
     )

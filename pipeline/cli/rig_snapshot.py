@@ -17,10 +17,7 @@ def snapshot(
         str, typer.Option("--alpha", help="Motor positions [steps], comma-separated, e.g. 300,0.")
     ],
     out: Annotated[Path, typer.Option("--out", help="Folder for the PNG and JSON files.")],
-    seed: Annotated[
-        int | None,
-        typer.Option("--seed", help="Rig instance: robot perturbation and sensor noise."),
-    ] = None,
+    seed: _common.RigSeed = None,
     cameras: Annotated[
         int | None,
         typer.Option("--cameras", help="Number of cameras (1-4); default from params.toml."),

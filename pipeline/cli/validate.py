@@ -27,14 +27,8 @@ def validate(
     selected: Annotated[
         Path, typer.Option("--selected", help="Where to write the chosen configuration.")
     ] = Path("models/selected.json"),
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            help="Run the folds on the Dask cluster at tcp://HOST:PORT (default: [compute] scheduler; '' = local).",
-        ),
-    ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    scheduler: Annotated[str | None, _common.scheduler_option("the folds")] = None,
+    quiet: _common.Quiet = False,
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
     from pipeline.cluster import cluster_from_params
