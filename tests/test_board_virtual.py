@@ -173,3 +173,12 @@ def test_learning_cube_driver_resends_after_a_zero_and_reports_failed_configurat
             open_board(
                 _config(protocol="learning-cube", min_steps=[0, 0, 0], max_steps=[9, 9, 9]), vb.path
             )
+
+
+def test_baud_follows_the_protocol_unless_given():
+    """Without a baud the line speed is the protocol's firmware's: 115200 softik, 9600 cube."""
+    assert _config().baud == 115200
+    assert _config(protocol="learning-cube").baud == 9600
+    assert _config(protocol="learning-cube", baud=57600).baud == 57600
+    table = {"max_speed": 800, "acceleration": 4000, "protocol": "learning-cube"}
+    assert BoardConfig.from_params(table, *LIMITS).baud == 9600

@@ -213,6 +213,7 @@ def record(
     content_params = copy.deepcopy(eff)
     for volatile in (
         "port",
+        "baud",
         "timeout",
         "retries",
         "ready_timeout",

@@ -14,9 +14,12 @@ import numpy as np
 from pipeline.errors import ConfigError
 from pipeline.params import check_keys
 
-__all__ = ["BoardConfig", "PROTOCOLS", "BACKENDS"]
+__all__ = ["BoardConfig", "PROTOCOLS", "PROTOCOL_BAUD", "BACKENDS"]
 
 PROTOCOLS = ("softik", "learning-cube")
+
+PROTOCOL_BAUD = {"softik": 115200, "learning-cube": 9600}
+"""Each protocol's firmware line speed [bit/s]: the baud when ``[serial]`` gives none."""
 BACKENDS = ("virtual", "port")
 
 
@@ -45,7 +48,8 @@ class BoardConfig:
         protocol: ``"softik"`` (binary, COBS + CRC-16) or ``"learning-cube"`` (JSON lines).
         backend: ``"virtual"`` (emulated board on a pseudo-terminal) or ``"port"`` (``port``).
         port: Device path of a real board, such as ``/dev/ttyACM0``.
-        baud: Line speed [bit/s]; the learning-cube firmware uses 9600.
+        baud: Line speed [bit/s]; None takes the protocol's (:data:`PROTOCOL_BAUD`: 115200 for
+            softik, 9600 for the learning-cube firmware).
         timeout: How long to wait for one reply before retrying [s].
         retries: Retries of one command after a timeout or a bad frame.
         ready_timeout: How long to wait for the board after opening the port (it resets) [s].
@@ -60,7 +64,7 @@ class BoardConfig:
     protocol: str = "softik"
     backend: str = "virtual"
     port: str = "/dev/ttyACM0"
-    baud: int = 115200
+    baud: int | None = None
     timeout: float = 0.2
     retries: int = 5
     ready_timeout: float = 3.0
@@ -88,6 +92,8 @@ class BoardConfig:
             raise ConfigError(
                 f"[serial] protocol must be one of {list(PROTOCOLS)}, got {self.protocol!r}"
             )
+        if self.baud is None:
+            object.__setattr__(self, "baud", PROTOCOL_BAUD[self.protocol])
         if self.backend not in BACKENDS:
             raise ConfigError(
                 f"[serial] backend must be one of {list(BACKENDS)}, got {self.backend!r}"
