@@ -13,6 +13,8 @@ from pipeline.errors import BundleError, ConfigError
 from pipeline.evaluate import (
     EvaluateConfig,
     draw_targets,
+    ik_method,
+    model_label,
     run_closed_loop,
     shape_vector,
     solve_oracle,
@@ -101,6 +103,8 @@ def test_evaluate_cli_writes_the_report_then_is_up_to_date(rig, tmp_path, capsys
     assert run(argv) == 0
     text = (out / "closed_loop.md").read_text()
     assert "| oracle (IK on the simulator) |" in text and "closed_loop.png" in text
+    assert "| bundle: 16 local first-order models (tree) |" in text
+    assert "IK by an exact box-constrained QP per region" in text
     assert (out / "closed_loop.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads((out / "closed_loop.json").read_text())
     assert set(data["methods"]) == {"bundle", "global", "oracle"} and data["targets"]["count"] == 3
@@ -111,6 +115,20 @@ def test_evaluate_cli_writes_the_report_then_is_up_to_date(rig, tmp_path, capsys
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert (out / "report.md").read_text().count(LINK_MARKER) == 1
     assert (out / "report.md").read_text().startswith("# Validation\n\nfigures\n")
+
+
+def test_bundle_label_says_what_the_bundle_holds_and_how_it_is_solved():
+    """First-order tree bundles read as local first-order models with the exact QP; others by their order and solver."""
+    first = {"partition": "tree", "regions": 33, "order": 1}
+    assert model_label(first) == "33 local first-order models (tree)"
+    assert ik_method(first) == "an exact box-constrained QP per region"
+    fifth = {"partition": "tree", "regions": 5, "order": 5}
+    assert model_label(fifth) == "5 local order-5 models (tree)"
+    assert ik_method(fifth).startswith("projected Levenberg-Marquardt")
+    assert (
+        model_label({"partition": "grid", "regions": 1, "order": 5}) == "one global order-5 model"
+    )
+    assert "k-means" in ik_method({"partition": "kmeans", "regions": 9, "order": 1})
 
 
 def test_missing_bundle_is_a_clear_error(rig, tmp_path, capsys):

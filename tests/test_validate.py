@@ -9,11 +9,18 @@ import numpy as np
 import pytest
 from model_problems import LOWER, UPPER, data_for, grid_alpha, polynomial_shapes
 
-from pipeline.errors import FitError
+from pipeline.errors import ConfigError, FitError
 from pipeline.import_csv import import_csv
 from pipeline.models import FitConfig, FitData, fit_model
 from pipeline.table import make_table, read_table, write_table
-from pipeline.validate import CV_COLUMNS, StudyConfig, run_study, validate_file
+from pipeline.validate import (
+    CV_COLUMNS,
+    Selection,
+    StudyConfig,
+    run_study,
+    summarise,
+    validate_file,
+)
 from pipeline.validate.ik import solve_goals
 
 TIMING = ("fit_s", "ik_query_s")
@@ -127,6 +134,85 @@ def test_selection_is_byte_identical_across_runs(tmp_path):
         docs.append(sel.read_text().replace(str(tmp_path / run), "RUN"))
     assert docs[0] == docs[1]
     assert "fit_s" not in json.loads(docs[0])["cv"]["mean"]
+
+
+@pytest.fixture(scope="module")
+def quadratic_table(tmp_path_factory):
+    """A noisy second-order table: order 2 beats order 1 in forward error on it."""
+    alpha = grid_alpha(15, 11)
+    shapes = polynomial_shapes(alpha, 2) + np.random.default_rng(3).normal(
+        scale=1e-5, size=(165, 6)
+    )
+    path = tmp_path_factory.mktemp("quadratic") / "t.parquet"
+    write_table(path, make_table(alpha, shapes, [0, 1]))
+    return path
+
+
+def test_selection_is_first_order_by_default_and_any_order_when_empty(quadratic_table):
+    """The default picks the best first-order configuration; select_orders = [] picks order 2 here."""
+    result = run_study(FitData.from_table(read_table(quadratic_table)), _small_study(), workers=1)
+    default = summarise(result.rows, 3)
+    first = [c for c in default.configs if c["order"] == 1 and c["folds"] == 3]
+    assert default.best["order"] == 1 and default.select_orders == (1,)
+    assert default.best == min(first, key=lambda c: c["mean"]["forward_mean_mm"])
+    assert default.best_any_order["order"] == 2
+    anyorder = summarise(result.rows, 3, Selection(orders=()))
+    assert anyorder.best is anyorder.best_any_order and anyorder.select_orders == (1, 2)
+    assert anyorder.best["mean"]["forward_mean_mm"] < default.best["mean"]["forward_mean_mm"]
+    only2 = summarise(result.rows, 3, Selection(orders=(2,)))
+    assert only2.best == anyorder.best
+
+
+def test_report_and_selection_state_the_best_configuration_over_every_order(
+    quadratic_table, tmp_path
+):
+    """selected.json records the allowed orders and the best-over-every-order pick; report.md sets
+    its forward error and IK query time beside the selection's and names the parameter."""
+    out, sel = tmp_path / "rep", tmp_path / "selected.json"
+    result = validate_file(quadratic_table, out, _small_study(), selected=sel, workers=1)
+    doc = json.loads(sel.read_text())
+    top = result.summary.best_any_order
+    assert doc["order"] == 1 and doc["select_orders"] == [1]
+    assert doc["best_any_order"]["order"] == 2 == top["order"]
+    assert doc["best_any_order"]["cv_mean"]["forward_mean_mm"] == top["mean"]["forward_mean_mm"]
+    assert "ik_query_s" not in doc["best_any_order"]["cv_mean"]
+    section = (out / "report.md").read_text().split("## Selected")[1].split("\n## ")[0]
+    assert "among configurations of order 1" in section
+    row = next(line for line in section.splitlines() if line.startswith("| best over every order"))
+    assert f"order 2, {top['regions']} regions" in row
+    assert f"| {top['mean']['forward_mean_mm']:.3f} |" in row
+    assert row.endswith(f"| {top['mean']['ik_query_s'] * 1e6:.1f} |")
+    assert "select_orders = []" in section
+
+
+def test_select_orders_outside_the_study_is_refused_before_it_runs(
+    quadratic_table, tmp_path, capsys
+):
+    """An order the study does not compare, a repeated order or a non-list is a one-line ConfigError."""
+    with pytest.raises(
+        ConfigError,
+        match=r"select_orders \[3\] names order\(s\) \[3\] the study does not compare \(orders \[1, 2\]\)",
+    ):
+        validate_file(quadratic_table, tmp_path / "r", _small_study(), selected=tmp_path / "s.json",
+                      selection=Selection(orders=(3,)), workers=1)  # fmt: skip
+    assert not (tmp_path / "r").exists() and not (tmp_path / "s.json").exists()
+    for bad in ((1, 1), "1", 1, (1.0,)):
+        with pytest.raises(ConfigError, match="select_orders must"):
+            Selection(orders=bad)
+    from pipeline.cli import run
+
+    argv = [
+        "validate",
+        str(quadratic_table),
+        "--out",
+        str(tmp_path / "r"),
+        "--orders",
+        "2,3",
+        "--quiet",
+    ]
+    assert run(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "select_orders [1]" in err[0] and "--select-orders any" in err[0]
 
 
 def test_bad_inputs_get_clear_errors(tmp_path):

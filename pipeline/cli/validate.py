@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -27,6 +27,13 @@ def validate(
     selected: Annotated[
         Path, typer.Option("--selected", help="Where to write the chosen configuration.")
     ] = Path("models/selected.json"),
+    select_orders: Annotated[
+        str | None,
+        typer.Option(
+            "--select-orders",
+            help="Orders the selection may pick, like 1 or 1,2; 'any' for every order (default [validate] select_orders).",
+        ),
+    ] = None,
     scheduler: Annotated[
         str | None,
         typer.Option(
@@ -41,7 +48,7 @@ def validate(
     from pipeline.models.artifact import config_from_params
     from pipeline.params import section
     from pipeline.table import read_metadata
-    from pipeline.validate import StudyConfig, validate_file
+    from pipeline.validate import Selection, StudyConfig, validate_file
 
     p = _common.params()
     v = section(p, "validate")
@@ -60,10 +67,18 @@ def validate(
         ik_samples=int(v.get("ik_samples", 0)),
         ik_samples_iterative=int(v.get("ik_samples_iterative", 10)),
     )
+    allowed: Any = v.get("select_orders", [1])
+    if select_orders is not None:
+        allowed = (
+            ()
+            if select_orders.strip().lower() == "any"
+            else tuple(_common.parse_ints(select_orders, "--select-orders"))
+        )
+    selection = Selection(str(v.get("select_by", "forward_mean_mm")), allowed)
+    selection.allowed(config.orders)  # fails here, before the progress bar
     read_metadata(table)  # a missing or foreign table fails here, before the progress bar
     workers = int(section(p, "compute").get("workers", 0))
     cluster = cluster_from_params(section(p, "compute"), scheduler)
-    select_by = str(v.get("select_by", "forward_mean_mm"))
     from pipeline._progress import progress_bar
 
     where = "" if cluster is None else f" on {cluster.address}"
@@ -73,7 +88,7 @@ def validate(
             out,
             config,
             selected=selected,
-            select_by=select_by,
+            selection=selection,
             workers=workers,
             progress=bar.counter(f"cross-validating{where}"),
             cluster=cluster,
@@ -89,10 +104,18 @@ def validate(
         f"{f'on {result.workers} workers' if cluster is None else f'on the Dask cluster at {cluster.address}'}"
         f" ({result.skipped} skipped); wrote {out}/cv.csv, fig5.png, report.md and {selected}"
     )
+    orders = ", ".join(map(str, s.select_orders))
     typer.echo(
-        f"selected: {b['partition']}, order {b['order']}, {b['regions']} regions — forward "
+        f"selected from order(s) {orders}: {b['partition']}, order {b['order']}, {b['regions']} regions — forward "
         f"{b['mean']['forward_mean_mm']:.3f} mm, IK {b['mean']['ik_alpha_error']:.2f} steps"
     )
+    if s.best_any_order is not b:
+        t = s.best_any_order
+        typer.echo(
+            f"best over every order: {t['partition']}, order {t['order']}, {t['regions']} regions — "
+            f"forward {t['mean']['forward_mean_mm']:.3f} mm, IK query {t['mean']['ik_query_s'] * 1e6:.0f} µs "
+            f"against {b['mean']['ik_query_s'] * 1e6:.0f} µs ([validate] select_orders picks the orders)"
+        )
     if s.best_global is not None:
         g = s.best_global
         typer.echo(

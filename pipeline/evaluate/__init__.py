@@ -9,6 +9,8 @@ from pipeline.evaluate.closed_loop import (
     ClosedLoop,
     MethodErrors,
     global_model,
+    ik_method,
+    model_label,
     run_closed_loop,
     stats,
 )
@@ -30,6 +32,8 @@ __all__ = [
     "evaluate",
     "evaluate_config",
     "global_model",
+    "ik_method",
+    "model_label",
     "run_closed_loop",
     "shape_vector",
     "solve_oracle",

@@ -4,7 +4,8 @@ For T held-out reachable targets (:mod:`pipeline.evaluate.targets`), three IK so
 produce a whole-step motor command, which is applied to the *perturbed* simulator; the error
 is between the shape the robot then really takes and the target:
 
-* **bundle** – the exported IK bundle (local first-order models, exact box solver);
+* **bundle** – the exported IK bundle, labelled from its manifest with what it holds (by
+  default local first-order models on a tree partition, solved by the exact box solver);
 * **global** – one polynomial of order ``global_order`` (5) over the whole motor box, fitted
   with :mod:`pipeline.models` on the same shape table and solved by the runtime's
   higher-order solver (first-order start, projected Levenberg–Marquardt);
@@ -45,13 +46,34 @@ __all__ = [
     "MethodErrors",
     "ClosedLoop",
     "global_model",
+    "ik_method",
     "inputs_provenance",
+    "model_label",
     "run_closed_loop",
     "stats",
 ]
 
 METHODS = ("bundle", "global", "oracle")
-STAGE_VERSION = 2  # bump when the evaluation itself changes, so old reports are redone
+STAGE_VERSION = 3  # bump when the evaluation or its report changes, so old reports are redone
+_BOX_PARTITIONS = ("grid", "tree")
+
+
+def model_label(manifest: dict[str, Any]) -> str:
+    """What a bundle holds, from its manifest, e.g. ``"33 local first-order models (tree)"``."""
+    order, regions = manifest.get("order"), manifest.get("regions")
+    degree = "first-order" if order == 1 else f"order-{order}"
+    if regions == 1:
+        return f"one global {degree} model"
+    return f"{regions} local {degree} models ({manifest.get('partition')})"
+
+
+def ik_method(manifest: dict[str, Any]) -> str:
+    """How the runtime solves IK for a bundle with this manifest (see :mod:`pipeline.runtime.solver`)."""
+    if manifest.get("order") != 1:
+        return "projected Levenberg-Marquardt from a first-order start"
+    if manifest.get("partition") in _BOX_PARTITIONS or manifest.get("regions") == 1:
+        return "an exact box-constrained QP per region"
+    return "exact branch and bound over the k-means cells"
 
 
 def stats(values: np.ndarray) -> dict[str, float]:
@@ -239,9 +261,8 @@ def run_closed_loop(
             for m, a in zip(METHODS, (a_bundle, a_global, oracle.alpha), strict=True):
                 cols[m].append((a, *_apply(finger, a, targets, i, ids)))
             step()
-    manifest = bundle.manifest
     labels = {
-        "bundle": f"bundle ({manifest.get('partition', '?')}, {manifest.get('regions', '?')} regions, order {manifest.get('order', '?')})",
+        "bundle": f"bundle: {model_label(bundle.manifest)}",
         "global": f"global order {config.global_order} (1 region)",
         "oracle": "oracle (IK on the simulator)",
     }

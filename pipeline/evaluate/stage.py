@@ -17,7 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import BundleError, ConfigError
-from pipeline.evaluate.closed_loop import inputs_provenance, run_closed_loop
+from pipeline.evaluate.closed_loop import (
+    ik_method,
+    inputs_provenance,
+    model_label,
+    run_closed_loop,
+)
 from pipeline.evaluate.config import evaluate_config
 from pipeline.evaluate.report import closed_loop_json, link_from_report, write_report
 
@@ -128,9 +133,9 @@ def evaluate(
         bundle, table, finger, config, fit_params, name=str(bundle_path), quiet=quiet
     )
     data = closed_loop_json(result, provenance)
-    m = bundle.manifest
     describe = (
-        f"Bundle `{bundle_path.name}` ({m.get('partition')}, {m.get('regions')} regions, order {m.get('order')}), "
+        f"Bundle `{bundle_path.name}`: {model_label(bundle.manifest)}, IK by "
+        f"{ik_method(bundle.manifest)}; "
         f"fitted on `{table_path.name}` ({table.n_samples} samples); robot instance "
         f"{finger.ground_truth.seed}, target seed {config.seed}."
     )

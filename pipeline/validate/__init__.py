@@ -14,11 +14,12 @@ from pipeline.validate.study import (
     fold_of,
     run_study,
 )
-from pipeline.validate.summary import Summary, summarise
+from pipeline.validate.summary import Selection, Summary, summarise
 
 __all__ = [
     "CV_COLUMNS",
     "DEFAULT_REGIONS",
+    "Selection",
     "StudyConfig",
     "StudyResult",
     "Summary",

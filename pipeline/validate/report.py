@@ -3,7 +3,10 @@
 ``cv.csv`` is tidy: one row per (partition, order, regions, fold) with exactly the columns of
 :data:`pipeline.validate.study.CV_COLUMNS`. ``selected.json`` names the configuration chosen
 by cross-validation for ``softik export``: partition, order, regions (and grid shape), the full
-fit configuration, and the input table's path and sha256. Every file is written atomically.
+fit configuration, the input table's path and sha256, the metric and the orders the selection
+was allowed, and the best configuration over every order. It holds no wall-clock timings, so
+the same study writes the same bytes; ``report.md`` sets the selection's IK query time beside
+the best-over-every-order configuration's. Every file is written atomically.
 """
 
 from __future__ import annotations
@@ -75,10 +78,18 @@ def write_selected(
         "table": table,
         "table_sha256": table_sha256,
         "select_by": summary.select_by,
+        "select_orders": list(summary.select_orders),
         "cv": {
             "mean": _accuracy(best["mean"]),
             "std": _accuracy(best["std"]),
             "folds": best["folds"],
+        },
+        "best_any_order": {
+            "partition": summary.best_any_order["partition"],
+            "order": summary.best_any_order["order"],
+            "regions": summary.best_any_order["regions"],
+            "grid_shape": summary.best_any_order["grid_shape"] or None,
+            "cv_mean": _accuracy(summary.best_any_order["mean"]),
         },
         "provenance": provenance,
     }
@@ -95,6 +106,47 @@ def _name(c: dict[str, Any] | None) -> str:
         return "none"
     grid = f" ({c['grid_shape']})" if c["grid_shape"] else ""
     return f"{c['partition']}, order {c['order']}, {c['regions']} regions{grid}"
+
+
+def _orders(orders: tuple[int, ...]) -> str:
+    return f"order {orders[0]}" if len(orders) == 1 else "orders " + ", ".join(map(str, orders))
+
+
+def _selected_section(summary: Summary, selected_path: str) -> list[str]:
+    """The selection, the orders it was allowed, and the best configuration over every order."""
+    best, top = summary.best, summary.best_any_order
+    m = best["mean"]
+    lines = [
+        f"By mean `{summary.select_by}` over the folds, among configurations of "
+        f"{_orders(summary.select_orders)} (`[validate] select_orders`): **{_name(best)}** — "
+        f"forward error {m['forward_mean_mm']:.3f} mm mean, {m['forward_p95_mm']:.3f} mm p95; "
+        f"IK control error {m['ik_alpha_error']:.2f} steps, shape residual "
+        f"{m['ik_residual_mm']:.3f} mm. Written to `{selected_path}`.",
+        "",
+    ]
+    if top is best:
+        return lines + ["It is also the best configuration over every order the study compared."]
+    lines += [
+        "Beside it, the best configuration over every order the study compared (accuracy "
+        "against IK speed):",
+        "",
+        "| configuration | forward mean [mm] | forward p95 [mm] | IK residual [mm] | IK query [µs] |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for label, c in (("selected", best), ("best over every order", top)):
+        cm = c["mean"]
+        lines.append(
+            f"| {label}: {_name(c)} | {cm['forward_mean_mm']:.3f} | {cm['forward_p95_mm']:.3f} "
+            f"| {cm['ik_residual_mm']:.3f} | {cm['ik_query_s'] * 1e6:.1f} |"
+        )
+    return lines + [
+        "",
+        "IK query: mean time per held-out goal in a batch. First-order IK on grid and tree "
+        "regions is an exact box-constrained QP per region; k-means cells (polytopes) and higher "
+        "orders (projected Levenberg–Marquardt) are solved iteratively. To "
+        f"export the most accurate configuration instead, set `select_orders = []` (any order) "
+        f"or `select_orders = [{top['order']}]` under `[validate]` in params.toml.",
+    ]
 
 
 def _line(c: dict[str, Any]) -> str:
@@ -131,10 +183,7 @@ def write_report(
         "",
         "## Selected",
         "",
-        f"By mean `{summary.select_by}` over the folds: **{_name(best)}** — forward error "
-        f"{best['mean']['forward_mean_mm']:.3f} mm mean, {best['mean']['forward_p95_mm']:.3f} mm p95; IK control error "
-        f"{best['mean']['ik_alpha_error']:.2f} steps, shape residual {best['mean']['ik_residual_mm']:.3f} mm. "
-        f"Written to `{selected_path}`.",
+        *_selected_section(summary, selected_path),
         "",
         "## Local first-order models against the best global model",
         "",

@@ -3,8 +3,8 @@
 Reads the shape table, runs the study (:mod:`pipeline.validate.study`) and writes
 ``OUT/cv.csv``, ``OUT/fig5.png``, ``OUT/report.md`` and the selection (default
 ``models/selected.json``). The selection records the study's provenance (table sha256, the
-study and fit configuration and their hash); when it matches and every output exists, the
-study is up to date and nothing runs.
+study and fit configuration, the selection's metric and allowed orders, and their hash); when
+it matches and every output exists, the study is up to date and nothing runs.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from pipeline.table import read_table
 from pipeline.validate.figure import write_fig5
 from pipeline.validate.report import write_cv_csv, write_report, write_selected
 from pipeline.validate.study import StudyConfig, run_study
-from pipeline.validate.summary import Summary, summarise
+from pipeline.validate.summary import Selection, Summary, summarise
 
 if TYPE_CHECKING:
     from pipeline.cluster import ClusterConfig
@@ -58,10 +58,13 @@ class ValidateResult:
     workers: int
 
 
-def _provenance(table_sha256: str, config: StudyConfig, select_by: str) -> dict[str, Any]:
+def _provenance(
+    table_sha256: str, config: StudyConfig, select_by: str, select_orders: tuple[int, ...]
+) -> dict[str, Any]:
     study = asdict(config)
     study["fit"] = config.fit.to_json()
     study["select_by"] = select_by
+    study["select_orders"] = list(select_orders)
     return {"table_sha256": table_sha256, "study": study, "study_sha256": params_hash(study)}
 
 
@@ -81,29 +84,35 @@ def validate_file(
     config: StudyConfig,
     *,
     selected: str | os.PathLike[str] = "models/selected.json",
-    select_by: str = "forward_mean_mm",
+    selection: Selection | None = None,
     workers: int = 0,
     progress: Callable[[int, int], Any] | None = None,
     cluster: ClusterConfig | None = None,
 ) -> ValidateResult:
     """Cross-validate the table at ``table_path``; write the reports and the selection.
 
-    With ``cluster``, the study's tasks run on that Dask cluster; this process still reads
-    the table and writes every output, so the workers need no access to either.
+    ``selection`` (default: lowest mean forward error among first-order configurations) picks
+    the configuration written to ``selected``. With ``cluster``, the study's tasks run on that
+    Dask cluster; this process still reads the table and writes every output, so the workers
+    need no access to either.
 
     Raises:
         TableError: The table is unreadable.
         FitError: The table is empty or a marker is never observed.
-        ConfigError: No configuration could be scored on every fold.
+        ConfigError: The selection names an order the study does not compare (raised before
+            the study runs), or no configuration of an allowed order could be scored on
+            every fold.
     """
     out_dir, selected = Path(out_dir), Path(selected)
+    selection = selection if selection is not None else Selection()
+    allowed = selection.allowed(config.orders)
     table_sha = sha256_file(table_path) if Path(table_path).is_file() else ""
-    provenance = _provenance(table_sha, config, select_by)
+    provenance = _provenance(table_sha, config, selection.select_by, allowed)
     if table_sha and _is_up_to_date(out_dir, selected, provenance):
         return ValidateResult(True, out_dir, selected, None, 0.0, 0, 0, 0)
     data = FitData.from_table(read_table(table_path))
     result = run_study(data, config, workers, progress, cluster)
-    summary = summarise(result.rows, config.folds, select_by)
+    summary = summarise(result.rows, config.folds, selection)
     write_cv_csv(out_dir / "cv.csv", result)
     write_fig5(
         out_dir / "fig5.png",

@@ -2,13 +2,18 @@
 
 A configuration is (partition, order, regions); its score is the mean over folds of a metric
 (``forward_mean_mm`` by default, or ``ik_alpha_error``), and only configurations scored on
-every fold compete. The *best global model* is the best order with one region. The
-*crossover* of a partition is the fewest regions at which first-order local models reach
-the best global model's forward error.
+every fold compete. A :class:`Selection` says which metric picks the exported configuration
+and which orders it may pick: first order by default, whose IK is an exact box-constrained QP
+per region (microseconds a goal) where higher orders need iterative projected LM
+(milliseconds); the best configuration over all orders is kept beside it, so the report can
+show what the restriction costs in accuracy. The *best global model* is the best order with
+one region. The *crossover* of a partition is the fewest regions at which first-order local
+models reach the best global model's forward error.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +22,7 @@ import numpy as np
 from pipeline.errors import ConfigError
 from pipeline.validate.study import CV_COLUMNS
 
-__all__ = ["METRICS", "TIMING_METRICS", "SELECT_BY", "Summary", "summarise"]
+__all__ = ["METRICS", "TIMING_METRICS", "SELECT_BY", "Selection", "Summary", "summarise"]
 
 METRICS = CV_COLUMNS[4:]  # every scored column of cv.csv
 # Wall-clock measurements: reported in cv.csv and report.md, never written into selected.json
@@ -27,38 +32,96 @@ SELECT_BY = ("forward_mean_mm", "ik_alpha_error")
 
 
 @dataclass(frozen=True)
+class Selection:
+    """How validate picks the configuration to export (``[validate] select_by``, ``select_orders``).
+
+    Attributes:
+        select_by: The metric whose mean over folds is lowest for the pick, one of
+            :data:`SELECT_BY`.
+        orders: Polynomial orders the pick may have; empty means any order of the study.
+    """
+
+    select_by: str = "forward_mean_mm"
+    orders: tuple[int, ...] = (1,)
+
+    def __post_init__(self) -> None:
+        if self.select_by not in SELECT_BY:
+            raise ConfigError(
+                f"[validate] select_by must be one of {list(SELECT_BY)}; got {self.select_by!r}"
+            )
+        orders = self.orders
+        if isinstance(orders, (str, bytes)) or not isinstance(orders, Sequence):
+            raise ConfigError(
+                f"[validate] select_orders must be a list of polynomial orders, like [1], or [] for any; got {orders!r}"
+            )
+        if any(isinstance(k, bool) or not isinstance(k, int) for k in orders) or len(
+            set(orders)
+        ) != len(orders):
+            raise ConfigError(
+                f"[validate] select_orders must list distinct integer orders, like [1] or [1, 2]; got {list(orders)!r}"
+            )
+        object.__setattr__(self, "orders", tuple(int(k) for k in orders))
+
+    def allowed(self, study_orders: Sequence[int]) -> tuple[int, ...]:
+        """The orders the pick may have among ``study_orders`` (sorted).
+
+        Raises:
+            ConfigError: An order of the selection is not one the study compares.
+        """
+        study = sorted(set(study_orders))
+        missing = [k for k in self.orders if k not in study]
+        if missing:
+            raise ConfigError(
+                f"[validate] select_orders {list(self.orders)} names order(s) {missing} the study "
+                f"does not compare (orders {study}); set it (or --select-orders) to a subset of them, "
+                "or [] (--select-orders any) for any order"
+            )
+        return tuple(sorted(self.orders)) if self.orders else tuple(study)
+
+
+@dataclass(frozen=True)
 class Summary:
     """Means and spreads per configuration, and what they say.
 
     Attributes:
         configs: One dict per (partition, order, regions): ``mean`` and ``std`` dicts per
             metric, ``folds`` scored, ``grid_shape``.
-        best: The selected configuration (one of ``configs``).
+        best: The selected configuration (one of ``configs``), of an allowed order.
+        best_any_order: The configuration ``select_by`` would pick over every order (``best``
+            itself when that is of an allowed order).
         best_global: The best one-region configuration by forward error, or None.
         crossover: Per partition, the first-order configuration with the fewest regions that
             reaches the best global forward error, or None.
         best_first_order: Per partition, the best first-order configuration by ``select_by``.
         select_by: The selection metric.
+        select_orders: The orders the selection was allowed to pick, sorted.
     """
 
     configs: list[dict[str, Any]]
     best: dict[str, Any]
+    best_any_order: dict[str, Any]
     best_global: dict[str, Any] | None
     crossover: dict[str, dict[str, Any] | None]
     best_first_order: dict[str, dict[str, Any] | None]
     select_by: str
+    select_orders: tuple[int, ...]
 
 
 def summarise(
-    rows: list[dict[str, Any]], folds: int, select_by: str = "forward_mean_mm"
+    rows: list[dict[str, Any]], folds: int, selection: Selection | None = None
 ) -> Summary:
     """Group ``rows`` (see :class:`pipeline.validate.study.StudyResult`) and select.
 
+    Args:
+        rows: The study's scored (configuration, fold) rows.
+        folds: Number of folds; only configurations scored on all of them compete.
+        selection: Metric and allowed orders (default: forward error, first order only).
+
     Raises:
-        ConfigError: Unknown metric, or no configuration was scored on every fold.
+        ConfigError: No configuration was scored on every fold, or none of an allowed order.
     """
-    if select_by not in SELECT_BY:
-        raise ConfigError(f"select_by must be one of {list(SELECT_BY)}; got {select_by!r}")
+    selection = selection if selection is not None else Selection()
+    select_by = selection.select_by
     groups: dict[tuple[str, int, int], list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault((row["partition"], row["order"], row["regions"]), []).append(row)
@@ -85,7 +148,15 @@ def summarise(
     def score(c: dict[str, Any], metric: str = select_by) -> tuple[float, int, int]:
         return (c["mean"][metric], c["order"], c["regions"])
 
-    best = min(complete, key=score)
+    allowed = tuple(sorted(selection.orders or {c["order"] for c in configs}))
+    candidates = [c for c in complete if c["order"] in allowed]
+    if not candidates:
+        raise ConfigError(
+            f"no configuration of order(s) {list(allowed)} ([validate] select_orders) was scored on "
+            "every fold; use fewer regions, or allow more orders (select_orders = [] for any)"
+        )
+    best_any_order = min(complete, key=score)
+    best = min(candidates, key=score)
     singles = [c for c in complete if c["regions"] == 1]
     best_global = min(singles, key=lambda c: score(c, "forward_mean_mm")) if singles else None
     crossover: dict[str, dict[str, Any] | None] = {}
@@ -103,4 +174,6 @@ def summarise(
             and c["mean"]["forward_mean_mm"] <= best_global["mean"]["forward_mean_mm"]
         ]
         crossover[partition] = reach[0] if reach else None
-    return Summary(configs, best, best_global, crossover, best_first, select_by)
+    return Summary(
+        configs, best, best_any_order, best_global, crossover, best_first, select_by, allowed
+    )
