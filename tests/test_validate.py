@@ -166,8 +166,7 @@ def test_selection_is_first_order_by_default_and_any_order_when_empty(quadratic_
 def test_report_and_selection_state_the_best_configuration_over_every_order(
     quadratic_table, tmp_path
 ):
-    """selected.json records the allowed orders and the best-over-every-order pick; report.md sets
-    its forward error and IK query time beside the selection's and names the parameter."""
+    """report.md sets the best configuration over every order (forward error, IK query) beside the selection; selected.json names it."""
     out, sel = tmp_path / "rep", tmp_path / "selected.json"
     result = validate_file(quadratic_table, out, _small_study(), selected=sel, workers=1)
     doc = json.loads(sel.read_text())
@@ -183,6 +182,8 @@ def test_report_and_selection_state_the_best_configuration_over_every_order(
     assert f"| {top['mean']['forward_mean_mm']:.3f} |" in row
     assert row.endswith(f"| {top['mean']['ik_query_s'] * 1e6:.1f} |")
     assert "select_orders = []" in section
+    kmeans = (out / "report.md").read_text().split("The best k-means configuration")[1]
+    assert kmeans.startswith(" (the original work's partition) of order 1 is kmeans, order 1,")
 
 
 def test_select_orders_outside_the_study_is_refused_before_it_runs(

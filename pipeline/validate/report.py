@@ -234,14 +234,22 @@ def write_report(
             f"region holding the sample's own α {100 * float(np.mean(hits)):.0f} % of the time "
             f"(mean over the {len(hits)} higher-order (configuration, fold) pairs with more than one region).",
         ]
-    kmeans = [c for c in summary.configs if c["partition"] == "kmeans" and c["folds"] == folds]
+    kmeans = [
+        c
+        for c in summary.configs
+        if c["partition"] == "kmeans"
+        and c["folds"] == folds
+        and c["order"] in summary.select_orders
+    ]
     if kmeans and best["partition"] != "kmeans":
         km = min(kmeans, key=lambda c: c["mean"][summary.select_by])
         ratio = km["mean"][summary.select_by] / best["mean"][summary.select_by]
         lines += [
             "",
-            f"The best k-means configuration (the original work's partition) is {_name(km)} with "
-            f"{summary.select_by} {km['mean'][summary.select_by]:.4g}; the selection is {ratio:.2f}× better.",
+            f"The best k-means configuration (the original work's partition) of "
+            f"{_orders(summary.select_orders)} is {_name(km)} with {summary.select_by} "
+            f"{km['mean'][summary.select_by]:.4g}; the selection is "
+            + (f"{ratio:.2f}× better." if ratio >= 1 else f"{1 / ratio:.2f}× worse."),
         ]
     lines += [
         "",
