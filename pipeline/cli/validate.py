@@ -34,14 +34,8 @@ def validate(
             help="Orders the selection may pick, like 1 or 1,2; 'any' for every order (default [validate] select_orders).",
         ),
     ] = None,
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            help="Run the folds on the Dask cluster at tcp://HOST:PORT (default: [compute] scheduler; '' = local).",
-        ),
-    ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    scheduler: Annotated[str | None, _common.scheduler_option("the folds")] = None,
+    quiet: _common.Quiet = False,
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
     from pipeline.cluster import cluster_from_params
