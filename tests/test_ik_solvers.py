@@ -157,7 +157,7 @@ def test_batch_of_far_goals_matches_bvls_goal_by_goal():
 @pytest.mark.parametrize("correlation", [0.0, 0.9, 0.999])
 def test_two_motor_closed_form_is_exact_in_every_case(correlation):
     """P = 2 closed form = BVLS with u inside, one axis out, both out, on correlated motors."""
-    from pipeline.runtime._plane import _values, solve_plane
+    from pipeline.runtime._plane import PlaneWork, _values, solve_plane
 
     rng = np.random.default_rng(int(correlation * 1000))
     cases = set()
@@ -175,7 +175,9 @@ def test_two_motor_closed_form_is_exact_in_every_case(correlation):
         out = (u < lo) | (u > hi)
         cases.update(out.sum(axis=1).tolist())
         batch, _ = solve_plane(prob.plane, goals)
-        total = _values(prob.plane, goals, None)[3][:, 0] + 0.5 * np.sum(goals * goals, axis=1)
+        total = _values(prob.plane, goals, PlaneWork(1, len(goals)))[3][:, 0] + 0.5 * np.sum(
+            goals * goals, axis=1
+        )
         for b, g in enumerate(goals):
             x, obj, _ = lsq_reference(J, c, lo, hi, g, np.ones(12))
             np.testing.assert_allclose(batch[b], x, atol=1e-9)

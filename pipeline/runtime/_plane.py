@@ -24,7 +24,9 @@ only.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -49,6 +51,7 @@ class PlaneTerms:
         m_lo, m_hi: Clip bounds of the scaled σ_j, √(H_jj/2)·(lo_j, hi_j), shape (2R,).
         p_unscale, m_unscale: Back to steps: 1/√(S_i/2) and 1/√(H_jj/2), shape (2R,).
         lo, hi: Region bounds [steps], shape (R, 2).
+        box: ((lo0, lo1), (hi0, hi1)) per region as Python floats, for the single-goal path.
     """
 
     gain: np.ndarray
@@ -62,11 +65,20 @@ class PlaneTerms:
     m_unscale: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
+    box: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
+    _local: threading.local = field(default_factory=threading.local, repr=False)
 
-    @property
+    @cached_property
     def n_regions(self) -> int:
         """Number of regions R."""
         return int(self.lo.shape[0])
+
+    def one_goal_work(self) -> PlaneWork:
+        """This thread's scratch for single-goal solves (made on first use)."""
+        work = getattr(self._local, "work", None)
+        if work is None:
+            work = self._local.work = PlaneWork(self.n_regions)
+        return work
 
 
 def plane_terms(
@@ -115,9 +127,11 @@ def plane_terms(
         m_unscale=blocks(1.0 / t),
         lo=np.array(lo, dtype=float),
         hi=np.array(hi, dtype=float),
+        box=tuple((tuple(a), tuple(b)) for a, b in zip(lo.tolist(), hi.tolist(), strict=True)),
     )
     for a in vars(out).values():
-        a.setflags(write=False)
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
     return out
 
 
@@ -128,59 +142,69 @@ below that size (single-threaded, and as fast per row when the machine is idle).
 
 
 class PlaneWork:
-    """Scratch arrays for :func:`solve_plane` on up to B goals, reused from chunk to chunk.
+    """Scratch arrays for :func:`solve_plane`, with the named views its steps write through.
 
-    Reusing them keeps a long batch from allocating (and page-faulting) megabytes per chunk.
-    Not shared between threads: each batch solve makes its own.
+    For B goals (``b``) the arrays are (B, ·) and are reused from chunk to chunk, which keeps
+    a long batch from allocating (and page-faulting) megabytes per chunk; for one goal
+    (``b`` None) they are 1-D, and each thread keeps one set per problem, so a single solve
+    allocates nothing but its answer. Never shared between threads.
     """
 
-    def __init__(self, n_regions: int, b: int) -> None:
+    def __init__(self, n_regions: int, b: int | None = None, _of: PlaneWork | None = None) -> None:
         r = n_regions
-        self.z = np.empty((b, 7 * r))
-        self.pc, self.d, self.x, self.sigma = (np.empty((b, 2 * r)) for _ in range(4))
-        self.total, self.best = np.empty((b, r)), np.empty((b, r))
+        self.n_regions, self.b = r, b
+        lead = () if b is None else (b,)
+        if _of is None:
+            z = np.empty((*lead, 7 * r))
+            pc, d, x, sigma = (np.empty((*lead, 2 * r)) for _ in range(4))
+            total, best = np.empty((*lead, r)), np.empty((*lead, r))
+        else:  # the first b rows of a larger work
+            z, pc, d, x, sigma = (a[:b] for a in (_of.z, _of.pc, _of.d, _of.x, _of.sigma))
+            total, best = _of.total[:b], _of.best[:b]
+        self.z, self.pc, self.d, self.x, self.sigma = z, pc, d, x, sigma
+        self.total, self.best = total, best
+        self.p, self.m, self.v = (z[..., k * r : (k + 2) * r] for k in (0, 2, 4))
+        self.w = z[..., 6 * r :]
+        self.v0, self.v1 = z[..., 4 * r : 5 * r], z[..., 5 * r : 6 * r]
+        self.d0, self.d1 = d[..., :r], d[..., r:]
+
+    def rows(self, b: int) -> PlaneWork:
+        """The same scratch for the first b ≤ B goals."""
+        return self if b == self.b else PlaneWork(self.n_regions, b, _of=self)
 
 
-def _values(t: PlaneTerms, g: np.ndarray, work: PlaneWork | None) -> tuple[np.ndarray, ...]:
-    """The closed form's arrays for goals g (…, N), in ``work`` (B ≤ its size) or new arrays.
+def _values(t: PlaneTerms, g: np.ndarray, work: PlaneWork) -> tuple[np.ndarray, ...]:
+    """The closed form's arrays for goals g, shape (B, N) (B ≤ the work's) or (N,) (one goal).
 
     Returns:
-        pc, x: each axis's point, scaled (clip(p_i), x_j), shape (…, 2R); val: its value
-        ½(α − u)ᵀH(α − u), shape (…, 2R); total: each region's exact optimum − ½gᵀWg, (…, R).
+        Views into ``work``: pc, x, each axis's point, scaled (clip(p_i), x_j), shape
+        (…, 2R); val, its value ½(α − u)ᵀH(α − u), shape (…, 2R); total, each region's exact
+        optimum − ½gᵀWg, shape (…, R).
     """
-    r = t.n_regions
-    b = g.shape[0] if g.ndim == 2 else 1
-    shape = g.shape[:-1]
-
-    def buf(name: str) -> np.ndarray | None:
-        if work is None:  # one goal: numpy's own small allocations are cheaper
-            return None
-        a = getattr(work, name)
-        return a[:b].reshape(*shape, a.shape[1])
-
-    z = buf("z")
-    if z is None or g.ndim == 1:
-        z = np.matmul(g, t.gain, out=z)
+    o = work if g.ndim == 1 else work.rows(g.shape[0])
+    z = o.z
+    if g.ndim == 1:
+        np.matmul(g, t.gain, out=z)
     else:
         step = max(8, _GEMM_SINGLE // t.gain.size)
-        for i in range(0, b, step):
+        for i in range(0, g.shape[0], step):
             np.matmul(g[i : i + step], t.gain, out=z[i : i + step])
-    z += t.offset  # (…, 7R)
-    p, m, v, w = z[..., : 2 * r], z[..., 2 * r : 4 * r], z[..., 4 * r : 6 * r], z[..., 6 * r :]
-    pc = np.maximum(p, t.p_lo, out=buf("pc"))
+    np.add(z, t.offset, out=z)  # (…, 7R)
+    pc, d, x, sigma = o.pc, o.d, o.x, o.sigma
+    np.maximum(o.p, t.p_lo, out=pc)
     np.minimum(pc, t.p_hi, out=pc)  # α_i = clip(u_i), scaled
-    d = np.subtract(pc, p, out=buf("d"))
-    sigma = np.multiply(t.kappa, d, out=buf("sigma"))
-    np.subtract(m, sigma, out=sigma)  # σ_j, scaled
-    x = np.maximum(sigma, t.m_lo, out=buf("x"))
+    np.subtract(pc, o.p, out=d)
+    np.multiply(t.kappa, d, out=sigma)
+    np.subtract(o.m, sigma, out=sigma)  # σ_j, scaled
+    np.maximum(sigma, t.m_lo, out=x)
     np.minimum(x, t.m_hi, out=x)  # x_j, scaled
     e = np.subtract(x, sigma, out=sigma)
     val = np.multiply(d, d, out=d)
-    val += np.multiply(e, e, out=e)  # (…, 2R)
-    np.multiply(v, v, out=v)
-    total = np.subtract(w, v[..., :r], out=buf("total"))
-    total -= v[..., r:]  # φ_r = ½cᵀWc − gᵀWc − ½uᵀHu
-    total += np.minimum(val[..., :r], val[..., r:], out=buf("best"))
+    np.add(val, np.multiply(e, e, out=e), out=val)  # (…, 2R)
+    np.multiply(o.v, o.v, out=o.v)
+    total = np.subtract(o.w, o.v0, out=o.total)
+    np.subtract(total, o.v1, out=total)  # φ_r = ½cᵀWc − gᵀWc − ½uᵀHu
+    np.add(total, np.minimum(o.d0, o.d1, out=o.best), out=total)
     return pc, x, val, total
 
 
@@ -192,19 +216,24 @@ def solve_plane(
     Args:
         t: From :func:`plane_terms`.
         g: Goals (weight-masked entries set to 0) [m], shape (N,) or (B, N).
-        work: Scratch arrays for at least B goals (None: new arrays).
+        work: Scratch for at least B goals (None: made here; one goal uses the thread's own).
 
     Returns:
         alpha [steps], shape (2,) or (B, 2), and the winning region, shape () or (B,).
     """
     r = t.n_regions
+    if g.ndim == 1:
+        work = t.one_goal_work()
+    elif work is None:
+        work = PlaneWork(r, g.shape[0])
     pc, x, val, total = _values(t, g, work)
     if g.ndim == 1:
         k = int(total.argmin())
-        c = k + r if val[k + r] < val[k] else k  # the better axis's point
-        a_i, a_j = float(pc[c] * t.p_unscale[c]), float(x[c] * t.m_unscale[c])
-        alpha = np.array((a_j, a_i) if c >= r else (a_i, a_j))
-        return np.minimum(np.maximum(alpha, t.lo[k]), t.hi[k]), k
+        c = k + r if val.item(k + r) < val.item(k) else k  # the better axis's point
+        a_i, a_j = pc.item(c) * t.p_unscale.item(c), x.item(c) * t.m_unscale.item(c)
+        a0, a1 = (a_j, a_i) if c >= r else (a_i, a_j)
+        (lo0, lo1), (hi0, hi1) = t.box[k]
+        return np.array((min(max(a0, lo0), hi0), min(max(a1, lo1), hi1))), k
     region = total.argmin(axis=1)  # (B,)
     rows = np.arange(g.shape[0])
     second = val[rows, region + r] < val[rows, region]  # axis 1's point is the better one

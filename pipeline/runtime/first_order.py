@@ -293,9 +293,10 @@ def solve_one(
     if pb.plane is None:
         s = solve_first_order(pb, goal)
         return s.alpha[0], int(s.region[0]), s.residual[0], float(s.objective[0])
-    a, region = solve_plane(pb.plane, goal)
-    r = int(region)
-    resid = pb.J[r] @ a + pb.c[r] - goal
+    a, r = solve_plane(pb.plane, goal)
+    resid = pb.J[r] @ a
+    resid += pb.c[r]
+    resid -= goal
     return a, r, resid, 0.5 * float(resid @ (resid if pb.unit_weights else pb.weights * resid))
 
 

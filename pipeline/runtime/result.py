@@ -62,8 +62,8 @@ def marker_residual_mm(
     return np.where(seen, to_mm * np.sqrt(np.sum(e * e, axis=-1)), np.nan)
 
 
-def _frozen(arr: np.ndarray) -> np.ndarray:
-    arr = np.array(arr, copy=True)
+def _frozen(arr: object, dtype: type | None = None) -> np.ndarray:
+    arr = np.array(arr, dtype=dtype)  # always a copy: results never alias solver arrays
     arr.setflags(write=False)
     return arr
 
@@ -90,8 +90,8 @@ class IKResult:
     rounded: bool = False
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "alpha", _frozen(np.asarray(self.alpha, dtype=float)))
-        object.__setattr__(self, "residual_mm", _frozen(np.asarray(self.residual_mm, dtype=float)))
+        object.__setattr__(self, "alpha", _frozen(self.alpha, float))
+        object.__setattr__(self, "residual_mm", _frozen(self.residual_mm, float))
         if not isinstance(self.status, IKStatus):
             object.__setattr__(self, "status", IKStatus(self.status))
         if self.alpha.ndim != 1:
