@@ -132,6 +132,26 @@ def _osqp_loop(ik: IKBundle, goals: np.ndarray) -> tuple[float, np.ndarray]:
     return (time.perf_counter() - t0) / len(goals) * 1e6, np.array(objs)
 
 
+def _interleaved_with_osqp(
+    ik: IKBundle, goals: np.ndarray, n_osqp: int, blocks: int = 5
+) -> tuple[float, np.ndarray, float]:
+    """OSQP loop and bundle timed in alternating blocks, so a burst of load hits both.
+
+    Returns:
+        OSQP per goal [µs] and the bundle's median latency [µs], each the median over the
+        blocks, and OSQP's objectives for the first ``n_osqp`` goals.
+    """
+    k, per = max(1, n_osqp // blocks), len(goals) // blocks
+    osqp_us, ours_us, objs = [], [], []
+    for b in range(blocks):
+        with _quiet_stdout():
+            us, obj = _osqp_loop(ik, goals[b * k : (b + 1) * k])
+        osqp_us.append(us)
+        objs.append(obj)
+        ours_us.append(_median_us(ik.solve, goals[b * per : (b + 1) * per])[0])
+    return float(np.median(osqp_us)), np.concatenate(objs), float(np.median(ours_us))
+
+
 def _global_fifth_order(table_alpha: np.ndarray, table_shapes: np.ndarray, ik: IKBundle):
     from pipeline.models.fit import FitConfig, FitData, fit_model
 
@@ -213,10 +233,13 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
         )
         _batch_and_size(ik, goals, loads, path)
         return
-    with _quiet_stdout():
-        osqp_us, osqp_obj = _osqp_loop(ik, goals[:n_osqp])
+    osqp_us, osqp_obj, ours_us = _interleaved_with_osqp(ik, goals, n_osqp)
     _row("OSQP loop over the regions, per goal", f"{osqp_us:.0f} µs", "")
-    _row("  speed-up of the bundle over OSQP", f"{osqp_us / med:.0f}×", "≥ 50×")
+    _row(
+        "  speed-up of the bundle over OSQP",
+        f"{osqp_us / ours_us:.0f}× ({ours_us:.1f} µs beside it)",
+        "≥ 50×",
+    )
     if table is not None:
         fifth = _global_fifth_order(*table, ik)
         n_min = 20 if QUICK else 100
