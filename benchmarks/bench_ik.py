@@ -10,11 +10,12 @@ in one run:
 
 * single-goal latency of ``IKBundle.solve`` (median, p95) — target ≤ 30 µs;
 * a Python loop of OSQP over the same regions (each region's solver set up once, only the
-  goal updated, eps 1e-10, polishing) — target: the bundle ≥ 50× faster;
+  goal updated, eps 1e-10, polishing), timed in blocks alternating with the bundle's —
+  target: the bundle ≥ 50× faster;
 * ``scipy.optimize.minimize`` (L-BFGS-B, analytic gradient) on one global fifth-order model
   of the same table — target: the bundle faster;
 * objective against an exact reference (scipy BVLS in every region) — target ≤ 1e-9 relative;
-* batched throughput of ``solve_batch`` — target ≥ 200,000 goals/s;
+* batched throughput of ``solve_batch`` (median of three runs) — target ≥ 200,000 goals/s;
 * load time and bundle size;
 * for a third-order tree model: how often the selector tree's region is the best region.
 
