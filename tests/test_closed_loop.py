@@ -115,6 +115,7 @@ def test_evaluate_cli_writes_the_report_then_is_up_to_date(rig, tmp_path, capsys
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert (out / "report.md").read_text().count(LINK_MARKER) == 1
     assert (out / "report.md").read_text().startswith("# Validation\n\nfigures\n")
+    assert "a global order-5 model" in (out / "report.md").read_text()  # [evaluate] global_order
 
 
 def test_bundle_label_says_what_the_bundle_holds_and_how_it_is_solved():

@@ -178,7 +178,7 @@ def test_report_and_selection_state_the_best_configuration_over_every_order(
     section = (out / "report.md").read_text().split("## Selected")[1].split("\n## ")[0]
     assert "among configurations of order 1" in section
     row = next(line for line in section.splitlines() if line.startswith("| best over every order"))
-    assert f"order 2, {top['regions']} regions" in row
+    assert f"order 2, {top['regions']} region" in row
     assert f"| {top['mean']['forward_mean_mm']:.3f} |" in row
     assert row.endswith(f"| {top['mean']['ik_query_s'] * 1e6:.1f} |")
     assert "select_orders = []" in section

@@ -134,8 +134,13 @@ def write_report(out_dir: Path, data: dict[str, Any], describe: str) -> list[Pat
     return paths
 
 
-def link_from_report(out_dir: Path) -> bool:
-    """Append a section linking ``closed_loop.md`` to ``out_dir/report.md`` once; True if appended."""
+def link_from_report(out_dir: Path, global_order: int = 5) -> bool:
+    """Append a section linking ``closed_loop.md`` to ``out_dir/report.md`` once; True if appended.
+
+    Args:
+        out_dir: The report folder.
+        global_order: Order of the global model the closed loop compared with.
+    """
     report = out_dir / "report.md"
     if not report.is_file():
         return False
@@ -144,8 +149,9 @@ def link_from_report(out_dir: Path) -> bool:
         return False
     section = (
         f"\n{LINK_MARKER}\n## Closed loop on the virtual rig\n\n"
-        "IK from the exported bundle, a global fifth-order model and an oracle, applied to the simulated "
-        "robot: [closed_loop.md](closed_loop.md).\n\n![closed-loop errors](closed_loop.png)\n"
+        f"IK from the exported bundle, a global order-{global_order} model and an oracle, applied "
+        "to the simulated robot: [closed_loop.md](closed_loop.md).\n\n"
+        "![closed-loop errors](closed_loop.png)\n"
     )
     atomic_write_text(report, text.rstrip("\n") + "\n" + section)
     return True

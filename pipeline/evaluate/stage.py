@@ -125,7 +125,7 @@ def evaluate(
     report = out_dir / "closed_loop.md"
     current = _current(out_dir / "closed_loop.json", provenance)
     if current is not None and report.is_file() and (out_dir / "closed_loop.png").is_file():
-        link_from_report(out_dir)
+        link_from_report(out_dir, config.global_order)
         return EvaluateResult(report, True, current["methods"], config.targets)
     finger = load_finger(params)
     table = read_table(table_path)
@@ -140,5 +140,5 @@ def evaluate(
         f"{finger.ground_truth.seed}, target seed {config.seed}."
     )
     write_report(out_dir, data, describe)
-    link_from_report(out_dir)
+    link_from_report(out_dir, config.global_order)
     return EvaluateResult(report, False, data["methods"], config.targets)

@@ -105,7 +105,8 @@ def _name(c: dict[str, Any] | None) -> str:
     if c is None:
         return "none"
     grid = f" ({c['grid_shape']})" if c["grid_shape"] else ""
-    return f"{c['partition']}, order {c['order']}, {c['regions']} regions{grid}"
+    regions = f"{c['regions']} region" + ("" if c["regions"] == 1 else "s")
+    return f"{c['partition']}, order {c['order']}, {regions}{grid}"
 
 
 def _orders(orders: tuple[int, ...]) -> str:
