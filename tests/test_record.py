@@ -225,6 +225,18 @@ def test_learning_cube_protocol_records_the_same_samples(params, reference, tmp_
     assert strip == _messages(reference[0])
 
 
+def test_leaving_the_baud_out_is_the_protocols_baud(params, reference, tmp_path):
+    """A [serial] table without baud records the same spec as one giving the protocol's baud."""
+    out = tmp_path / "same.mcap"
+    out.write_bytes(reference[0].read_bytes())
+    serial = {k: v for k, v in params["serial"].items() if k != "baud"}
+    res = record({**params, "serial": serial}, out, rig_factory=tiny_rig)
+    assert res.up_to_date  # the finished file is the same recording
+    other = {**params, "serial": {**serial, "baud": 57600}}
+    with pytest.raises(RecordingError, match="is not a finished recording of these parameters"):
+        record(other, out, rig_factory=tiny_rig)
+
+
 def test_finished_recording_of_other_params_is_never_overwritten_without_force(
     params, reference, tmp_path
 ):

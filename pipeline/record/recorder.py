@@ -211,9 +211,9 @@ def record(
     plan.check_limits(board.min_steps, board.max_steps)
     n_cams = int(section(eff, "cameras").get("count", 1))
     content_params = copy.deepcopy(eff)
+    content_params.setdefault("serial", {})["baud"] = board.baud  # the protocol's when not given
     for volatile in (
         "port",
-        "baud",
         "timeout",
         "retries",
         "ready_timeout",
