@@ -128,13 +128,14 @@ def test_reported_objective_is_the_models():
     assert np.all(sol.alpha >= pb["lo"][sol.region]) and np.all(sol.alpha <= pb["hi"][sol.region])
 
 
-def test_batch_equals_single_goal_solves():
-    """Solving a batch (across chunk boundaries) gives the single-goal answers."""
-    pb = steps_scaled_regions(3)
+@pytest.mark.parametrize("regions, count", [(40, 1100), (600, 250)])
+def test_batch_equals_single_goal_solves(regions, count):
+    """Solving a batch (across chunk boundaries, shorter chunks for many regions) = single solves."""
+    pb = steps_scaled_regions(3, r=regions)
     prob = build_first_order(pb["J"], pb["c"], pb["lo"], pb["hi"])
-    goals = np.random.default_rng(4).normal(scale=0.05, size=(1100, 9))
+    goals = np.random.default_rng(4).normal(scale=0.05, size=(count, 9))
     batch = solve_first_order(prob, goals)
-    for b in range(0, 1100, 97):
+    for b in range(0, count, 23):
         alpha, region, _, obj = solve_one(prob, goals[b])
         assert region == batch.region[b] and obj == pytest.approx(batch.objective[b], rel=1e-12)
         np.testing.assert_allclose(alpha, batch.alpha[b], atol=1e-9)

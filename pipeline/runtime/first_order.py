@@ -14,8 +14,8 @@ candidate is an affine function of the goal, α = a_rk + G_rk g, so the build st
 a (R, K, P) and G (R, K, P, N) and a solve is one matrix product, a feasibility mask and an
 argmin over all R·K candidates. Larger P falls back to the vectorised active-set method. Two
 motors with every H positive definite (the usual case) take the branch-free closed form of
-:mod:`pipeline.runtime._plane` instead, in chunks of 1024 goals that reuse one set of scratch
-arrays.
+:mod:`pipeline.runtime._plane` instead, in chunks of up to 1024 goals (fewer with many regions,
+to keep the scratch under 8 MB) that reuse one set of scratch arrays.
 
 numpy and the standard library only.
 """
@@ -44,8 +44,11 @@ _CHUNK = 128
 """Goals per chunk in enumerated batch solves, so the (B, R, K, P) candidates stay in cache."""
 
 _PLANE_CHUNK = 1024
-"""Goals per chunk in P = 2 closed-form batch solves: about 7 MB of (B, 7R) work arrays for
-R ≈ 40, large enough that numpy's per-call cost is small beside the arithmetic."""
+"""Most goals per chunk in P = 2 closed-form batch solves, large enough that numpy's per-call
+cost is small beside the arithmetic (about 6 MB of scratch for R = 46)."""
+
+_PLANE_SCRATCH = 8 * 2**20
+"""Bound on that scratch [bytes]: with many regions the chunks get shorter (17R floats a goal)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,8 +241,10 @@ def solve_first_order(problem: FirstOrderProblem, goals: np.ndarray) -> FirstOrd
         g = np.where(w > 0, g, 0.0)  # ignored coordinates: any finite value
     b = g.shape[0]
     if problem.plane is not None:
-        work = PlaneWork(problem.plane.n_regions, min(b, _PLANE_CHUNK))
-        one, chunk = partial(_solve_plane, work=work), _PLANE_CHUNK
+        r = problem.plane.n_regions
+        chunk = max(64, min(_PLANE_CHUNK, _PLANE_SCRATCH // (8 * 17 * r)))
+        work = PlaneWork(r, min(b, chunk))
+        one = partial(_solve_plane, work=work)
     elif problem.enumerates:
         one, chunk = _solve_enumerated, _CHUNK
     else:
