@@ -46,7 +46,7 @@ class PlaneTerms:
 
     Attributes:
         gain: shape (N, 7R).  offset: shape (7R,).
-        p_lo, p_hi: Clip bounds of p [√m²], shape (2R,).
+        p_lo, p_hi: Clip bounds of p [m] (p is u in steps times √(S_i/2) in m/step), shape (2R,).
         kappa: κ_i = √(H_jj/2)·H_ij / (H_jj √(S_i/2)), shape (2R,).
         m_lo, m_hi: Clip bounds of the scaled σ_j, √(H_jj/2)·(lo_j, hi_j), shape (2R,).
         p_unscale, m_unscale: Back to steps: 1/√(S_i/2) and 1/√(H_jj/2), shape (2R,).
