@@ -4,6 +4,10 @@ The file is found at the path given on the command line (``softik --params FILE`
 ``$SOFTIK_PARAMS``, else as ``./params.toml``. Each stage reads its own table and records it,
 with a hash, in the artifacts it writes, so a stage whose inputs and parameters did not change
 can skip its work.
+
+A misspelt name must not fall back to a default silently: :func:`load_params` refuses a
+top-level table that is not one of :data:`TABLES`, and the code that reads a table refuses
+its unknown keys and sub-tables with :func:`check_keys` (the only place that knows them).
 """
 
 from __future__ import annotations
@@ -21,7 +25,23 @@ from pipeline.errors import ConfigError
 
 T = TypeVar("T")
 
+TABLES = (
+    "rig",
+    "cameras",
+    "serial",
+    "record",
+    "extract",
+    "fit",
+    "validate",
+    "export",
+    "evaluate",
+    "demo",
+    "compute",
+)
+"""The top-level tables of ``params.toml``: the stages (and the rig) that read them."""
+
 __all__ = [
+    "TABLES",
     "check_keys",
     "find_params_file",
     "from_table",
@@ -50,14 +70,17 @@ def load_params(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     """Parse the params file into nested dicts.
 
     Raises:
-        ConfigError: The file is missing or is not valid TOML (the message gives the line).
+        ConfigError: The file is missing, is not valid TOML (the message gives the line), or
+            has a top-level key or table other than :data:`TABLES`.
     """
     p = find_params_file(path)
     try:
         with open(p, "rb") as fh:
-            return tomllib.load(fh)
+            params = tomllib.load(fh)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: invalid TOML: {e}; fix the file") from e
+    check_keys(params, (), "", tables=TABLES)
+    return params
 
 
 def section(params: dict[str, Any], dotted: str) -> dict[str, Any]:
@@ -87,17 +110,42 @@ def params_hash(obj: Any) -> str:
     return hashlib.sha256(canonical_json(obj).encode("utf-8")).hexdigest()
 
 
-def check_keys(table: dict[str, Any], known: Iterable[str], where: str) -> None:
-    """Refuse keys of the params table ``[where]`` that are not in ``known`` (a misspelling
-    would otherwise fall back to the default silently).
+def _is_table(value: Any) -> bool:
+    """A TOML table, or an array of tables (``[[cameras.poses]]``, ``markers = [{...}]``)."""
+    if isinstance(value, list):
+        return bool(value) and all(isinstance(v, dict) for v in value)
+    return isinstance(value, dict)
+
+
+def check_keys(
+    table: dict[str, Any], known: Iterable[str], where: str, tables: Iterable[str] = ()
+) -> None:
+    """Refuse keys and sub-tables of the params table ``[where]`` that it does not have (a
+    misspelling would otherwise fall back to the default silently).
+
+    Args:
+        table: The table's values.
+        known: Its keys.
+        where: Its name, e.g. ``"rig.finger"`` (shown as ``[rig.finger]``); a name already
+            in brackets, like ``"[[cameras.poses]] #1"``, is shown as it is; ``""`` is the top
+            level of the file.
+        tables: Its sub-tables (and arrays of tables), e.g. ``("virtual",)`` for ``[serial]``.
 
     Raises:
-        ConfigError: One line naming the unknown keys, the table and the known keys.
+        ConfigError: One line naming the unknown keys (or, when only tables are unknown, the
+            unknown tables), the table, and the keys (tables) it knows.
     """
-    names = set(known)
-    unknown = sorted(set(table) - names)
-    if unknown:
-        raise ConfigError(f"[{where}] has unknown keys {unknown}; known: {sorted(names)}")
+    keys, subs = set(known), set(tables)
+    unknown = sorted(set(table) - keys - subs)
+    if not unknown:
+        return
+    name = f"[{where}]" if where else "the top level of params.toml"
+    if where.startswith("["):
+        name = where
+    unknown_keys = [k for k in unknown if not _is_table(table[k])]
+    if unknown_keys:
+        raise ConfigError(f"{name} has unknown keys {unknown_keys}; known: {sorted(keys)}")
+    raise ConfigError(f"{name} has unknown tables {unknown}; known: {sorted(subs)}")
 
 
 def from_table(cls: type[T], table: dict[str, Any], where: str, **overrides: Any) -> T:
