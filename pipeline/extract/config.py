@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import tomllib
-from typing import Any, TypeVar
+from typing import Any
 
 from pipeline.errors import ConfigError
 from pipeline.extract.body import Body
@@ -22,13 +22,24 @@ from pipeline.extract.index import RecordingIndex
 from pipeline.extract.markers3d import Marker3DConfig
 from pipeline.extract.registration import RegistrationConfig
 from pipeline.extract.tasks import Settings
-from pipeline.params import from_table, section
+from pipeline.params import check_keys, from_table, section
+from pipeline.rig.tables import rig_table
 
-__all__ = ["MODES", "recorded_params", "settings_from_params"]
+__all__ = ["EXTRACT_KEYS", "EXTRACT_TABLES", "MODES", "recorded_params", "settings_from_params"]
 
 MODES = ("markers", "centerline")
 
-T = TypeVar("T")
+EXTRACT_KEYS = ("mode", "batch", "registration_samples")
+"""The keys of ``[extract]`` itself."""
+EXTRACT_TABLES: dict[str, type] = {
+    "detect": DetectConfig,
+    "markers": Marker3DConfig,
+    "fusion": FusionConfig,
+    "registration": RegistrationConfig,
+    "centerline": CenterlineConfig,
+}
+"""The sub-tables ``[extract.NAME]``: each one's keys are its config's fields, each one a
+field of :class:`~pipeline.extract.tasks.Settings`."""
 
 
 def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
@@ -51,7 +62,7 @@ def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
 def _rig(p: dict[str, Any]) -> tuple[dict[int, float], tuple, Body | None]:
     from pipeline.rig.camera_setup import load_reference_markers
 
-    mk = section(p, "rig.markers")
+    mk = rig_table(p, "markers")
     try:
         sizes = {int(i): float(mk["size"]) for i in mk["ids"]}
     except (KeyError, TypeError, ValueError) as e:
@@ -83,9 +94,10 @@ def settings_from_params(
     """(mode, batch, settings, the params to record) for a recording.
 
     Raises:
-        ConfigError: A table is missing or malformed.
+        ConfigError: A table is missing or malformed, or has an unknown key or sub-table.
     """
     ext = section(params, "extract")
+    check_keys(ext, EXTRACT_KEYS, "extract", tables=EXTRACT_TABLES)
     mode = str(ext.get("mode", "markers"))
     if mode not in MODES:
         raise ConfigError(f"extract.mode must be one of {list(MODES)}, got {mode!r}")
@@ -95,19 +107,16 @@ def settings_from_params(
     rig_params = (recorded_params(index) if index is not None else None) or params
     sizes, refs, body = _rig(rig_params)
 
-    def table(cls: type[T], name: str) -> T:
-        return from_table(cls, ext.get(name, {}), f"extract.{name}")
-
+    tables = {
+        name: from_table(cls, ext.get(name, {}), f"extract.{name}")
+        for name, cls in EXTRACT_TABLES.items()
+    }
     settings = Settings(
         finger_sizes=sizes,
         references=refs,
-        detect=table(DetectConfig, "detect"),
-        markers=table(Marker3DConfig, "markers"),
-        fusion=table(FusionConfig, "fusion"),
-        registration=table(RegistrationConfig, "registration"),
         registration_samples=int(ext.get("registration_samples", 3)),
-        centerline=table(CenterlineConfig, "centerline"),
         body=body,
+        **tables,
     )
     if mode == "centerline" and body is None:
         raise ConfigError(

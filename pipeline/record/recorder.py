@@ -34,6 +34,7 @@ from pipeline.record.recording import read_spec_hash
 from pipeline.record.rig import Rig, board_config, open_rig
 from pipeline.record.segments import Message, Parts, merge
 from pipeline.rig.board import Faults
+from pipeline.rig.camera_setup import camera_table
 
 __all__ = ["record", "RecordResult", "effective_params", "PARAM_TABLES"]
 
@@ -209,7 +210,7 @@ def record(
     hi = np.array(cfg.sweep_max) if cfg.sweep_max else board.max_steps
     plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed)
     plan.check_limits(board.min_steps, board.max_steps)
-    n_cams = int(section(eff, "cameras").get("count", 1))
+    n_cams = int(camera_table(eff).get("count", 1))
     content_params = copy.deepcopy(eff)
     content_params.setdefault("serial", {})["baud"] = board.baud  # the protocol's when not given
     for volatile in (

@@ -19,6 +19,7 @@ from pipeline.errors import ConfigError
 from pipeline.params import section
 from pipeline.record import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
+from pipeline.rig.tables import rig_table
 
 __all__ = ["Rig", "open_rig", "board_config"]
 
@@ -115,7 +116,7 @@ class Rig:
 
 def board_config(params: dict[str, Any]) -> BoardConfig:
     """The board configuration: ``[serial]`` with the robot's limits from ``[rig.motors]``."""
-    motors = section(params, "rig.motors")
+    motors = rig_table(params, "motors")
     return BoardConfig.from_params(
         section(params, "serial"), motors["min_steps"], motors["max_steps"]
     )
@@ -132,11 +133,11 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
     Raises:
         SerialError, CameraError, ConfigError: The board or a camera cannot be set up.
     """
-    from pipeline.rig.camera_setup import load_cameras, show_finger
+    from pipeline.rig.camera_setup import camera_table, load_cameras, show_finger
     from pipeline.rig.finger import load_finger
 
     config = board_config(params)
-    cam_backend = section(params, "cameras").get("backend", "virtual")
+    cam_backend = camera_table(params).get("backend", "virtual")
     if (config.backend == "virtual") != (cam_backend == "virtual"):
         raise ConfigError(
             f"[serial] backend {config.backend!r} and [cameras] backend {cam_backend!r} do not match: "

@@ -8,27 +8,36 @@ reference markers, which ``extract`` needs to register the cameras, come from
 
 Every configuration is checked here, once, with errors that name the table and the fix:
 resolutions and frame rates must be ones a RealSense D400 offers, and every virtual camera
-must see enough reference markers to be registered.
+must see enough reference markers to be registered. Each loader reads ``[cameras]`` through
+:func:`camera_table`, which refuses an unknown key or sub-table anywhere under ``[cameras]``,
+whichever backend is in use (``record`` stores these tables, and ``extract`` reads the
+reference markers from the recording).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.params import from_table, section
+from pipeline.params import check_keys, from_table, section
 from pipeline.rig.camera import Camera, Intrinsics
 from pipeline.rig.noise import NoiseModel
+from pipeline.rig.realsense import REALSENSE_KEYS
 from pipeline.rig.scene import Appearance, CubeGeometry, Scene
 from pipeline.rig.state import FingerState, MarkerPose
+from pipeline.rig.tables import rig_table
 from pipeline.rig.virtual_camera import CameraPose, VirtualCamera, VirtualCameraConfig
 
 __all__ = [
+    "CAMERA_KEYS",
+    "CAMERA_TABLES",
     "REALSENSE_RESOLUTIONS",
     "REALSENSE_FPS",
+    "camera_table",
     "check_stream",
     "load_reference_markers",
     "load_scene",
@@ -52,6 +61,57 @@ REALSENSE_RESOLUTIONS = (
 )
 REALSENSE_FPS = (5, 6, 15, 30, 60, 90)
 MAX_CAMERAS = 4
+
+INTRINSIC_KEYS = ("fx", "fy", "ppx", "ppy", "distortion", "coeffs")
+"""Keys of ``[cameras]`` that a ``[[cameras.poses]]`` entry may override for its camera."""
+CAMERA_KEYS = (
+    "backend",
+    "count",
+    "width",
+    "height",
+    "fps",
+    "depth_scale",
+    "dictionary",
+    "min_reference_markers",
+    "seed",
+    *INTRINSIC_KEYS,
+)
+"""The keys of ``[cameras]`` itself."""
+CAMERA_TABLES: dict[str, tuple[str, ...]] = {
+    "scene": ("finger_color", "light", "ambient"),
+    "noise": tuple(f.name for f in fields(NoiseModel)),
+    "poses": ("serial", "position", "look_at", "up", *INTRINSIC_KEYS),
+    "reference_markers": ("size", "markers"),
+    "realsense": REALSENSE_KEYS,
+}
+"""The keys of each sub-table ``[cameras.NAME]`` (of each entry of ``[[cameras.poses]]``)."""
+REFERENCE_MARKER_KEYS = ("id", "center", "normal", "x_axis")
+"""The keys of each entry of ``[cameras.reference_markers] markers``."""
+
+
+def _entries(value: Any) -> list[tuple[int, dict[str, Any]]]:
+    """The tables of an array of tables, numbered (a malformed entry is its reader's to name)."""
+    items = value if isinstance(value, list) else []
+    return [(i, e) for i, e in enumerate(items) if isinstance(e, dict)]
+
+
+def camera_table(params: dict[str, Any]) -> dict[str, Any]:
+    """The ``[cameras]`` table of ``params``, once it and every table under it are checked.
+
+    Raises:
+        ConfigError: The table is missing, or it or a table under it has an unknown key or
+            sub-table (the message names the table, the unknown names and the known ones).
+    """
+    cam = section(params, "cameras")
+    check_keys(cam, CAMERA_KEYS, "cameras", tables=CAMERA_TABLES)
+    for name in ("scene", "noise", "reference_markers", "realsense"):
+        if name in cam:
+            check_keys(section(params, f"cameras.{name}"), CAMERA_TABLES[name], f"cameras.{name}")
+    for i, pose in _entries(cam.get("poses")):
+        check_keys(pose, CAMERA_TABLES["poses"], f"[[cameras.poses]] #{i}")
+    for i, marker in _entries(cam.get("reference_markers", {}).get("markers")):
+        check_keys(marker, REFERENCE_MARKER_KEYS, f"[cameras.reference_markers] markers[{i}]")
+    return cam
 
 
 def check_stream(width: int, height: int, fps: float) -> None:
@@ -85,8 +145,9 @@ def load_reference_markers(params: dict[str, Any]) -> tuple[MarkerPose, ...]:
     """The cube's reference markers (cube-frame poses) from ``[cameras.reference_markers]``.
 
     Raises:
-        ConfigError: Missing table, malformed entry or repeated id.
+        ConfigError: Missing table, unknown key, malformed entry or repeated id.
     """
+    camera_table(params)
     table = section(params, "cameras.reference_markers")
     size = float(table.get("size", 0.0))
     entries = table.get("markers", [])
@@ -126,8 +187,8 @@ def load_reference_markers(params: dict[str, Any]) -> tuple[MarkerPose, ...]:
 
 def load_scene(params: dict[str, Any]) -> Scene:
     """The empty cube (``[rig.cube]``) with its reference markers, from ``[cameras]`` and ``[cameras.scene]``."""
-    cam = section(params, "cameras")
-    side = float(section(params, "rig.cube").get("side", 0.0))
+    cam = camera_table(params)
+    side = float(rig_table(params, "cube").get("side", 0.0))
     table = cam.get("scene", {})
     try:
         appearance = Appearance(
@@ -147,7 +208,7 @@ def load_scene(params: dict[str, Any]) -> Scene:
 
 def load_noise(params: dict[str, Any]) -> NoiseModel:
     """The sensor noise model from ``[cameras.noise]`` (defaults for missing keys)."""
-    return from_table(NoiseModel, section(params, "cameras").get("noise", {}), "cameras.noise")
+    return from_table(NoiseModel, camera_table(params).get("noise", {}), "cameras.noise")
 
 
 def _intrinsics(cam: dict[str, Any], pose_table: dict[str, Any], where: str) -> Intrinsics:
@@ -176,7 +237,7 @@ def _intrinsics(cam: dict[str, Any], pose_table: dict[str, Any], where: str) -> 
 def _virtual_cameras(
     params: dict[str, Any], seed: int, count: int, clock: Callable[[], float] | None
 ) -> list[Camera]:
-    cam = section(params, "cameras")
+    cam = camera_table(params)
     poses = cam.get("poses", [])
     if len(poses) < count:
         raise ConfigError(
@@ -235,7 +296,7 @@ def load_cameras(
         ConfigError: Any bad setting (the message names it and the fix).
         CameraError: A RealSense camera could not be opened.
     """
-    cam = section(params, "cameras")
+    cam = camera_table(params)
     n = int(count if count is not None else cam.get("count", 2))
     if not 1 <= n <= MAX_CAMERAS:
         raise ConfigError(f"[cameras] count must be 1 to {MAX_CAMERAS}, got {n}")

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.params import section
 from pipeline.rig.spec import FingerSpec
+from pipeline.rig.tables import rig_table
 
 __all__ = ["RealityGap", "gap_from_params", "perturb", "rotation_vector"]
 
@@ -58,8 +58,12 @@ class RealityGap:
 
 
 def gap_from_params(params: dict[str, Any]) -> RealityGap:
-    """The reality gap from ``[rig.instance]``."""
-    t = section(params, "rig.instance")
+    """The reality gap from ``[rig.instance]``.
+
+    Raises:
+        ConfigError: The table is missing, has an unknown key, or lacks or mangles a value.
+    """
+    t = rig_table(params, "instance")
     try:
         return RealityGap(
             seed=int(t["seed"]),

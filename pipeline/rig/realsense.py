@@ -28,10 +28,13 @@ __all__ = [
     "frame_from_arrays",
     "RealSenseCamera",
     "open_realsense_cameras",
+    "REALSENSE_KEYS",
 ]
 
 INSTALL = "pip install 'softik[realsense]'"
 SYNC_MASTER, SYNC_SLAVE = 1, 2
+REALSENSE_KEYS = ("serials", "sync", "timeout")
+"""The keys of ``[cameras.realsense]``."""
 
 
 def import_pyrealsense2() -> ModuleType:

@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.params import section
 from pipeline.rig.markers import MarkerLayout
 from pipeline.rig.motors import MotorSpec
 from pipeline.rig.rod import RodModel, TendonRoute
+from pipeline.rig.tables import rig_table
 
 __all__ = ["FingerSpec", "SolverSettings", "spec_from_params", "solver_from_params", "mount_frame"]
 
@@ -231,11 +231,11 @@ def spec_from_params(params: dict[str, Any]) -> FingerSpec:
     ``[rig.motors]``, ``[rig.markers]`` and ``[rig.instance]`` tables.
 
     Raises:
-        ConfigError: A table or key is missing or a value is out of range.
+        ConfigError: A table or key is missing or unknown, or a value is out of range.
     """
-    cube, fin = section(params, "rig.cube"), section(params, "rig.finger")
-    ten, mot = section(params, "rig.tendons"), section(params, "rig.motors")
-    mk, inst = section(params, "rig.markers"), section(params, "rig.instance")
+    cube, fin = rig_table(params, "cube"), rig_table(params, "finger")
+    ten, mot = rig_table(params, "tendons"), rig_table(params, "motors")
+    mk, inst = rig_table(params, "markers"), rig_table(params, "instance")
     try:
         motors = MotorSpec(
             steps_per_rev=int(_get(mot, "steps_per_rev", "rig.motors")),
@@ -278,8 +278,12 @@ def spec_from_params(params: dict[str, Any]) -> FingerSpec:
 
 
 def solver_from_params(params: dict[str, Any]) -> SolverSettings:
-    """Solver settings from ``[rig.solver]``."""
-    sol = section(params, "rig.solver")
+    """Solver settings from ``[rig.solver]``.
+
+    Raises:
+        ConfigError: The table is missing, has an unknown key or a malformed value.
+    """
+    sol = rig_table(params, "solver")
     try:
         return SolverSettings(
             steps=int(sol.get("steps", 24)),
