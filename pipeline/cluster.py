@@ -35,14 +35,18 @@ from typing import Any, TypeVar
 from urllib.parse import urlsplit
 
 from pipeline.errors import ClusterError, ConfigError, SoftIKError
+from pipeline.params import check_keys
 
-__all__ = ["INSTALL_HINT", "ClusterConfig", "cluster_from_params", "map_on_cluster"]
+__all__ = ["COMPUTE_KEYS", "INSTALL_HINT", "ClusterConfig", "cluster_from_params", "map_on_cluster"]
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 INSTALL_HINT = "pip install 'softik[cluster]'"
 SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+COMPUTE_KEYS = ("workers", "scheduler", "retries", "connect_timeout", "worker_wait")
+"""The keys of ``[compute]``: the local pool's ``workers`` (:mod:`pipeline.compute`) and the
+cluster's."""
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,14 @@ def cluster_from_params(
 ) -> ClusterConfig | None:
     """The cluster of ``[compute]`` (``scheduler``, ``retries``, ``connect_timeout``,
     ``worker_wait``), with ``scheduler`` (the ``--scheduler`` flag) taking precedence; None
-    when neither names a scheduler, i.e. run locally."""
+    when neither names a scheduler, i.e. run locally.
+
+    Every reader of ``[compute]`` calls this, so it checks the whole table, ``workers`` too.
+
+    Raises:
+        ConfigError: An unknown key in ``[compute]``, or a bad address or value.
+    """
+    check_keys(compute, COMPUTE_KEYS, "compute")
     address = scheduler if scheduler is not None else str(compute.get("scheduler", ""))
     if not address.strip():
         return None

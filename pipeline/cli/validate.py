@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
 from pipeline.cli import _common, app
+
+
+def _select_orders(text: str | None) -> tuple[int, ...] | None:
+    """``--select-orders``: None (the table's), () for ``any``, else the orders listed."""
+    if text is None:
+        return None
+    if text.strip().lower() == "any":
+        return ()
+    return tuple(_common.parse_ints(text, "--select-orders"))
 
 
 @app.command("validate")
@@ -42,33 +51,20 @@ def validate(
     from pipeline.models.artifact import config_from_params
     from pipeline.params import section
     from pipeline.table import read_metadata
-    from pipeline.validate import Selection, StudyConfig, validate_file
+    from pipeline.validate import validate_config, validate_file
 
     p = _common.params()
-    v = section(p, "validate")
-    fit = config_from_params(section(p, "fit"))
-    config = StudyConfig(
-        folds=folds if folds is not None else int(v.get("folds", 5)),
-        seed=int(v.get("seed", 0)),
-        orders=tuple(_common.parse_ints(orders, "--orders"))
-        if orders
-        else tuple(v.get("orders", (1, 2, 3, 4, 5))),
+    config, selection = validate_config(
+        section(p, "validate"),
+        config_from_params(section(p, "fit")),
+        folds=folds,
+        orders=tuple(_common.parse_ints(orders, "--orders")) if orders else None,
         partitions=tuple(s.strip() for s in partition.split(",") if s.strip())
         if partition
-        else tuple(v.get("partitions", ("grid", "kmeans", "tree"))),
-        regions=tuple(_common.parse_ints(regions, "--regions")) if regions else tuple(v["regions"]),
-        fit=fit,
-        ik_samples=int(v.get("ik_samples", 0)),
-        ik_samples_iterative=int(v.get("ik_samples_iterative", 10)),
+        else None,
+        regions=tuple(_common.parse_ints(regions, "--regions")) if regions else None,
+        select_orders=_select_orders(select_orders),
     )
-    allowed: Any = v.get("select_orders", [1])
-    if select_orders is not None:
-        allowed = (
-            ()
-            if select_orders.strip().lower() == "any"
-            else tuple(_common.parse_ints(select_orders, "--select-orders"))
-        )
-    selection = Selection(str(v.get("select_by", "forward_mean_mm")), allowed)
     selection.allowed(config.orders)  # fails here, before the progress bar
     read_metadata(table)  # a missing or foreign table fails here, before the progress bar
     workers = int(section(p, "compute").get("workers", 0))

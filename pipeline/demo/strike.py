@@ -38,9 +38,20 @@ from pipeline._io import sha256_file
 from pipeline._progress import progress_bar
 from pipeline.errors import CameraError, ConfigError
 from pipeline.evaluate.targets import check_bundle_matches
-from pipeline.params import from_table
+from pipeline.params import check_keys, from_table
 
-__all__ = ["StrikeConfig", "Strike", "StrikeRun", "strike_config", "place_ball", "run_strikes"]
+__all__ = [
+    "DEMO_TABLES",
+    "StrikeConfig",
+    "Strike",
+    "StrikeRun",
+    "strike_config",
+    "place_ball",
+    "run_strikes",
+]
+
+DEMO_TABLES = ("strike",)
+"""The sub-tables of ``[demo]``, one per demo that has settings."""
 
 
 @dataclass(frozen=True)
@@ -205,7 +216,9 @@ def run_strikes(
 
     if balls < 1:
         raise ConfigError(f"--balls must be >= 1; got {balls}")
-    config = strike_config(dict(params.get("demo", {}).get("strike", {})), seed=seed)
+    demo = params.get("demo", {})
+    check_keys(demo, (), "demo", tables=DEMO_TABLES)
+    config = strike_config(dict(demo.get("strike", {})), seed=seed)
     # tip goals leave most of the shape out: the selector tree, grown on whole shapes, is no guide
     bundle = IKBundle.load(bundle_path, policy="best")
     finger = load_finger(params)

@@ -1,10 +1,12 @@
 """validate: k-fold cross-validation of order against number of regions, reports, selection.
 
 See :mod:`pipeline.validate.study` (the study), :mod:`pipeline.validate.summary` (selection
-and crossover), :mod:`pipeline.validate.report` and :mod:`pipeline.validate.figure` (outputs)
-and :mod:`pipeline.validate.run` (the whole stage, idempotent).
+and crossover), :mod:`pipeline.validate.report` and :mod:`pipeline.validate.figure` (outputs),
+:mod:`pipeline.validate.config` (the ``[validate]`` table) and :mod:`pipeline.validate.run`
+(the whole stage, idempotent).
 """
 
+from pipeline.validate.config import VALIDATE_KEYS, validate_config
 from pipeline.validate.run import ValidateResult, validate_file
 from pipeline.validate.study import (
     CV_COLUMNS,
@@ -23,9 +25,11 @@ __all__ = [
     "StudyConfig",
     "StudyResult",
     "Summary",
+    "VALIDATE_KEYS",
     "ValidateResult",
     "fold_of",
     "run_study",
     "summarise",
+    "validate_config",
     "validate_file",
 ]

@@ -6,7 +6,7 @@ rest (protocol, port, timing, retries, motion settings) is the serial line's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -14,13 +14,16 @@ import numpy as np
 from pipeline.errors import ConfigError
 from pipeline.params import check_keys
 
-__all__ = ["BoardConfig", "PROTOCOLS", "PROTOCOL_BAUD", "BACKENDS"]
+__all__ = ["BoardConfig", "PROTOCOLS", "PROTOCOL_BAUD", "BACKENDS", "SERIAL_KEYS", "SERIAL_TABLES"]
 
 PROTOCOLS = ("softik", "learning-cube")
 
 PROTOCOL_BAUD = {"softik": 115200, "learning-cube": 9600}
 """Each protocol's firmware line speed [bit/s]: the baud when ``[serial]`` gives none."""
 BACKENDS = ("virtual", "port")
+SERIAL_TABLES: dict[str, tuple[str, ...]] = {"virtual": ("time_scale", "boot_delay")}
+"""The backends' own sub-tables of ``[serial]`` and their keys: ``[serial.virtual]`` is the
+emulated board's clock (:class:`~pipeline.rig.board.virtual.VirtualBoard`)."""
 
 
 def _ints(name: str, value: Any, n: int) -> np.ndarray:
@@ -118,25 +121,16 @@ class BoardConfig:
         """Build from the ``[serial]`` table and the robot's motor limits [steps].
 
         Raises:
-            ConfigError: An unknown key or a bad value (the message names it).
+            ConfigError: An unknown key or sub-table, or a bad value (the message names it).
         """
-        known = {
-            "max_speed",
-            "acceleration",
-            "protocol",
-            "backend",
-            "port",
-            "baud",
-            "timeout",
-            "retries",
-            "ready_timeout",
-            "move_timeout",
-            "poll_interval",
-        }
-        kwargs = {k: v for k, v in table.items() if k in known}
+        check_keys(table, SERIAL_KEYS, "serial", tables=SERIAL_TABLES)
         # sub-tables such as [serial.virtual] belong to a backend, not to the board
-        extra = {k: v for k, v in table.items() if isinstance(v, dict)}
-        check_keys({k: v for k, v in table.items() if k not in extra}, known, "serial")
+        extra = {k: v for k, v in table.items() if k in SERIAL_TABLES}
+        for name, sub in extra.items():
+            if not isinstance(sub, dict):
+                raise ConfigError(f"[serial] {name} must be a table, got {sub!r}")
+            check_keys(sub, SERIAL_TABLES[name], f"serial.{name}")
+        kwargs = {k: v for k, v in table.items() if k in SERIAL_KEYS}
         missing = sorted({"max_speed", "acceleration"} - set(kwargs))
         if missing:
             raise ConfigError(f"[serial] is missing {missing} [steps/s, steps/s²]")
@@ -170,3 +164,10 @@ class BoardConfig:
                 f"motor {i} position {int(steps[i])} is outside its limits [{int(self.min_steps[i])}, {int(self.max_steps[i])}] steps; nothing was sent"
             )
         return steps
+
+
+SERIAL_KEYS = tuple(
+    f.name for f in fields(BoardConfig) if f.name not in ("min_steps", "max_steps", "extra")
+)
+"""The keys of ``[serial]``: the fields of :class:`BoardConfig` but the robot's motor limits
+(``[rig.motors]``) and the backends' sub-tables."""
