@@ -250,3 +250,18 @@ def test_cli_names_a_misspelt_key_in_one_line(params_file, tmp_path, capsys, tab
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: {error}"), err
     assert not out.exists() and not out.with_name("x.mcap.parts").exists()
+
+
+def test_a_recordings_stored_description_is_read_as_it_is(params_file):
+    """An unknown key in a recording's stored [rig.*] / [cameras] copy does not block extract."""
+    from types import SimpleNamespace
+
+    params = load_params(params_file)
+    stored = copy.deepcopy(params)
+    stored["rig"]["markers"]["sizes"] = 0.01  # ignored when that recording was made
+    stored["cameras"]["reference_markers"]["colour"] = "red"
+    index = SimpleNamespace(metadata={"softik.recording": {"params": stored}})
+    mode, _, settings, _ = settings_from_params(params, index)
+    assert mode == "markers" and settings.finger_sizes
+    with pytest.raises(ConfigError, match=r"\[rig.markers\] has unknown keys \['sizes'\]"):
+        settings_from_params(stored)  # the same typo in the params file is refused

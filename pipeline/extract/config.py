@@ -59,15 +59,20 @@ def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
     return None
 
 
-def _rig(p: dict[str, Any]) -> tuple[dict[int, float], tuple, Body | None]:
+def _rig(p: dict[str, Any], stored: bool) -> tuple[dict[int, float], tuple, Body | None]:
+    """Marker sizes, reference markers and the robot's body from a rig description.
+
+    A description a recording stores is read as it is: it is immutable, and keys that the
+    recording's own version ignored must not make it unreadable now.
+    """
     from pipeline.rig.camera_setup import load_reference_markers
 
-    mk = rig_table(p, "markers")
+    mk = section(p, "rig.markers") if stored else rig_table(p, "markers")
     try:
         sizes = {int(i): float(mk["size"]) for i in mk["ids"]}
     except (KeyError, TypeError, ValueError) as e:
         raise ConfigError(f"[rig.markers] needs ids (a list of ints) and size [m] ({e})") from e
-    return sizes, tuple(load_reference_markers(p)), _body(p)
+    return sizes, tuple(load_reference_markers(p, check=not stored)), _body(p)
 
 
 def _body(p: dict[str, Any]) -> Body | None:
@@ -104,8 +109,8 @@ def settings_from_params(
     batch = int(ext.get("batch", 8))
     if batch < 1:
         raise ConfigError(f"extract.batch must be >= 1, got {batch}")
-    rig_params = (recorded_params(index) if index is not None else None) or params
-    sizes, refs, body = _rig(rig_params)
+    stored = (recorded_params(index) if index is not None else None) or None
+    sizes, refs, body = _rig(params if stored is None else stored, stored=stored is not None)
 
     tables = {
         name: from_table(cls, ext.get(name, {}), f"extract.{name}")

@@ -141,13 +141,18 @@ def _vec(
     return arr
 
 
-def load_reference_markers(params: dict[str, Any]) -> tuple[MarkerPose, ...]:
+def load_reference_markers(params: dict[str, Any], check: bool = True) -> tuple[MarkerPose, ...]:
     """The cube's reference markers (cube-frame poses) from ``[cameras.reference_markers]``.
+
+    Args:
+        params: Parsed params.toml, or the parameters a recording stores.
+        check: Refuse unknown keys under ``[cameras]`` (off for a recording's stored copy).
 
     Raises:
         ConfigError: Missing table, unknown key, malformed entry or repeated id.
     """
-    camera_table(params)
+    if check:
+        camera_table(params)
     table = section(params, "cameras.reference_markers")
     size = float(table.get("size", 0.0))
     entries = table.get("markers", [])
