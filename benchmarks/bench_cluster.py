@@ -52,12 +52,14 @@ def _scores(result) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in TIMING} for r in result.rows]
 
 
-def _warm(address: str) -> None:
+def _warm(address: str, data: FitData) -> None:
+    """Warm the workers as the inline run's process is warmed: imports, then a tiny study."""
     from distributed import Client
 
     with Client(address, timeout=10, set_as_default=False) as client:
         client.run(__import__, "pipeline.validate.study")
         client.run(__import__, "sklearn.tree")
+    run_study(data, replace_folds(STUDY), cluster=ClusterConfig(address))
 
 
 def main() -> None:
@@ -88,7 +90,7 @@ def main() -> None:
             folder = Path(tmp) / f"dask{n}"
             folder.mkdir()
             with LocalDaskCluster(folder, workers=n) as cluster:
-                _warm(cluster.address)
+                _warm(cluster.address, data)
                 t0 = time.perf_counter()
                 result = run_study(data, STUDY, cluster=ClusterConfig(cluster.address))
                 times[n] = time.perf_counter() - t0
