@@ -170,12 +170,8 @@ class IKBundle:
         """
         g, w = check_goals(goals, self._n, weights)
         raw = self._solver.solve_many(g, w)
-        if w is None:  # every marker counts, as in solve
-            res_mm = np.sqrt((raw.residual * raw.residual) @ self._marker_sum_mm2)
-            worst = res_mm.max(axis=1, initial=0.0)
-        else:
-            res_mm = marker_residual_mm(raw.residual, w)
-            worst = np.nanmax(res_mm, axis=1)
+        res_mm = marker_residual_mm(raw.residual, w)
+        worst = np.nanmax(res_mm, axis=1)
         status = np.where(
             ~raw.converged,
             IKStatus.MAX_ITER.value,

@@ -145,21 +145,16 @@ class ModelSolver:
     def solve_many(self, goals: np.ndarray, weights: np.ndarray | None) -> RawSolution:
         """Checked goals (B, N) with weights (B, N) (None: all ones); vectorised where the model allows."""
         b = goals.shape[0]
-        if self.model.order == 1 and self.constraints.is_box and weights is None:
-            s = solve_first_order(self._full, goals)
-            return RawSolution(s.alpha, s.region, s.residual, s.objective, np.ones(b, dtype=bool))
-        if weights is None:
-            weights = np.broadcast_to(self._ones, goals.shape)
         if self.model.order == 1 and self.constraints.is_box:
+            if weights is None or np.all(weights == weights[0]):
+                s = solve_first_order(self.problem(None if weights is None else weights[0]), goals)
+                return RawSolution(
+                    s.alpha, s.region, s.residual, s.objective, np.ones(b, dtype=bool)
+                )
             alpha = np.empty((b, self.J.shape[2]))
             region = np.empty(b, dtype=np.int64)
             resid = np.empty_like(goals)
             obj = np.empty(b)
-            if np.all(weights == weights[0]):
-                s = solve_first_order(self.problem(weights[0]), goals)
-                return RawSolution(
-                    s.alpha, s.region, s.residual, s.objective, np.ones(b, dtype=bool)
-                )
             rows, inverse = np.unique(weights, axis=0, return_inverse=True)
             for k, w in enumerate(rows):
                 sel = np.flatnonzero(inverse.ravel() == k)
@@ -171,6 +166,8 @@ class ModelSolver:
                     s.objective,
                 )
             return RawSolution(alpha, region, resid, obj, np.ones(b, dtype=bool))
+        if weights is None:
+            weights = np.broadcast_to(self._ones, goals.shape)
         parts = [self.solve_one(goals[i], weights[i]) for i in range(b)]
         return RawSolution(
             np.array([p[0] for p in parts]),
