@@ -11,26 +11,16 @@ from pipeline.cli import run
 from pipeline.rig.scene import aruco_detector
 
 
+def _snapshot(params_file, alpha: str, out, *extra: str) -> int:
+    """Exit code of ``softik rig snapshot --alpha ALPHA --out OUT [EXTRA…]``."""
+    argv = ["--params", str(params_file), "rig", "snapshot", "--alpha", alpha, "--out", str(out)]
+    return run([*argv, *extra])
+
+
 def test_snapshot_writes_pngs_a_detector_can_read(tmp_path, params_file) -> None:
     """Colour, 16-bit depth, colourised depth and intrinsics are written; the finger's markers are in the PNG."""
     out = tmp_path / "snap"
-    assert (
-        run(
-            [
-                "--params",
-                str(params_file),
-                "rig",
-                "snapshot",
-                "--alpha",
-                "300,0",
-                "--out",
-                str(out),
-                "--cameras",
-                "1",
-            ]
-        )
-        == 0
-    )
+    assert _snapshot(params_file, "300,0", out, "--cameras", "1") == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == [
         "cam0_color.png",
@@ -52,20 +42,6 @@ def test_snapshot_writes_pngs_a_detector_can_read(tmp_path, params_file) -> None
 def test_snapshot_rejects_out_of_limit_alpha(tmp_path, params_file, capsys) -> None:
     """An alpha outside the motor limits exits 1 with one error line and writes nothing."""
     out = tmp_path / "snap"
-    assert (
-        run(
-            [
-                "--params",
-                str(params_file),
-                "rig",
-                "snapshot",
-                "--alpha",
-                "99999,0",
-                "--out",
-                str(out),
-            ]
-        )
-        == 1
-    )
+    assert _snapshot(params_file, "99999,0", out) == 1
     assert capsys.readouterr().err.startswith("error: ")
     assert not out.exists()
