@@ -278,3 +278,20 @@ def test_damaged_segment_is_dropped_and_recorded_again(params, reference, tmp_pa
     assert not part.exists() and not out.exists()
     r = record(params, out, rig_factory=tiny_rig)
     assert r.recorded >= 1 and out.read_bytes() == reference[0].read_bytes()
+
+
+def test_raw_image_messages_round_trip_with_their_row_step():
+    """color_format / depth_format "raw": RawImage bytes decode to the same arrays, step = row bytes."""
+    from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+
+    from pipeline.record.layout import encode_color, encode_depth
+
+    rng = np.random.default_rng(3)
+    rgb = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)
+    depth = rng.integers(0, 65536, (24, 32), dtype=np.uint16)
+    color_msg = encode_color(rgb[:, ::-1], 0, 7, "raw")  # a non-contiguous view
+    depth_msg = encode_depth(depth, 1, 7, "raw")
+    np.testing.assert_array_equal(decode_image("foxglove.RawImage", color_msg), rgb[:, ::-1])
+    np.testing.assert_array_equal(decode_image("foxglove.RawImage", depth_msg), depth)
+    assert RawImage.FromString(color_msg).step == 3 * 32
+    assert RawImage.FromString(depth_msg).step == 2 * 32

@@ -163,19 +163,24 @@ def _stamp(t_ns: int) -> Timestamp:
     return Timestamp(seconds=t_ns // 1_000_000_000, nanos=t_ns % 1_000_000_000)
 
 
+def _raw_image(image: np.ndarray, cam: int, t_ns: int, encoding: str) -> bytes:
+    """A ``foxglove.RawImage`` of a C-contiguous image, shape (H, W) or (H, W, C)."""
+    h, w = image.shape[:2]
+    return RawImage(
+        timestamp=_stamp(t_ns),
+        frame_id=frame_id(cam),
+        width=w,
+        height=h,
+        encoding=encoding,
+        step=image.strides[0],
+        data=image.tobytes(),
+    ).SerializeToString()
+
+
 def encode_color(rgb: np.ndarray, cam: int, t_ns: int, fmt: str, jpeg_quality: int = 95) -> bytes:
     """Serialise a colour image (uint8 RGB, shape (H, W, 3)) as a Foxglove image message."""
     if fmt == "raw":
-        h, w, _ = rgb.shape
-        return RawImage(
-            timestamp=_stamp(t_ns),
-            frame_id=frame_id(cam),
-            width=w,
-            height=h,
-            encoding="rgb8",
-            step=3 * w,
-            data=np.ascontiguousarray(rgb).tobytes(),
-        ).SerializeToString()
+        return _raw_image(np.ascontiguousarray(rgb), cam, t_ns, "rgb8")
     bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
     params = (
         [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality]
@@ -193,16 +198,7 @@ def encode_color(rgb: np.ndarray, cam: int, t_ns: int, fmt: str, jpeg_quality: i
 def encode_depth(depth: np.ndarray, cam: int, t_ns: int, fmt: str) -> bytes:
     """Serialise an aligned depth image (uint16, shape (H, W)) losslessly."""
     if fmt == "raw":
-        h, w = depth.shape
-        return RawImage(
-            timestamp=_stamp(t_ns),
-            frame_id=frame_id(cam),
-            width=w,
-            height=h,
-            encoding="16UC1",
-            step=2 * w,
-            data=np.ascontiguousarray(depth, dtype="<u2").tobytes(),
-        ).SerializeToString()
+        return _raw_image(np.ascontiguousarray(depth, dtype="<u2"), cam, t_ns, "16UC1")
     ok, buf = cv2.imencode(".png", depth, [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:
         raise RecordingError(f"OpenCV could not encode a 16-bit png depth image of camera {cam}")
