@@ -168,6 +168,11 @@ class PlaneWork:
         self.v0, self.v1 = z[..., 4 * r : 5 * r], z[..., 5 * r : 6 * r]
         self.d0, self.d1 = d[..., :r], d[..., r:]
 
+    @staticmethod
+    def bytes_per_goal(n_regions: int) -> int:
+        """Scratch one goal of a batch takes: z (7R), pc, d, x, sigma (2R each), total, best (R)."""
+        return 8 * 17 * n_regions
+
     def rows(self, b: int) -> PlaneWork:
         """The same scratch for the first b ≤ B goals."""
         return self if b == self.b else PlaneWork(self.n_regions, b, _of=self)

@@ -48,7 +48,7 @@ _PLANE_CHUNK = 1024
 cost is small beside the arithmetic (about 6 MB of scratch for R = 46)."""
 
 _PLANE_SCRATCH = 8 * 2**20
-"""Bound on that scratch [bytes]: with many regions the chunks get shorter (17R floats a goal)."""
+"""Bound on that scratch [bytes]: with many regions the chunks get shorter."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,7 +242,7 @@ def solve_first_order(problem: FirstOrderProblem, goals: np.ndarray) -> FirstOrd
     b = g.shape[0]
     if problem.plane is not None:
         r = problem.plane.n_regions
-        chunk = max(64, min(_PLANE_CHUNK, _PLANE_SCRATCH // (8 * 17 * r)))
+        chunk = max(64, min(_PLANE_CHUNK, _PLANE_SCRATCH // PlaneWork.bytes_per_goal(r)))
         work = PlaneWork(r, min(b, chunk))
         one = partial(_solve_plane, work=work)
     elif problem.enumerates:
