@@ -52,7 +52,7 @@ reports/default/closed_loop.md: models/ik_bundle.npz params.toml $(STAMP) ## Clo
 # fit / validate: local models and their cross-validation. `softik fit` and `softik validate`
 # do nothing when their inputs are unchanged; touch keeps make quiet then.
 SHAPES := data/shapes/default.parquet
-FINGER_DIR := ../shared/data/learning-cube-finger
+FINGER_DIR := data/external/learning-cube-finger
 FIT_ARGS ?= --order 1 --partition tree --regions 46
 
 models/default.model.npz: $(SHAPES) params.toml $(STAMP) ## Fit first-order local models to the default shape table
@@ -65,7 +65,7 @@ reports/default/report.md models/selected.json &: $(SHAPES) params.toml $(STAMP)
 
 validate: reports/default/report.md ## Cross-validate the default table (reports/default/, models/selected.json)
 
-data/shapes/finger.parquet: $(FINGER_DIR)/alpha.csv $(FINGER_DIR)/shapes.csv $(STAMP) ## Import the shared real finger data
+data/shapes/finger.parquet: $(FINGER_DIR)/alpha.csv $(FINGER_DIR)/shapes.csv $(STAMP) ## Import the real finger data vendored in data/external/
 	$(SOFTIK) import-csv --alpha $(FINGER_DIR)/alpha.csv --shapes $(FINGER_DIR)/shapes.csv --out $@
 	@touch $@
 
@@ -89,8 +89,9 @@ lint: $(STAMP) ## Check style with ruff
 	$(PY) -m ruff check pipeline tests benchmarks
 	$(PY) -m ruff format --check pipeline tests benchmarks
 
-clean: ## Remove generated data, models and reports (keeps .venv)
-	find data models -mindepth 1 ! -name README.md -exec rm -rf {} +
+clean: ## Remove generated data, models and reports (keeps .venv and data/external/)
+	find data -mindepth 1 -maxdepth 1 ! -name README.md ! -name external -exec rm -rf {} +
+	find models -mindepth 1 ! -name README.md -exec rm -rf {} +
 	rm -rf reports .pytest_cache
 
 clean-venv: ## Remove .venv too

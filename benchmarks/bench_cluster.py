@@ -1,7 +1,7 @@
 """Cluster scaling benchmark: validate on the shared finger data, locally and on Dask.
 
 Runs the same cross-validation study on the shared real finger data (``import-csv`` of
-``../shared/data/learning-cube-finger``) four times and prints the wall time of each:
+``data/external/learning-cube-finger``) four times and prints the wall time of each:
 
 * locally, inline on one process, and on the local pool (one process per core);
 * on a real Dask cluster on 127.0.0.1 (a ``dask scheduler`` and ``dask worker --nthreads 1``
@@ -35,7 +35,7 @@ from pipeline.models import FitData  # noqa: E402
 from pipeline.table import read_table  # noqa: E402
 from pipeline.validate import StudyConfig, run_study  # noqa: E402
 
-FINGER = ROOT.parent / "shared" / "data" / "learning-cube-finger"
+FINGER = ROOT / "data" / "external" / "learning-cube-finger"
 TIMING = ("fit_s", "ik_query_s")
 
 if "--full" in sys.argv:

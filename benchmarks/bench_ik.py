@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 
 from pipeline.runtime import IKBundle  # noqa: E402
 
-FINGER = ROOT.parent / "shared" / "data" / "learning-cube-finger"
+FINGER = ROOT / "data" / "external" / "learning-cube-finger"
 QUICK = "--quick" in sys.argv
 
 

@@ -7,8 +7,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-SHARED = REPO.parent / "shared"
-FINGER_DATA = SHARED / "data" / "learning-cube-finger"
+FINGER_DATA = REPO / "data" / "external" / "learning-cube-finger"
 
 
 @pytest.fixture(scope="session")
@@ -25,9 +24,5 @@ def params_file() -> Path:
 
 @pytest.fixture(scope="session")
 def finger_data() -> Path:
-    """The shared real finger measurements (alpha.csv, shapes.csv)."""
-    if not (FINGER_DATA / "alpha.csv").is_file():
-        pytest.fail(
-            f"shared finger data not found at {FINGER_DATA}; the checkout must sit beside shared/"
-        )
+    """The real finger measurements vendored in data/external/ (alpha.csv, shapes.csv)."""
     return FINGER_DATA
