@@ -14,6 +14,8 @@ RAW := data/raw/default.mcap
 
 .PHONY: help all test bench lint clean clean-venv finger validate
 
+include firmware/avr.mk
+
 help: ## Show this list of targets
 	@grep -hE '^[a-zA-Z_./-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | awk -F'\t' '{printf "  \033[36m%-14s\033[0m %s\n", $$1, $$2}'
 
@@ -79,7 +81,10 @@ reports/finger/report.md models/finger.selected.json &: data/shapes/finger.parqu
 
 finger: models/finger.model.npz reports/finger/report.md ## Real finger data: import-csv, fit, validate (reports/finger/)
 
+# The firmware simulation tests need the AVR toolchain: built here first (installed with apt-get
+# when root); without it they skip, naming the install command.
 test: $(STAMP) ## Run the test suite (what CI runs)
+	@$(MAKE) --no-print-directory firmware firmware-sim || echo "note: tests/test_firmware_sim.py will skip (make avr-toolchain, as root, installs what it needs)"
 	$(PY) -m pytest -q
 
 bench: $(STAMP) ## Run the benchmarks (benchmarks/bench_*.py) and print their figures

@@ -1,9 +1,9 @@
 // softik motor board: the softik serial protocol (COBS frames, CRC-16/CCITT-FALSE, sequence
-// numbers) driving NUM_MOTORS steppers through STEP/DIR drivers with AccelStepper.
+// numbers) driving NUM_MOTORS steppers through STEP/DIR drivers. Nothing beyond the Arduino core:
+// the step generator below gives the trapezoidal profile of pipeline/rig/board/motion.py.
 // Byte layouts: docs/serial-protocol.md. The Python side is pipeline/rig/board/protocol.py;
-// tests/test_board_protocol.py checks that the constants below match it.
-
-#include <AccelStepper.h>
+// tests/test_board_protocol.py checks that the constants below match it, and
+// tests/test_firmware_sim.py runs this sketch in simavr (firmware/README.md).
 
 #define NUM_MOTORS 2
 #define FW_MAJOR 1
@@ -37,10 +37,61 @@ const uint8_t STEP_PIN[NUM_MOTORS] = {2, 3};
 const uint8_t DIR_PIN[NUM_MOTORS] = {5, 6};
 const uint8_t ENABLE_PIN = 8;  // active low
 
-AccelStepper motor[NUM_MOTORS] = {
-  AccelStepper(AccelStepper::DRIVER, STEP_PIN[0], DIR_PIN[0]),
-  AccelStepper(AccelStepper::DRIVER, STEP_PIN[1], DIR_PIN[1]),
+#define DEFAULT_SPEED 800     // power-on cruise speed [steps/s] (the virtual board's)
+#define DEFAULT_ACCEL 4000    // power-on acceleration [steps/s^2]
+
+// One motor's trapezoidal move, as pipeline/rig/board/motion.py: accelerate at `accel` to at
+// most `speed`, cruise, decelerate at `accel` onto the target. positions_at() rounds the
+// travelled distance s(t) to whole steps, so step k (1..n) falls when s(t) = k - 1/2; stepTime()
+// inverts s(t) there. Times are microseconds since the move began (float: 1 us resolution up to
+// 16 s, 2 us to 33 s).
+struct Axis {
+  int32_t pos;           // step counter [steps]
+  int8_t dir;            // +1 or -1
+  uint32_t n, k;         // steps in this move, steps given so far
+  float speed, accel;    // [steps/s], [steps/s^2]
+  float vPeak, sAcc, tAcc, total;  // cruise speed reached, steps and time to reach it, duration [s]
+  uint32_t t0, next;     // move start (micros()), time of step k + 1 since t0 [us]
 };
+Axis axis[NUM_MOTORS];
+
+uint32_t stepTime(const Axis &m, uint32_t k) {
+  float s = (float)k - 0.5f, t;
+  if (s <= m.sAcc) t = sqrt(2.0f * s / m.accel);
+  else if (s <= (float)m.n - m.sAcc) t = m.tAcc + (s - m.sAcc) / m.vPeak;
+  else t = m.total - sqrt(2.0f * ((float)m.n - s) / m.accel);
+  return (uint32_t)(t * 1e6f + 0.5f);
+}
+
+void moveTo(uint8_t i, int32_t target) {
+  Axis &m = axis[i];
+  int32_t d = target - m.pos;
+  m.dir = d < 0 ? -1 : 1;
+  m.n = (uint32_t)(d < 0 ? -d : d);
+  m.k = 0;
+  if (m.n == 0) return;
+  digitalWrite(DIR_PIN[i], m.dir > 0 ? HIGH : LOW);
+  float full = sqrt((float)m.n * m.accel);
+  m.vPeak = full < m.speed ? full : m.speed;
+  m.tAcc = m.vPeak / m.accel;
+  m.sAcc = 0.5f * m.vPeak * m.tAcc;
+  m.total = (float)m.n / m.vPeak + m.tAcc;
+  m.t0 = micros();
+  m.next = stepTime(m, 1);
+}
+
+void stopAxis(uint8_t i) { axis[i].n = axis[i].k; }  // abruptly, as the virtual board does
+
+// Give motor i its next step if it is due (at most one step per call).
+void runAxis(uint8_t i) {
+  Axis &m = axis[i];
+  if (m.k >= m.n || (uint32_t)(micros() - m.t0) < m.next) return;
+  digitalWrite(STEP_PIN[i], HIGH);
+  delayMicroseconds(2);  // A4988 and DRV8825 need >= 1 us high
+  digitalWrite(STEP_PIN[i], LOW);
+  m.pos += m.dir;
+  if (++m.k < m.n) m.next = stepTime(m, m.k + 1);
+}
 
 int32_t minSteps[NUM_MOTORS], maxSteps[NUM_MOTORS];
 bool configured = false;
@@ -119,7 +170,7 @@ void sendSimple(uint8_t seq, uint8_t kind, int16_t code) {
 }
 
 bool anyMoving() {
-  for (uint8_t i = 0; i < NUM_MOTORS; i++) if (motor[i].distanceToGo() != 0) return true;
+  for (uint8_t i = 0; i < NUM_MOTORS; i++) if (axis[i].k < axis[i].n) return true;
   return false;
 }
 
@@ -134,10 +185,10 @@ uint16_t execute(uint8_t seq, uint8_t kind, const uint8_t *payload, uint16_t n) 
     case KIND_STATE:
       reply[len++] = anyMoving() ? 1 : 0;
       reply[len++] = NUM_MOTORS;
-      for (uint8_t i = 0; i < NUM_MOTORS; i++, len += 4) putI32(reply + len, (int32_t)motor[i].currentPosition());
+      for (uint8_t i = 0; i < NUM_MOTORS; i++, len += 4) putI32(reply + len, axis[i].pos);
       return len;
     case KIND_STOP:
-      for (uint8_t i = 0; i < NUM_MOTORS; i++) motor[i].stop();
+      for (uint8_t i = 0; i < NUM_MOTORS; i++) stopAxis(i);
       return len;
     case KIND_CONFIGURE:
       if (n != 1 + 20 * NUM_MOTORS || payload[0] != NUM_MOTORS) break;
@@ -146,9 +197,9 @@ uint16_t execute(uint8_t seq, uint8_t kind, const uint8_t *payload, uint16_t n) 
         const uint8_t *m = payload + 1 + 20 * i;
         minSteps[i] = getI32(m);
         maxSteps[i] = getI32(m + 4);
-        motor[i].setMaxSpeed((float)(uint32_t)getI32(m + 8));
-        motor[i].setAcceleration((float)(uint32_t)getI32(m + 12));
-        motor[i].setCurrentPosition(getI32(m + 16));
+        axis[i].speed = (float)(uint32_t)getI32(m + 8);
+        axis[i].accel = (float)(uint32_t)getI32(m + 12);
+        axis[i].pos = getI32(m + 16);
       }
       configured = true;
       return len;
@@ -159,7 +210,7 @@ uint16_t execute(uint8_t seq, uint8_t kind, const uint8_t *payload, uint16_t n) 
         int32_t p = getI32(payload + 1 + 4 * i);
         if (p < minSteps[i] || p > maxSteps[i]) { reply[1] = KIND_NACK; reply[len++] = ERR_OUT_OF_LIMITS; return len; }
       }
-      for (uint8_t i = 0; i < NUM_MOTORS; i++) motor[i].moveTo(getI32(payload + 1 + 4 * i));
+      for (uint8_t i = 0; i < NUM_MOTORS; i++) moveTo(i, getI32(payload + 1 + 4 * i));
       return len;
     default:
       reply[1] = KIND_NACK; reply[len++] = ERR_UNKNOWN_COMMAND;
@@ -188,8 +239,10 @@ void setup() {
   pinMode(ENABLE_PIN, OUTPUT);
   digitalWrite(ENABLE_PIN, LOW);
   for (uint8_t i = 0; i < NUM_MOTORS; i++) {
-    motor[i].setMaxSpeed(800);
-    motor[i].setAcceleration(4000);
+    pinMode(STEP_PIN[i], OUTPUT);
+    pinMode(DIR_PIN[i], OUTPUT);
+    axis[i].speed = DEFAULT_SPEED;
+    axis[i].accel = DEFAULT_ACCEL;
   }
   Serial.begin(BAUD);
 }
@@ -204,7 +257,7 @@ void sendReady() {
 
 void loop() {
   if (!contacted && millis() - lastBeacon >= BEACON_MS) sendReady();
-  for (uint8_t i = 0; i < NUM_MOTORS; i++) motor[i].run();  // at most one step per call
+  for (uint8_t i = 0; i < NUM_MOTORS; i++) runAxis(i);
   while (Serial.available()) {
     uint8_t b = Serial.read();
     if (b == 0) {
