@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 
 from pipeline.params import load_params
-from pipeline.record import message_counts, record
+from pipeline.record import record
+from pipeline.recording import message_counts
 
 
 def main() -> None:

@@ -23,10 +23,10 @@ from pipeline.cli import run
 from pipeline.cluster import ClusterConfig, cluster_from_params
 from pipeline.compute import map_tasks
 from pipeline.errors import ClusterError, ConfigError, RecordingError
-from pipeline.extract.index import index_recording
 from pipeline.extract.stage import _run_batch, run_extract
 from pipeline.extract.tasks import Settings, markers_task, register_task
 from pipeline.import_csv import import_csv
+from pipeline.recording.index import index_recording
 from pipeline.validate import StudyConfig, validate_file
 
 TIMING = ("fit_s", "ik_query_s")

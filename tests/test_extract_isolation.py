@@ -21,7 +21,7 @@ TRUTH = [
 
 
 def test_extract_modules_do_not_import_the_simulator():
-    """Importing every extract module, the extract command and the image decoder it uses loads no simulator module."""
+    """Importing every extract module, the extract command and the recording format it reads through loads no simulator module."""
     modules = sorted(
         f"pipeline.extract.{p.stem}"
         for p in (REPO / "pipeline" / "extract").glob("*.py")
@@ -29,7 +29,7 @@ def test_extract_modules_do_not_import_the_simulator():
     )
     code = (
         "import importlib, json, sys\n"
-        f"for m in {modules + ['pipeline.cli.extract', 'pipeline.record.layout']!r}: importlib.import_module(m)\n"
+        f"for m in {modules + ['pipeline.cli.extract', 'pipeline.recording.layout', 'pipeline.recording.images']!r}: importlib.import_module(m)\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )
     out = subprocess.run(

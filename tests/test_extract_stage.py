@@ -11,9 +11,9 @@ from extract_recording import write_recording
 from extract_scenes import default_lens, finger_markers, render, to_camera, wall_scene
 
 from pipeline.errors import ExtractError, RecordingError
-from pipeline.extract.index import index_recording
 from pipeline.extract.stage import run_extract
 from pipeline.extract.tasks import Settings
+from pipeline.recording.index import index_recording
 from pipeline.table import read_table
 
 ALPHAS = [0.0, 100.0, 200.0, 300.0, 150.0, 50.0]
@@ -137,7 +137,7 @@ def test_a_file_that_is_not_mcap_is_refused(tmp_path):
 
 def test_a_missing_topic_lists_the_available_ones(recording, tmp_path):
     """Without the sample-event topic the error lists what the recording has."""
-    from pipeline.extract.index import Layout
+    from pipeline.recording.layout import Layout
 
     path = recording[0]
     with pytest.raises(RecordingError, match=r"available: \[.*/cam0/color/image_raw"):
@@ -155,7 +155,7 @@ def test_an_unexpected_image_encoding_is_refused(recording, tmp_path):
 
 def test_a_worker_reads_only_the_chunks_of_its_samples(recording, monkeypatch):
     """iter_samples over one sample seeks to the chunks overlapping it, not through the file."""
-    from pipeline.extract import reader
+    from pipeline.recording import reader
 
     path = recording[0]
     index = index_recording(path)

@@ -17,8 +17,9 @@ from recording_rig import tiny_params, tiny_rig
 
 from pipeline.errors import BoardTimeoutError, MotorLimitError, RecordingError
 from pipeline.params import load_params
-from pipeline.record import decode_image, message_counts, read_metadata, record
-from pipeline.record.layout import color_topic, depth_topic, info_topic
+from pipeline.record import record
+from pipeline.recording import decode_image, message_counts, read_metadata
+from pipeline.recording.layout import color_topic, depth_topic, info_topic
 from pipeline.rig.board import Faults
 
 TESTS = Path(__file__).resolve().parent
@@ -284,7 +285,7 @@ def test_raw_image_messages_round_trip_with_their_row_step():
     """color_format / depth_format "raw": RawImage bytes decode to the same arrays, step = row bytes."""
     from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
-    from pipeline.record.layout import encode_color, encode_depth
+    from pipeline.recording.images import encode_color, encode_depth
 
     rng = np.random.default_rng(3)
     rgb = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)

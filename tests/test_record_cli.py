@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 
 from pipeline.cli import run
 from pipeline.params import load_params
-from pipeline.record import decode_image, message_counts, read_metadata
+from pipeline.recording import decode_image, message_counts, read_metadata
 
 
 @pytest.fixture(scope="module")

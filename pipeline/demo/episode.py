@@ -1,66 +1,32 @@
 """A strike episode as MCAP: the recording layout's topics plus the demo's own, for Foxglove.
 
 The camera, motor-command and motor-state channels are those of a softik recording
-(:mod:`pipeline.record.layout`: foxglove ``CompressedImage``/``CameraCalibration`` per camera,
+(:mod:`pipeline.recording.layout`: foxglove ``CompressedImage``/``CameraCalibration`` per camera,
 JSON motor messages), so an episode opens in Foxglove like a recording. The demo adds JSON
-channels:
-
-================================  =========================  ========================================
-topic                             schema                     per ball
-================================  =========================  ========================================
-``/softik/demo/ball``             ``softik.BallDetection``   detected centre [m], fit RMS [mm],
-                                                             blob centroid per camera [px]
-``/softik/demo/strike``           ``softik.StrikeResult``    goal, command, positions, tip, ball
-                                                             truth, miss [mm], hit
-================================  =========================  ========================================
+channels, a ball detection and a strike result per ball (topics and schemas:
+:data:`pipeline.recording.layout.DEMO_SCHEMAS`).
 
 Per ball, in log order: command home, state, frames (ball placed), detection, command, state,
 frames (after the strike), result. Log times follow a fixed schedule (one ball every 10 s of
 episode time), so the same seeds give the same file. Written with the record stage's MCAP
-writer (:func:`pipeline.record.segments.write_mcap`), atomically.
+writer (:func:`pipeline.recording.writer.write_mcap`), atomically.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from pipeline._io import atomic_path, canonical_json
-from pipeline.record import layout
-from pipeline.record.segments import Message, write_mcap
+from pipeline.recording import layout
+from pipeline.recording.images import encode_color, encode_depth
+from pipeline.recording.layout import BALL_TOPIC, EPISODE_METADATA_NAME, STRIKE_TOPIC
+from pipeline.recording.messages import calibration, json_message
+from pipeline.recording.writer import Message, write_mcap
 
 __all__ = ["BALL_TOPIC", "STRIKE_TOPIC", "Episode"]
 
-BALL_TOPIC = "/softik/demo/ball"
-STRIKE_TOPIC = "/softik/demo/strike"
-_XYZ = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
-_SCHEMAS = {
-    BALL_TOPIC: {
-        "title": "softik.BallDetection",
-        "type": "object",
-        "properties": {
-            "ball": {"type": "integer"},
-            "center": {**_XYZ, "description": "detected centre [m], cube frame"},
-            "rms_mm": {"type": "number"},
-            "pixels": {"type": "array", "description": "blob centroid (u, v) per camera [px]"},
-        },
-    },
-    STRIKE_TOPIC: {
-        "title": "softik.StrikeResult",
-        "type": "object",
-        "properties": {
-            "ball": {"type": "integer"},
-            "goal": {**_XYZ, "description": "tip goal [m]"},
-            "alpha": {"type": "array", "description": "command [steps]"},
-            "tip": {**_XYZ, "description": "tip marker reached [m] (simulator)"},
-            "ball_center": {**_XYZ, "description": "true ball centre [m] (simulator)"},
-            "miss_mm": {"type": "number", "description": "tip to ball surface [mm]"},
-            "hit": {"type": "boolean"},
-        },
-    },
-}
 _SLOT_NS = 10_000_000_000  # episode time per ball
 _STEP_NS = 1_000_000_000  # between the phases of one ball
 
@@ -75,10 +41,7 @@ class Episode:
     """
 
     def __init__(self, cameras: int, color_format: str = "jpeg", jpeg_quality: int = 95) -> None:
-        self.channels = layout.channel_specs(cameras, color_format, "png")
-        for topic, schema in _SCHEMAS.items():
-            data = json.dumps(schema, sort_keys=True).encode()
-            self.channels.append((topic, "json", schema["title"], "jsonschema", data))
+        self.channels = layout.episode_channel_specs(cameras, color_format)
         self._index = {c[0]: i for i, c in enumerate(self.channels)}
         self._seq: dict[int, int] = {}
         self.messages: list[Message] = []
@@ -100,13 +63,11 @@ class Episode:
     ) -> None:
         """A motor command and the settled state the board reported."""
         target, positions = [int(v) for v in target], [int(v) for v in positions]
-        self._add(
-            layout.COMMAND_TOPIC, t_ns, layout.json_message({"sample": ball, "target": target})
-        )
+        self._add(layout.COMMAND_TOPIC, t_ns, json_message({"sample": ball, "target": target}))
         self._add(
             layout.STATE_TOPIC,
             t_ns + 1,
-            layout.json_message({"sample": ball, "positions": positions, "moving": False}),
+            json_message({"sample": ball, "positions": positions, "moving": False}),
         )
 
     def frames(self, t_ns: int, frames: Sequence[Any]) -> None:
@@ -115,19 +76,19 @@ class Episode:
             self._add(
                 layout.color_topic(i),
                 t_ns,
-                layout.encode_color(f.color, i, t_ns, self.color_format, self.jpeg_quality),
+                encode_color(f.color, i, t_ns, self.color_format, self.jpeg_quality),
             )
-            self._add(layout.depth_topic(i), t_ns, layout.encode_depth(f.depth, i, t_ns, "png"))
-            self._add(layout.info_topic(i), t_ns, layout.calibration(f.intrinsics, i, t_ns))
+            self._add(layout.depth_topic(i), t_ns, encode_depth(f.depth, i, t_ns, "png"))
+            self._add(layout.info_topic(i), t_ns, calibration(f.intrinsics, i, t_ns))
 
     def event(self, topic: str, t_ns: int, obj: dict[str, Any]) -> None:
         """A demo message on ``topic`` (:data:`BALL_TOPIC` or :data:`STRIKE_TOPIC`)."""
-        self._add(topic, t_ns, layout.json_message(obj))
+        self._add(topic, t_ns, json_message(obj))
 
     def write(self, path: str | Path, metadata: dict[str, Any]) -> None:
-        """Write the episode to ``path`` (atomically) with a ``softik.strike`` metadata record."""
+        """Write the episode to ``path`` (atomically) with its metadata record (``EPISODE_METADATA_NAME``)."""
         meta = {
-            "softik.strike": {
+            EPISODE_METADATA_NAME: {
                 k: v if isinstance(v, str) else canonical_json(v) for k, v in metadata.items()
             }
         }

@@ -17,8 +17,8 @@ _EXPORTS = {
     "ExtractSummary": "pipeline.extract.stage",
     "run_extract": "pipeline.extract.stage",
     "Settings": "pipeline.extract.tasks",
-    "index_recording": "pipeline.extract.index",
-    "iter_samples": "pipeline.extract.reader",
+    "index_recording": "pipeline.recording.index",
+    "iter_samples": "pipeline.recording.reader",
     "settings_from_params": "pipeline.extract.config",
 }
 

@@ -9,8 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.extract.config import settings_from_params
-from pipeline.extract.index import index_recording
 from pipeline.extract.stage import ExtractSummary, run_extract
+from pipeline.recording.index import index_recording
 
 __all__ = ["run_from_params", "print_summary"]
 

@@ -18,11 +18,11 @@ from pipeline.extract.body import Body
 from pipeline.extract.centerline import CenterlineConfig
 from pipeline.extract.detect import DetectConfig
 from pipeline.extract.fusion import FusionConfig
-from pipeline.extract.index import RecordingIndex
 from pipeline.extract.markers3d import Marker3DConfig
 from pipeline.extract.registration import RegistrationConfig
 from pipeline.extract.tasks import Settings
 from pipeline.params import check_keys, from_table, section
+from pipeline.recording.index import RecordingIndex
 from pipeline.rig.tables import rig_table
 
 __all__ = ["EXTRACT_KEYS", "EXTRACT_TABLES", "MODES", "recorded_params", "settings_from_params"]

@@ -26,8 +26,6 @@ import numpy as np
 
 from pipeline.compute import map_tasks
 from pipeline.errors import ExtractError, TableError
-from pipeline.extract import source
-from pipeline.extract.index import RecordingIndex, index_recording
 from pipeline.extract.registration import CameraRegistration
 from pipeline.extract.tasks import (
     SampleResult,
@@ -37,6 +35,8 @@ from pipeline.extract.tasks import (
     register_task,
 )
 from pipeline.params import params_hash
+from pipeline.recording import source
+from pipeline.recording.index import RecordingIndex, index_recording
 from pipeline.table import make_table, read_metadata, write_table
 
 __all__ = ["ExtractSummary", "run_extract"]

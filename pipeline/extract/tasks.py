@@ -1,6 +1,6 @@
 """The units of work of the extract stage: pure top-level functions over (recording, samples).
 
-Each task takes a :class:`~pipeline.extract.index.RecordingIndex` (which carries the path),
+Each task takes a :class:`~pipeline.recording.index.RecordingIndex` (which carries the path),
 a range of samples and frozen settings, reads only the chunks it needs, and returns plain
 results. Nothing is shared between tasks, so they can run in any process, on any machine that
 sees the file, in any order; the stage puts their results back in sample order.
@@ -18,15 +18,16 @@ from pipeline.extract.body import Body, image_roi
 from pipeline.extract.centerline import CenterlineConfig, axis_points, fit_centerline
 from pipeline.extract.detect import DetectConfig, MarkerDetector
 from pipeline.extract.fusion import FusionConfig, fuse_points, view_weight
-from pipeline.extract.index import Layout, RecordingIndex
 from pipeline.extract.markers3d import Marker3DConfig, observe_markers
-from pipeline.extract.reader import iter_samples
 from pipeline.extract.registration import (
     CameraRegistration,
     ReferenceViews,
     RegistrationConfig,
     register_camera,
 )
+from pipeline.recording.index import RecordingIndex
+from pipeline.recording.layout import Layout
+from pipeline.recording.reader import iter_samples
 from pipeline.rig.state import MarkerPose
 
 __all__ = ["Settings", "SampleResult", "register_task", "markers_task", "centerline_task"]

@@ -7,7 +7,7 @@ from typing import Any
 
 from pipeline.errors import ConfigError
 from pipeline.params import from_table
-from pipeline.record.layout import COLOR_FORMATS, DEPTH_FORMATS
+from pipeline.recording.layout import COLOR_FORMATS, DEPTH_FORMATS
 
 __all__ = ["RecordConfig"]
 

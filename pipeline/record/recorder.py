@@ -22,17 +22,19 @@ from typing import Any
 
 import numpy as np
 
-from pipeline import __version__
 from pipeline._io import atomic_write_text, canonical_json
 from pipeline._progress import progress_bar
 from pipeline.errors import RecordingError, SoftIKError
 from pipeline.params import params_hash, section
-from pipeline.record import layout
 from pipeline.record.config import RecordConfig
 from pipeline.record.plan import Plan, Schedule, build_plan, schedule
-from pipeline.record.recording import read_spec_hash
 from pipeline.record.rig import Rig, board_config, open_rig
-from pipeline.record.segments import Message, Parts, merge
+from pipeline.record.segments import Parts, merge
+from pipeline.recording import layout
+from pipeline.recording.images import encode_color, encode_depth
+from pipeline.recording.messages import calibration, json_message
+from pipeline.recording.metadata import metadata_record, read_spec_hash
+from pipeline.recording.writer import Message
 from pipeline.rig.board import Faults
 from pipeline.rig.camera_setup import camera_table
 
@@ -101,8 +103,8 @@ def _sample_messages(
     n_json = len(layout.JSON_SCHEMAS)
     t0 = clock("start", k)
     msgs = [
-        Message(0, t0, k, layout.json_message({"event": "start", **event})),
-        Message(1, t0, k, layout.json_message({"sample": k, "target": alpha})),
+        Message(0, t0, k, json_message({"event": "start", **event})),
+        Message(1, t0, k, json_message({"sample": k, "target": alpha})),
     ]
     rig.board.move_to(plan.alpha[k])
     positions = rig.board.wait_settled()
@@ -111,7 +113,7 @@ def _sample_messages(
             2,
             clock("settled", k),
             k,
-            layout.json_message({"sample": k, "positions": positions.tolist(), "moving": False}),
+            json_message({"sample": k, "positions": positions.tolist(), "moving": False}),
         )
     )
     if not rig.virtual:
@@ -128,32 +130,25 @@ def _sample_messages(
                     base,
                     t,
                     seq,
-                    layout.encode_color(frame.color, i, t, cfg.color_format, cfg.jpeg_quality),
+                    encode_color(frame.color, i, t, cfg.color_format, cfg.jpeg_quality),
                 ),
-                Message(base + 1, t, seq, layout.encode_depth(frame.depth, i, t, cfg.depth_format)),
-                Message(base + 2, t, seq, layout.calibration(frame.intrinsics, i, t)),
+                Message(base + 1, t, seq, encode_depth(frame.depth, i, t, cfg.depth_format)),
+                Message(base + 2, t, seq, calibration(frame.intrinsics, i, t)),
             ]
-    msgs.append(Message(0, clock("end", k), k, layout.json_message({"event": "end", **event})))
+    msgs.append(Message(0, clock("end", k), k, json_message({"event": "end", **event})))
     return msgs
 
 
 def _metadata(manifest: dict[str, Any], rig_desc: dict[str, Any]) -> dict[str, dict[str, str]]:
-    cams = rig_desc["cameras"]
-    return {
-        layout.METADATA_NAME: {
-            "layout_version": str(layout.LAYOUT_VERSION),
-            "software_version": f"softik {__version__}",
-            "spec_sha256": manifest["spec_sha256"],
-            "rig": canonical_json(rig_desc),
-            "params": canonical_json(manifest["params"]),
-            "plan": canonical_json(manifest["plan"]),
-            "seed": canonical_json(_seeds(manifest)),
-            "record": canonical_json(manifest["record"]),
-            "depth_scales": canonical_json({c["name"]: c["depth_scale"] for c in cams}),
-            "serials": canonical_json({c["name"]: c["serial"] for c in cams}),
-            "topics": canonical_json([c[0] for c in manifest_channels(manifest)]),
-        }
-    }
+    return metadata_record(
+        manifest["spec_sha256"],
+        rig_desc,
+        manifest["params"],
+        manifest["plan"],
+        _seeds(manifest),
+        manifest["record"],
+        [c[0] for c in manifest_channels(manifest)],
+    )
 
 
 def _seeds(manifest: dict[str, Any]) -> dict[str, Any]:

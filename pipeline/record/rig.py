@@ -17,7 +17,7 @@ import numpy as np
 
 from pipeline.errors import ConfigError
 from pipeline.params import section
-from pipeline.record import layout
+from pipeline.recording import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
 from pipeline.rig.tables import rig_table
 
@@ -82,7 +82,7 @@ class Rig:
             intr = cam.intrinsics
             cams.append(
                 {
-                    "name": f"cam{i}",
+                    "name": layout.camera_name(i),
                     "serial": str(cam.serial),
                     "depth_scale": float(cam.depth_scale),
                     "intrinsics": intr.to_dict() if hasattr(intr, "to_dict") else dict(vars(intr)),

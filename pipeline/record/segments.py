@@ -7,7 +7,7 @@ exists whole or not at all. SIGKILL at any moment loses at most the sample in pr
 temporary file is removed on the next run). ``manifest.json`` in the folder records what the
 parts belong to; a run with the same manifest resumes after the parts that exist. When every
 sample is there, :func:`merge` copies the parts' messages in sample order into ``NAME.mcap``
-(chunked, zstd, CRCs), written atomically, and the folder is removed (a merge killed midway
+(chunked, zstd, CRCs; :mod:`pipeline.recording.writer`), written atomically, and the folder is removed (a merge killed midway
 leaves only its temporary file beside ``NAME.mcap``; the next run removes it and merges again).
 The merged file depends
 only on the parts' contents, never on when or in how many runs they were recorded.
@@ -20,94 +20,15 @@ import fcntl
 import json
 import os
 import shutil
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader
-from mcap.writer import CompressionType, Writer
-
-from pipeline import __version__
 from pipeline._io import atomic_path, atomic_write_text, canonical_json
 from pipeline.errors import RecordingError
+from pipeline.recording import Channels, Message, read_messages, write_mcap
 
-__all__ = ["Message", "Parts", "write_mcap", "merge", "LIBRARY"]
-
-LIBRARY = f"softik {__version__}"
-Channels = list[tuple[str, str, str, str, bytes]]
-
-
-@dataclass(frozen=True)
-class Message:
-    """One message to log.
-
-    Attributes:
-        channel: Index into the channel list (the order of ``channel_specs``).
-        log_time: Log time [ns] (simulation clock on the virtual rig).
-        sequence: Per-channel sequence number.
-        data: Serialised message.
-    """
-
-    channel: int
-    log_time: int
-    sequence: int
-    data: bytes
-
-
-def _register(writer: Writer, channels: Channels) -> list[int]:
-    schema_ids: dict[str, int] = {}
-    ids = []
-    for topic, msg_encoding, schema_name, schema_encoding, schema_data in channels:
-        if schema_name not in schema_ids:
-            schema_ids[schema_name] = writer.register_schema(
-                schema_name, schema_encoding, schema_data
-            )
-        ids.append(writer.register_channel(topic, msg_encoding, schema_ids[schema_name]))
-    return ids
-
-
-def write_mcap(
-    fh: Any,
-    channels: Channels,
-    messages: Iterable[Message],
-    metadata: dict[str, dict[str, str]] | None = None,
-    compressed: bool = True,
-    chunk_size: int = 4 << 20,
-) -> None:
-    """Write an MCAP stream: channels in order, the metadata records, then ``messages`` in order."""
-    writer = Writer(
-        fh,
-        chunk_size=chunk_size,
-        compression=CompressionType.ZSTD if compressed else CompressionType.NONE,
-        enable_crcs=True,
-        enable_data_crcs=True,
-    )
-    writer.start(profile="", library=LIBRARY)
-    ids = _register(writer, channels)
-    for name, data in (metadata or {}).items():
-        writer.add_metadata(name, data)
-    for m in messages:
-        writer.add_message(
-            ids[m.channel],
-            log_time=m.log_time,
-            data=m.data,
-            publish_time=m.log_time,
-            sequence=m.sequence,
-        )
-    writer.finish()
-
-
-def _read_part(path: Path, topics: dict[str, int]) -> Iterator[Message]:
-    with open(path, "rb") as fh:
-        try:
-            for _, channel, msg in NonSeekingReader(fh, validate_crcs=True).iter_messages(
-                log_time_order=False
-            ):
-                yield Message(topics[channel.topic], msg.log_time, msg.sequence, msg.data)
-        except (McapError, KeyError, ValueError, EOFError) as e:
-            raise RecordingError(f"segment {path} is damaged ({type(e).__name__}: {e})") from e
+__all__ = ["Parts", "merge"]
 
 
 class Parts:
@@ -214,7 +135,7 @@ def merge(
     def stream() -> Iterator[Message]:
         for k in range(samples):
             try:
-                yield from _read_part(parts.path(k), topics)
+                yield from read_messages(parts.path(k), topics)
             except RecordingError:
                 parts.path(k).unlink()
                 raise

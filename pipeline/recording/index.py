@@ -1,14 +1,14 @@
 """The index of an MCAP recording: its chunks, complete samples, cameras and metadata.
 
-A recording (see :mod:`pipeline.record`) holds per camera ``/camI/color/image_raw``,
-``/camI/aligned_depth_to_color/image_raw`` and ``/camI/color/camera_info`` in Foxglove's
-protobuf schemas, JSON sample start/end events, and a metadata record describing the rig.
+A recording (topics and schemas: :mod:`.layout`) holds per camera a colour, an aligned-depth
+and a calibration topic in Foxglove's protobuf schemas, JSON sample start/end events, and a
+metadata record describing the rig (:mod:`.metadata`).
 
 :func:`index_recording` finds every chunk (offset and time range) and every complete sample.
 With an intact summary section its chunk index gives the chunks, and only chunks holding event
 or calibration messages are opened. Without one (a recording cut short) the file is scanned
 record by record up to the last complete record. A chunk that fails its CRC or does not
-decompress is marked bad. :mod:`reader` then seeks straight to the chunks a worker needs; the
+decompress is marked bad. :mod:`.reader` then seeks straight to the chunks a worker needs; the
 recording is a path or an fsspec URL (:mod:`source`), opened by whichever process reads it.
 
 Reference: the MCAP specification, https://mcap.dev/spec.
@@ -31,7 +31,11 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from pipeline.errors import RecordingError
-from pipeline.extract import _decode, source
+from pipeline.recording import source
+from pipeline.recording.images import check_image_channel
+from pipeline.recording.layout import MAGIC, Layout
+from pipeline.recording.messages import read_calibration, read_event
+from pipeline.recording.metadata import depth_scales, planned_samples
 from pipeline.rig.camera import Intrinsics
 
 __all__ = [
@@ -44,39 +48,6 @@ __all__ = [
     "read_chunk",
     "chunk_records",
 ]
-
-MAGIC = b"\x89MCAP0\r\n"
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Topic names of a recording (RealSense ROS naming).
-
-    Attributes:
-        color: Colour topic template, ``{cam}`` replaced by ``cam0``, ``cam1``, ...
-        depth: Aligned-depth topic template.
-        info: Camera-calibration topic template.
-        events: Topic of the JSON sample start/end events.
-    """
-
-    color: str = "/{cam}/color/image_raw"
-    depth: str = "/{cam}/aligned_depth_to_color/image_raw"
-    info: str = "/{cam}/color/camera_info"
-    events: str = "/softik/sample"
-
-    def camera_of(self, topic: str) -> tuple[str, str] | None:
-        """(camera, kind) of a camera topic, kind in ``color``/``depth``/``info``; else None."""
-        for kind in ("color", "depth", "info"):
-            head, _, tail = getattr(self, kind).partition("{cam}")
-            if (
-                topic.startswith(head)
-                and topic.endswith(tail)
-                and len(topic) > len(head) + len(tail)
-            ):
-                cam = topic[len(head) : len(topic) - len(tail)]
-                if "/" not in cam:
-                    return cam, kind
-        return None
 
 
 @dataclass(frozen=True)
@@ -198,13 +169,14 @@ def _scan(fh: IO[bytes], size: int) -> tuple[list[ChunkRef], list[Metadata], lis
     return chunks, metas, defs, notes
 
 
-def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> RecordingIndex:
+def index_recording(path: str | os.PathLike[str], layout: Layout | None = None) -> RecordingIndex:
     """Index a recording: chunks, complete samples, cameras, calibrations and metadata.
 
     Raises:
         RecordingError: The file is missing, not MCAP, or holds no sample or camera topics.
         ExtractError: A camera stream has an encoding extraction cannot read.
     """
+    layout = layout or Layout()
     size = source.size(path)
     with open_recording(path) as fh:
         summary = None
@@ -262,12 +234,12 @@ def index_recording(path: str | os.PathLike[str], layout: Layout = Layout()) -> 
                 elif isinstance(rec, Message) and rec.channel_id in channels:
                     topic = channels[rec.channel_id].topic
                     if topic == layout.events:
-                        events.append(_decode.event(rec.data, rec.log_time))
+                        events.append(read_event(rec.data, rec.log_time))
                     else:
                         cam = layout.camera_of(topic)
                         if cam and cam[1] == "info" and cam[0] not in infos:
                             schema = schemas.get(channels[rec.channel_id].schema_id)
-                            infos[cam[0]] = _decode.calibration(
+                            infos[cam[0]] = read_calibration(
                                 schema.name if schema else "",
                                 channels[rec.channel_id].message_encoding,
                                 rec.data,
@@ -324,7 +296,7 @@ def _assemble(
     for _cid, (topic, schema, enc) in chan_info.items():
         cam = layout.camera_of(topic)
         if cam and cam[1] in ("color", "depth"):
-            _decode.check_image_channel(schema, enc, topic)
+            check_image_channel(schema, enc, topic)
     starts: dict[int, dict[str, Any]] = {}
     samples: list[SampleRef] = []
     for ev in sorted(events, key=lambda e: e["log_time"]):
@@ -342,8 +314,8 @@ def _assemble(
                 )
             )
     lenses = {cam: infos[cam] for cam in cameras if cam in infos}
-    scales = _decode.depth_scales(metadata, cameras)
-    planned = _decode.planned_samples(metadata)
+    scales = depth_scales(metadata, cameras)
+    planned = planned_samples(metadata)
     return RecordingIndex(
         path=path,
         size=size,

@@ -1,6 +1,6 @@
 """Streaming reading of a recording's frames, sample by sample, in bounded memory.
 
-:func:`iter_samples` takes the :class:`~pipeline.extract.index.RecordingIndex` of a recording
+:func:`iter_samples` takes the :class:`~pipeline.recording.index.RecordingIndex` of a recording
 and a range of samples (the ``(path, range)`` task of a worker), seeks straight to the chunks
 that cover them, and yields each sample's frames as soon as its end event has passed, so memory
 stays bounded by one chunk plus one sample's frames whatever the file's size. A sample touching
@@ -15,10 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from mcap.records import Message
 
-from pipeline.extract import _decode
-from pipeline.extract.index import (
+from pipeline.recording.images import image
+from pipeline.recording.index import (
     ChunkRef,
-    Layout,
     RecordingIndex,
     SampleRef,
     chunk_records,
@@ -26,6 +25,7 @@ from pipeline.extract.index import (
     open_recording,
     read_chunk,
 )
+from pipeline.recording.layout import Layout
 
 __all__ = [
     "Layout",
@@ -119,11 +119,11 @@ def iter_samples(
                     continue
                 cam, kind, schema = kinds[msg.channel_id]
                 as_kind = "grey" if grey and kind == "color" else kind
-                image = _decode.image(schema, msg.data, as_kind, index.channels[msg.channel_id][0])
+                img = image(schema, msg.data, as_kind, index.channels[msg.channel_id][0])
                 if kind == "color":
-                    colors.setdefault(cam, []).append((msg.log_time, image))
+                    colors.setdefault(cam, []).append((msg.log_time, img))
                 else:
-                    depths.setdefault(cam, []).append(image)
+                    depths.setdefault(cam, []).append(img)
                 if colors.get(cam) and depths.get(cam):  # the i-th colour pairs with the i-th depth
                     t, color = colors[cam].pop(0)
                     depth = depths[cam].pop(0).astype(np.float32) * np.float32(
