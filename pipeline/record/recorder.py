@@ -28,7 +28,7 @@ from pipeline.errors import RecordingError, SoftIKError
 from pipeline.params import params_hash, section
 from pipeline.record.config import RecordConfig
 from pipeline.record.plan import Plan, Schedule, build_plan, schedule
-from pipeline.record.rig import Rig, board_config, open_rig
+from pipeline.record.rig import Rig, board_config, open_rig, refuse_playback
 from pipeline.record.segments import Parts, merge
 from pipeline.recording import layout
 from pipeline.recording.images import encode_color, encode_depth
@@ -199,6 +199,7 @@ def record(
     t_start = time.monotonic()
     out = Path(out)
     eff = effective_params(params, cameras)
+    refuse_playback(eff)
     cfg = RecordConfig.from_table(section(eff, "record"), grid=grid, random=random)
     board = board_config(eff)
     lo = np.array(cfg.sweep_min) if cfg.sweep_min else board.min_steps

@@ -21,7 +21,7 @@ from pipeline.recording import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
 from pipeline.rig.tables import rig_table
 
-__all__ = ["Rig", "open_rig", "board_config"]
+__all__ = ["Rig", "open_rig", "board_config", "refuse_playback"]
 
 
 class Rig:
@@ -122,6 +122,23 @@ def board_config(params: dict[str, Any]) -> BoardConfig:
     )
 
 
+def refuse_playback(params: dict[str, Any]) -> None:
+    """Refuse RealSense recordings as cameras: their frames cannot follow the motors.
+
+    Raises:
+        ConfigError: ``[cameras.realsense] playback`` lists files.
+    """
+    from pipeline.rig.camera_setup import camera_table
+    from pipeline.rig.realsense import RealSenseConfig
+
+    cam = camera_table(params)
+    if cam.get("backend", "virtual") == "realsense" and RealSenseConfig.from_cameras(cam).playback:
+        raise ConfigError(
+            "[cameras.realsense] playback cannot be recorded: a recording's frames cannot follow "
+            "the motors; remove playback to record with live cameras (softik rig snapshot replays files)"
+        )
+
+
 def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | None = None) -> Rig:
     """Connect the configured rig (virtual by default).
 
@@ -136,8 +153,9 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
     from pipeline.rig.camera_setup import camera_table, load_cameras, show_finger
     from pipeline.rig.finger import load_finger
 
-    config = board_config(params)
+    refuse_playback(params)
     cam_backend = camera_table(params).get("backend", "virtual")
+    config = board_config(params)
     if (config.backend == "virtual") != (cam_backend == "virtual"):
         raise ConfigError(
             f"[serial] backend {config.backend!r} and [cameras] backend {cam_backend!r} do not match: "

@@ -294,7 +294,8 @@ def load_cameras(
     Args:
         params: Parsed ``params.toml``.
         seed: Noise seed of the virtual cameras; default ``[cameras] seed``.
-        count: Number of cameras (1-4); default ``[cameras] count``.
+        count: Number of cameras (1-4); default ``[cameras] count`` (for RealSense recordings,
+            ``[cameras.realsense] playback``: one camera per file).
         clock: Virtual cameras' timestamp source [s] (the simulation clock); default frame / fps.
 
     Raises:
@@ -302,7 +303,8 @@ def load_cameras(
         CameraError: A RealSense camera could not be opened.
     """
     cam = camera_table(params)
-    n = int(count if count is not None else cam.get("count", 2))
+    given = count if count is not None else cam.get("count")
+    n = int(given if given is not None else 2)
     if not 1 <= n <= MAX_CAMERAS:
         raise ConfigError(f"[cameras] count must be 1 to {MAX_CAMERAS}, got {n}")
     backend = str(cam.get("backend", "virtual"))
@@ -314,7 +316,7 @@ def load_cameras(
         from pipeline.rig.realsense import open_realsense_cameras
 
         check_stream(int(cam.get("width", 640)), int(cam.get("height", 480)), cam.get("fps", 30))
-        return list(open_realsense_cameras(cam, n))
+        return list(open_realsense_cameras(cam, None if given is None else n))
     raise ConfigError(f"[cameras] backend must be 'virtual' or 'realsense', got {backend!r}")
 
 
