@@ -10,6 +10,7 @@ sensor, and depth-to-colour extrinsics registered between the two stream profile
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -36,7 +37,10 @@ def virtual_frames(
     start: float = 12.5,
     fps: float = 30.0,
 ) -> list[RGBDFrame]:
-    """``n`` frames of a noiseless virtual camera looking into the empty cube.
+    """``n`` exact frames of a virtual camera looking into the empty cube.
+
+    The cube does not move, so each frame's colour carries its frame number in its top-left
+    pixel: a frame played back can be told from the others by its pixels.
 
     Args:
         intrinsics: The camera's colour intrinsics (and image size).
@@ -50,7 +54,13 @@ def virtual_frames(
     times = iter(start + k / fps for k in range(n))
     config = VirtualCameraConfig(serial, intrinsics, pose, depth_scale=depth_scale, fps=fps)
     camera = VirtualCamera(config, Scene(), NoiseModel(enabled=False), clock=lambda: next(times))
-    return [camera.capture() for _ in range(n)]
+    frames = []
+    for _ in range(n):
+        f = camera.capture()
+        color = f.color.copy()
+        color[0, 0] = (f.frame_number, 255 - f.frame_number, 7)
+        frames.append(dataclasses.replace(f, color=color))
+    return frames
 
 
 def _rs_intrinsics(rs, intr: Intrinsics):
@@ -143,6 +153,8 @@ def write_recording(
             if name == "depth":
                 frame.depth_units = f.depth_scale
             sensor.on_video_frame(frame)
+    for _ in range(len(frames) * len(sensors)):  # a frame reaches the queue once recorded
+        queue.wait_for_frame(10_000)
     for sensor in sensors.values():
         sensor.stop()
         sensor.close()

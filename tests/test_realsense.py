@@ -38,6 +38,7 @@ def _params(params_file, files, count=None):
     p = copy.deepcopy(load_params(params_file))
     p["cameras"]["backend"] = "realsense"
     p["cameras"]["realsense"]["playback"] = [str(f) for f in files]
+    p["cameras"]["realsense"]["timeout"] = 3.0  # the end of a recording is a timeout
     if count is None:
         p["cameras"].pop("count")
     else:
@@ -45,27 +46,47 @@ def _params(params_file, files, count=None):
     return p
 
 
-def _assert_same(out, sent, serial, domain) -> None:
-    """The frame played back is the frame recorded (timestamps kept to 1 ns by the file)."""
-    assert out.intrinsics == sent.intrinsics and out.depth_scale == sent.depth_scale
-    assert out.serial == serial and out.frame_number == sent.frame_number
-    assert out.timestamp == pytest.approx(sent.timestamp, abs=1e-9)
-    assert out.timestamp_domain == domain
-    assert np.array_equal(out.color, sent.color)
-    valid = out.depth > 0
-    assert valid.mean() > 0.9 and np.array_equal(out.depth[valid], sent.depth[valid])
+def _play(cam, n: int) -> list:
+    """The frames ``cam`` returns until frame ``n - 1`` or the end of its recording."""
+    frames = []
+    while not frames or frames[-1].frame_number < n - 1:
+        try:
+            frames.append(cam.capture())
+        except CameraError as e:
+            assert "the end of the recording?" in str(e)
+            break
+    return frames
+
+
+def _assert_played(out, sent, serial, domain) -> None:
+    """Each frame played back is the recorded frame of its number, in order.
+
+    The frames' colours differ, so the pixels tell which frame was played. The pipeline may
+    skip a frameset when the test process falls behind the playback (docs/rig.md), but frames
+    come back, in order, and nothing comes back that was not recorded.
+    """
+    numbers = [f.frame_number for f in out]
+    assert numbers and numbers == sorted(set(numbers)) and set(numbers) <= set(range(len(sent)))
+    for f in out:
+        s = sent[f.frame_number]
+        assert f.intrinsics == s.intrinsics and f.depth_scale == s.depth_scale
+        assert f.serial == serial and f.timestamp_domain == domain
+        assert f.timestamp == pytest.approx(s.timestamp, abs=1e-9)  # the file keeps ns
+        assert np.array_equal(f.color, s.color)
+        valid = f.depth > 0
+        assert valid.mean() > 0.9 and np.array_equal(f.depth[valid], s.depth[valid])
 
 
 def test_a_recording_plays_back_as_the_frames_that_went_in(tmp_path, params_file) -> None:
     """Intrinsics, depth scale, colour, frame numbers, timestamps with domain and depth come back."""
-    sent = virtual_frames(COLOUR, 3)
+    sent = virtual_frames(COLOUR, 4)
+    assert not np.array_equal(sent[0].color, sent[1].color)
     path = write_recording(tmp_path / "cam0.db3", sent, serial="823112060111")
     (cam,) = load_cameras(_params(params_file, [path]))
     try:
         assert cam.serial == "823112060111" and cam.playback == path
         assert cam.intrinsics == COLOUR and cam.depth_scale == 1e-4
-        for f in sent:
-            _assert_same(cam.capture(), f, "823112060111", "hardware_clock")
+        _assert_played(_play(cam, len(sent)), sent, "823112060111", "hardware_clock")
     finally:
         cam.close()
 
@@ -74,8 +95,8 @@ def test_two_recordings_are_two_cameras_in_file_order(tmp_path, params_file) -> 
     """Each file is one camera, in the order listed, each with its own serial and clock domain."""
     small = Intrinsics(80, 60, 70.0, 70.0, 39.5, 29.5)  # another size and lens
     sent = [
-        virtual_frames(COLOUR, 2, start=3.0),
-        virtual_frames(small, 2, depth_scale=2.5e-4, start=7.25),
+        virtual_frames(COLOUR, 3, start=3.0),
+        virtual_frames(small, 3, depth_scale=2.5e-4, start=7.25),
     ]
     files = [
         write_recording(tmp_path / "a.db3", sent[0], serial="222", domain="global_time"),
@@ -84,10 +105,8 @@ def test_two_recordings_are_two_cameras_in_file_order(tmp_path, params_file) -> 
     cams = load_cameras(_params(params_file, files, count=2))
     try:
         assert [c.serial for c in cams] == ["222", "111"]
-        for _ in range(2):
-            for cam, frames, domain in zip(cams, sent, ("global_time", "system_time"), strict=True):
-                out = cam.capture()
-                _assert_same(out, frames[out.frame_number], cam.serial, domain)
+        for cam, frames, domain in zip(cams, sent, ("global_time", "system_time"), strict=True):
+            _assert_played(_play(cam, len(frames)), frames, cam.serial, domain)
     finally:
         for c in cams:
             c.close()
@@ -228,7 +247,7 @@ def test_record_refuses_playback_cameras(tmp_path, params_file, capsys) -> None:
 
 
 def test_snapshot_of_recordings_writes_the_frames(tmp_path, params_file) -> None:
-    """softik rig snapshot with RealSense recordings (no --alpha) writes each camera's first frame."""
+    """softik rig snapshot with RealSense recordings (no --alpha) writes a recorded frame per camera."""
     sent = [virtual_frames(COLOUR, 2), virtual_frames(COLOUR, 2, depth_scale=5e-4, start=1.0)]
     files = [
         write_recording(tmp_path / f"cam{i}.db3", s, serial=f"s{i}") for i, s in enumerate(sent)
@@ -241,9 +260,9 @@ def test_snapshot_of_recordings_writes_the_frames(tmp_path, params_file) -> None
     for i, frames in enumerate(sent):
         meta = json.loads((out / f"cam{i}_intrinsics.json").read_text())
         assert meta["serial"] == f"s{i}" and meta["depth_scale"] == frames[0].depth_scale
-        assert Intrinsics.from_dict(meta["intrinsics"]) == COLOUR and meta["frame_number"] == 0
+        assert Intrinsics.from_dict(meta["intrinsics"]) == COLOUR
         colour = cv2.cvtColor(cv2.imread(str(out / f"cam{i}_color.png")), cv2.COLOR_BGR2RGB)
-        assert np.array_equal(colour, frames[0].color)
+        assert np.array_equal(colour, frames[meta["frame_number"]].color)
         depth = cv2.imread(str(out / f"cam{i}_depth.png"), cv2.IMREAD_UNCHANGED)
         assert depth.dtype == np.uint16 and depth.shape == (H, W)
         assert (out / f"cam{i}_depth_color.png").is_file()

@@ -309,6 +309,7 @@ class RealSenseCamera:
             self._intrinsics = intrinsics_from_realsense(color_profile.get_intrinsics())
             self._gap_ms = 1000.0 / float(color_profile.fps())
             self._align = rs.align(rs.stream.color)
+            self._last: tuple[int, int] | None = None  # frame numbers of the last pair returned
         except CameraError:
             raise
         except RuntimeError as e:  # librealsense raises RuntimeError subclasses
@@ -349,14 +350,18 @@ class RealSenseCamera:
             ) from e
 
     def capture(self) -> RGBDFrame:
-        """Wait for the next frameset whose colour and depth are of one instant, align depth
-        to colour and return it."""
+        """Wait for the next frameset whose colour and depth are of one instant and not
+        returned before, align depth to colour and return it."""
         while True:
             frames = self._wait()
             color, depth = frames.get_color_frame(), frames.get_depth_frame()
             if not color or not depth:
                 raise CameraError(f"RealSense {self.serial}: frameset lacks colour or depth")
-            if abs(color.get_timestamp() - depth.get_timestamp()) < self._gap_ms / 2:
+            numbers = (color.get_frame_number(), depth.get_frame_number())
+            if numbers != self._last and (
+                abs(color.get_timestamp() - depth.get_timestamp()) < self._gap_ms / 2
+            ):
+                self._last = numbers
                 break
         aligned = self._align.process(frames)
         color, depth = aligned.get_color_frame(), aligned.get_depth_frame()
