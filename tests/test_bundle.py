@@ -13,10 +13,10 @@ import pytest
 from pipeline._io import canonical_json, sha256_file
 from pipeline.errors import BadGoalError, BundleError
 from pipeline.export import export_bundle
-from pipeline.ik import RegionIK, solve_region_ik
 from pipeline.models.fit import FitConfig, FitData, fit_model
 from pipeline.runtime import IKBundle, IKStatus
 from pipeline.runtime._npz import MANIFEST_MEMBER
+from tests.reference_ik import RegionIK, solve_osqp
 
 
 def _finger_data(folder) -> FitData:
@@ -179,7 +179,7 @@ def test_solution_is_exact_and_consistent_with_predict(bundles):
     for _ in range(4):
         goal = model.predict(rng.uniform(model.lower, model.upper)) + rng.normal(scale=0.01, size=9)
         res = ik.solve(goal)
-        ref = solve_region_ik(problem, goal, backend="osqp")
+        ref = solve_osqp(problem, goal)
         assert res.objective == pytest.approx(ref.objective, rel=1e-6, abs=1e-12)
         e = model.predict(res.alpha, region=res.region) - goal
         assert 0.5 * e @ e == pytest.approx(res.objective, rel=1e-9, abs=1e-15)
@@ -205,7 +205,7 @@ def test_kmeans_bundle_is_exact_over_cells(bundles):
             scale=0.005, size=9
         )
         res = ik.solve(goal)
-        ref = solve_region_ik(problem, goal, backend="osqp")
+        ref = solve_osqp(problem, goal)
         assert res.objective == pytest.approx(ref.objective, rel=1e-6, abs=1e-12)
         assert np.all(A[res.region] @ res.alpha <= b[res.region] + 1e-9)  # α lies in its cell
 
@@ -362,3 +362,46 @@ def test_batch_matches_single_solves_for_polytope_and_higher_order(bundles, name
         assert one.region == batch.region[i] and one.objective == pytest.approx(
             batch.objective[i], rel=1e-9, abs=1e-18
         )
+
+
+@pytest.mark.parametrize("order, share", [(2, 1.0), (3, 1.0), (5, 0.97)])
+def test_higher_order_matches_least_squares_in_the_same_region(tmp_path, finger_data, order, share):
+    """Tree-selected higher-order solves reach scipy least_squares (trf, box) from the region's
+    centre to 1e-6 or better (order 5, non-convex: for 97 % of goals; the rest converge to
+    another local minimum), single and batched alike."""
+    from scipy.optimize import least_squares
+
+    model = fit_model(
+        _finger_data(finger_data), FitConfig(order=order, partition="tree", regions=9)
+    )
+    model.save(tmp_path / "m.model.npz", {"fit": {}, "table_sha256": "0" * 64})
+    export_bundle(tmp_path / "m.model.npz", tmp_path / "m.npz")
+    ik = IKBundle.load(tmp_path / "m.npz", policy="tree")
+    rng = np.random.default_rng(order)
+    goals = model.predict(rng.uniform(model.lower, model.upper, (150, 2)))
+    goals += rng.normal(scale=1e-3, size=goals.shape)
+    batch = ik.solve_batch(goals)
+    boxes = model.partition.boxes
+    within = 0
+    for b, g in enumerate(goals):
+        res = ik.solve(g)
+        assert res.status is not IKStatus.MAX_ITER
+        r = res.region
+        assert r == model.select_region(g) and batch.region[b] == r
+        lo, hi = boxes[r, :, 0], boxes[r, :, 1]
+        ref = least_squares(
+            lambda a, r=r, g=g: model.predict(a, region=r) - g,
+            0.5 * (lo + hi),
+            jac=lambda a, r=r: model.jacobian(a, region=r),
+            bounds=(lo, hi),
+            method="trf",
+            xtol=1e-15,
+            ftol=1e-15,
+            gtol=1e-15,
+        )
+        within += res.objective <= ref.cost * (1 + 1e-6) + 1e-20
+        assert batch.objective[b] == pytest.approx(res.objective, rel=1e-9, abs=1e-20)
+        e = model.predict(res.alpha, region=r) - g
+        assert 0.5 * e @ e == pytest.approx(res.objective, rel=1e-9)
+        assert np.all(res.alpha >= lo) and np.all(res.alpha <= hi)
+    assert within >= share * len(goals)

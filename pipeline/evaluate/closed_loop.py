@@ -68,7 +68,7 @@ def model_label(manifest: dict[str, Any]) -> str:
 
 
 def ik_method(manifest: dict[str, Any]) -> str:
-    """How the runtime solves IK for a bundle with this manifest (see :mod:`pipeline.runtime.solver`)."""
+    """How the runtime solves IK for a bundle with this manifest (see :mod:`pipeline.runtime.dispatch`)."""
     if manifest.get("order") != 1:
         return "projected Levenberg-Marquardt from a first-order start"
     if manifest.get("partition") in _BOX_PARTITIONS or manifest.get("regions") == 1:

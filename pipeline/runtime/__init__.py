@@ -1,35 +1,32 @@
 """The numpy-only IK runtime: load a bundle, predict shapes, solve inverse kinematics.
 
+Three layers: :mod:`pipeline.runtime.kernels` (box QPs, the P = 2 closed form, the polytope
+QP; nothing about IK), one problem type (:class:`IKProblem`, built once per bundle and weight
+pattern by :func:`build_problem`, which picks the kernel) with one result type, and the
+bundle (:class:`IKBundle`) that a controller loads.
+
 Importing this package loads numpy and the standard library, nothing else (no scipy, osqp,
 OpenCV, Typer or pyarrow); ``tests/test_runtime_import.py`` checks it.
 """
 
 from pipeline.runtime.bundle import IKBundle
-from pipeline.runtime.first_order import (
-    FirstOrderProblem,
-    FirstOrderSolution,
-    build_first_order,
-    solve_first_order,
-)
+from pipeline.runtime.dispatch import KERNELS, build_problem, solve, solve_one
 from pipeline.runtime.goal import check_goal, check_goals, expand_goal
-from pipeline.runtime.higher_order import Refinement, refine
-from pipeline.runtime.polytope import solve_polytope_qp, solve_polytope_regions
-from pipeline.runtime.result import BatchIKResult, IKResult, IKStatus
+from pipeline.runtime.problem import IKProblem
+from pipeline.runtime.result import BatchIKResult, IKResult, IKStatus, Solution
 
 __all__ = [
+    "KERNELS",
     "BatchIKResult",
-    "FirstOrderProblem",
     "IKBundle",
-    "FirstOrderSolution",
+    "IKProblem",
     "IKResult",
     "IKStatus",
-    "Refinement",
-    "build_first_order",
+    "Solution",
+    "build_problem",
     "check_goal",
     "check_goals",
     "expand_goal",
-    "refine",
-    "solve_first_order",
-    "solve_polytope_qp",
-    "solve_polytope_regions",
+    "solve",
+    "solve_one",
 ]

@@ -1,47 +1,74 @@
-"""The exact first-order IK solver over box regions, vectorised over regions and goals.
+"""The exact first-order IK solvers: one adapter per kernel, vectorised over regions and goals.
 
-For every region r the model is s(α) = J_r α + c_r on the box lo_r ≤ α ≤ hi_r, and IK is
+Each adapter turns an :class:`~pipeline.runtime.problem.IKProblem` and goals into kernel calls
+(:mod:`pipeline.runtime.kernels`); :mod:`pipeline.runtime.dispatch` picks one per problem.
 
-    min_α ½ ‖W^½ (J_r α + c_r − g)‖²  s.t.  lo_r ≤ α ≤ hi_r,
+* ``plane`` (P = 2, every H positive definite): the branch-free closed form of
+  :mod:`~pipeline.runtime.kernels.plane`, in chunks of up to 1024 goals (fewer with many
+  regions, to keep the scratch under 8 MB) that reuse one set of scratch arrays.
+* ``screen`` (any P, every H positive definite): bound, then solve only the regions that can
+  win. One product of the goal with a (N, R(2P+1)) matrix gives every region's unconstrained
+  minimiser u_r, its objective φ_r, and so the lower bound
 
-with W = diag(w) the coordinate weights (zero for coordinates a goal leaves out). The region
-with the lowest objective wins; the constraint keeps the answer consistent with the model that
-``predict`` applies at α.
+      φ_r + max_i ½ S_i dist(u_ri, [lo_ri, hi_ri])²,   S_i = 1 / (H_r⁻¹)_ii,
 
-:func:`build_first_order` does all the work that does not depend on the goal. For P ≤ 4 the
-solve enumerates the faces of each box (see :mod:`pipeline.runtime.boxqp`): each face's
-candidate is an affine function of the goal, α = a_rk + G_rk g, so the build stores
-a (R, K, P) and G (R, K, P, N) and a solve is one matrix product, a feasibility mask and an
-argmin over all R·K candidates. Larger P falls back to the vectorised active-set method. Two
-motors with every H positive definite (the usual case) take the branch-free closed form of
-:mod:`pipeline.runtime._plane` instead, in chunks of up to 1024 goals (fewer with many regions,
-to keep the scratch under 8 MB) that reuse one set of scratch arrays.
+  the exact minimum over the slab lo_i ≤ α_i ≤ hi_i, which contains the box. A region whose
+  u_r lies in its box is solved by it (the bound is its optimum); every other region whose
+  bound is below the best such optimum is solved exactly by face enumeration in u
+  (:func:`~pipeline.runtime.kernels.boxqp.unconstrained_faces`: P numbers per face, no product
+  with the goal). Regions whose bound exceeds the best are skipped: pruning is exact.
+* ``faces`` (P ≤ 5, some H singular, e.g. a tip goal with fewer coordinates than motors):
+  every face's candidate as an affine map of the goal, α = a_rk + G_rk g, one product and an
+  argmin over all R·K candidates.
+* ``active_set`` (P > 5, some H singular): every region by the polytope active-set kernel.
+
+Polytope regions (k-means cells) are solved exactly by branch and bound
+(:func:`solve_polytope_regions`): the box kernel solves each cell's bounding box, which bounds
+the cell's objective from below; cells are then solved exactly by the polytope kernel in order
+of that bound until it exceeds the best found.
 
 numpy and the standard library only.
 """
 
 from __future__ import annotations
 
-import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
 
-from pipeline.runtime._plane import PlaneTerms, PlaneWork, plane_terms, solve_plane
-from pipeline.runtime.boxqp import ENUMERATE_MAX_P, faces, free_sets, solve_box_qp
+from pipeline.runtime.kernels import (
+    ENUMERATE_MAX_P,
+    PlaneTerms,
+    PlaneWork,
+    box_qp_2,
+    face_operators,
+    plane_terms,
+    solve_box_qp,
+    solve_plane,
+    solve_polytope_qp,
+    unconstrained_faces,
+)
+from pipeline.runtime.problem import IKProblem
+from pipeline.runtime.result import Solution
 
 __all__ = [
-    "FirstOrderProblem",
-    "FirstOrderSolution",
-    "build_first_order",
-    "solve_first_order",
-    "solve_one",
-    "solve_regions",
+    "Screen",
+    "Faces",
+    "screen_terms",
+    "face_terms",
+    "first_order_start",
+    "plane_data",
+    "region_optima",
+    "solve_polytope_regions",
+    "SOLVERS",
 ]
 
 _CHUNK = 128
-"""Goals per chunk in enumerated batch solves, so the (B, R, K, P) candidates stay in cache."""
+"""Goals per chunk in enumerated and screened batch solves, so candidates stay in cache."""
+
+_PAIRS = 512
+"""Most (goal, region) pairs solved exactly at once by the screen (bounds the scratch)."""
 
 _PLANE_CHUNK = 1024
 """Most goals per chunk in P = 2 closed-form batch solves, large enough that numpy's per-call
@@ -52,285 +79,254 @@ _PLANE_SCRATCH = 8 * 2**20
 
 
 @dataclass(frozen=True, eq=False)
-class FirstOrderProblem:
-    """A first-order IK problem with everything independent of the goal precomputed.
+class Screen:
+    """Goal-independent terms of the ``screen`` kernel, R regions of P motors, N entries.
 
     Attributes:
-        J: Region Jacobians [m/step], shape (R, N, P).
-        c: Region offsets [m], shape (R, N): s(α) = J_r α + c_r.
-        lo: Lower region bounds [steps], shape (R, P).
-        hi: Upper region bounds [steps], shape (R, P).
-        weights: Coordinate weights w ≥ 0, shape (N,).
-        H: JᵀWJ per region, shape (R, P, P).
-        M: JᵀW per region, shape (R, P, N).
-        k: JᵀWc per region, shape (R, P).
-        cwc: cᵀWc per region, shape (R,).
-        wc: Wc per region, shape (R, N).
-        cand_a: Face candidates' offsets, shape (R, K, P) (empty when not enumerating).
-        cand_G: Face candidates' gains on the goal, shape (R, K, P, N).
-        cand_fixed: For each face, which coordinates sit on a bound, shape (K, P).
-        plane: Terms of the P = 2 closed form (:mod:`pipeline.runtime._plane`), when every H is
-            positive definite; None otherwise.
+        gain: shape (N, R(2P+1)); ``g @ gain + offset`` stacks u_r (RP), Lᵀu_r/√2 (RP, H = LLᵀ)
+            and ½cᵀWc − gᵀWc (R), so φ_r = last − ‖Lᵀu_r/√2‖² (the common ½gᵀWg left out).
+        offset: shape (R(2P+1),).
+        lo, hi: Region bounds [steps], flattened, shape (RP,).
+        half_s: ½ S_i = ½ / (H_r⁻¹)_ii, flattened, shape (RP,).
+        maps: Face maps of :func:`~pipeline.runtime.kernels.boxqp.unconstrained_faces`, laid
+            out as (R, P + 1, 2·K·P) so that (u, 1) @ maps[r] gives every face's minimiser
+            scaled to the box, t = (α − mid) / half (K·P), then its excess (K·P); None for
+            P > 5 (regions then go to :func:`solve_box_qp`).
+        mid, half: Box centres and half-widths [steps], shape (R, P).
     """
 
-    J: np.ndarray
-    c: np.ndarray
+    gain: np.ndarray
+    offset: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-    weights: np.ndarray
-    H: np.ndarray
-    M: np.ndarray
-    k: np.ndarray
-    cwc: np.ndarray
-    wc: np.ndarray
-    cand_a: np.ndarray
-    cand_G: np.ndarray
-    cand_fixed: np.ndarray
-    plane: PlaneTerms | None = None
-    _unit: bool = False
-    _masked: dict = field(default_factory=dict, repr=False)
-    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
-
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        """(R, N, P): regions, shape length, motors."""
-        return self.J.shape  # type: ignore[return-value]
-
-    @property
-    def unit_weights(self) -> bool:
-        """True when every weight is 1 (the plain least-squares objective)."""
-        return bool(self._unit)
-
-    @property
-    def enumerates(self) -> bool:
-        """True when solves enumerate box faces (P ≤ 4)."""
-        return self.cand_a.size > 0
-
-    def masked(self, observed: np.ndarray) -> FirstOrderProblem:
-        """The same problem with weights zeroed where ``observed`` (N,) is False; cached."""
-        observed = np.asarray(observed, dtype=bool)
-        if observed.all():
-            return self
-        key = observed.tobytes()
-        with self._lock:
-            hit = self._masked.get(key)
-        if hit is None:
-            hit = build_first_order(self.J, self.c, self.lo, self.hi, self.weights * observed)
-            with self._lock:
-                if len(self._masked) > 64:
-                    self._masked.clear()
-                self._masked[key] = hit
-        return hit
+    half_s: np.ndarray
+    maps: np.ndarray | None
+    mid: np.ndarray
+    half: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
-class FirstOrderSolution:
-    """Solutions of a batch of B goals.
+class Faces:
+    """Every face's candidate as an affine map of the goal (the ``faces`` kernel).
 
     Attributes:
-        alpha: Optimal motor positions [steps], shape (B, P).
-        objective: ½‖W^½(J α + c − g)‖² at alpha [m²], shape (B,).
-        region: Winning region per goal, shape (B,).
-        residual: Prediction minus goal, J α + c − g [m], shape (B, N).
-        converged: False where the iterative fallback hit its limit, shape (B,).
+        a: Offsets, shape (R, K, P).
+        G: Gains on the goal, shape (R, K, P, N): face k's minimiser is a_rk + G_rk g.
     """
 
-    alpha: np.ndarray
-    objective: np.ndarray
-    region: np.ndarray
-    residual: np.ndarray
-    converged: np.ndarray
+    a: np.ndarray
+    G: np.ndarray
 
 
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
+def _positive_definite(H: np.ndarray) -> bool:
+    ev = np.linalg.eigvalsh(H)  # (R, P), ascending
+    return bool(np.all(ev[:, 0] > 1e-10 * np.maximum(ev[:, -1], 1e-300)))
 
 
-def build_first_order(
-    J: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray, weights: np.ndarray | None = None
-) -> FirstOrderProblem:
-    """Precompute a first-order IK problem over R box regions.
-
-    Args:
-        J: Region Jacobians [m/step], shape (R, N, P).
-        c: Region offsets [m], shape (R, N).
-        lo: Lower region bounds [steps], shape (R, P) or (P,).
-        hi: Upper region bounds [steps], shape (R, P) or (P,).
-        weights: Coordinate weights ≥ 0, shape (N,); default all ones.
-
-    Raises:
-        ValueError: Shapes disagree, a bound is not finite, lo > hi, or a weight is negative.
-    """
-    J = np.asarray(J, dtype=float)
-    if J.ndim != 3:
-        raise ValueError(f"J must have shape (R, N, P), got {J.shape}")
-    r, n, p = J.shape
-    c = np.asarray(c, dtype=float)
-    lo = np.broadcast_to(np.asarray(lo, dtype=float), (r, p))
-    hi = np.broadcast_to(np.asarray(hi, dtype=float), (r, p))
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
-    if c.shape != (r, n) or w.shape != (n,):
-        raise ValueError(
-            f"c must have shape {(r, n)} and weights {(n,)}; got {c.shape} and {w.shape}"
-        )
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
-        raise ValueError("region bounds must be finite with lo ≤ hi")
-    if np.any(~np.isfinite(w)) or np.any(w < 0):
-        raise ValueError("weights must be finite and non-negative")
-    M = np.swapaxes(J, 1, 2) * w  # (R, P, N)
-    H = M @ J  # (R, P, P)
-    H = 0.5 * (H + np.swapaxes(H, 1, 2))
-    k = np.einsum("rpn,rn->rp", M, c)  # (R, P)
-    wc = c * w  # (R, N)
-    cwc = np.einsum("rn,rn->r", wc, c)  # (R,)
-    plane = plane_terms(H, M, k, cwc, wc, lo, hi) if p == 2 else None
-    if p <= ENUMERATE_MAX_P:
-        cand_a, cand_G, fixed = _face_maps(H, M, k, lo, hi)
-    else:
-        cand_a, cand_G, fixed = (
-            np.empty((r, 0, p)),
-            np.empty((r, 0, p, n)),
-            np.empty((0, p), dtype=bool),
-        )
-    fixed = np.ascontiguousarray(fixed, dtype=bool)
-    fixed.setflags(write=False)
-    return FirstOrderProblem(
-        *(_frozen(a) for a in (J, c, lo, hi, w, H, M, k, cwc, wc, cand_a, cand_G)),
-        cand_fixed=fixed,
-        plane=plane,
-        _unit=bool(np.all(w == 1.0)),
-    )
-
-
-def _face_maps(
-    H: np.ndarray, M: np.ndarray, k: np.ndarray, lo: np.ndarray, hi: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each face's minimiser as an affine map of the goal: α = a + G g, with f = k − M g."""
+def screen_terms(
+    H: np.ndarray,
+    M: np.ndarray,
+    k: np.ndarray,
+    cwc: np.ndarray,
+    wc: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> Screen | None:
+    """The ``screen`` kernel's terms; None when some H is not safely positive definite."""
+    if not _positive_definite(H):
+        return None
     r, p, n = M.shape
-    fc = faces(p)
-    cand_a = np.empty((r, len(fc), p))
-    cand_G = np.empty((r, len(fc), p, n))
-    for free in free_sets(p):
-        both = free[:, None] & free[None, :]
-        pinv = np.linalg.pinv(np.where(both, H, 0.0), hermitian=True)  # (R, P, P), H_SS⁺ embedded
-        gain = pinv @ M  # (R, P, N)
-        for j in np.flatnonzero(np.all((fc == 0) == free, axis=1)):
-            v = np.where(fc[j] < 0, lo, hi) * ~free  # (R, P)
-            # α = v − H_SS⁺ (f + H v) with f = k − M g
-            cand_a[:, j] = v - np.einsum("rpq,rq->rp", pinv, k + np.einsum("rpq,rq->rp", H, v))
-            cand_G[:, j] = gain
-    return cand_a, cand_G, fc != 0
-
-
-def solve_first_order(problem: FirstOrderProblem, goals: np.ndarray) -> FirstOrderSolution:
-    """Solve first-order IK for one goal or a batch; the best region wins.
-
-    Args:
-        problem: From :func:`build_first_order`.
-        goals: Goal shapes [m], shape (N,) or (B, N), finite wherever the weight is non-zero
-            (entries with zero weight are ignored, and may be NaN).
-
-    Returns:
-        The solution for a batch, shape (B, ...) (B = 1 for a single goal).
-    """
-    g = np.atleast_2d(np.asarray(goals, dtype=float))
-    w = problem.weights
-    if np.any(w == 0):
-        g = np.where(w > 0, g, 0.0)  # ignored coordinates: any finite value
-    b = g.shape[0]
-    if problem.plane is not None:
-        r = problem.plane.n_regions
-        chunk = max(64, min(_PLANE_CHUNK, _PLANE_SCRATCH // PlaneWork.bytes_per_goal(r)))
-        work = PlaneWork(r, min(b, chunk))
-        one = partial(_solve_plane, work=work)
-    elif problem.enumerates:
-        one, chunk = _solve_enumerated, _CHUNK
-    else:
-        return _solve_active_set(problem, g)
-    if b <= chunk:
-        return one(problem, g)
-    out = FirstOrderSolution(
-        np.empty((b, problem.J.shape[2])),
-        np.empty(b),
-        np.empty(b, dtype=np.int64),
-        np.empty_like(g),
-        np.ones(b, dtype=bool),
+    hinv = np.linalg.inv(H)
+    gu, ou = hinv @ M, -np.einsum("rpq,rq->rp", hinv, k)  # u = ou + gu g: (R, P, N), (R, P)
+    lt = np.swapaxes(np.linalg.cholesky(H), 1, 2) / np.sqrt(2.0)  # (R, P, P)
+    gv, ov = lt @ gu, np.einsum("rpq,rq->rp", lt, ou)
+    gain = np.concatenate([gu.reshape(r * p, n), gv.reshape(r * p, n), -wc]).T
+    offset = np.concatenate([ou.ravel(), ov.ravel(), 0.5 * cwc])
+    half_s = 0.5 / np.diagonal(hinv, axis1=1, axis2=2)
+    half = np.where(hi > lo, 0.5 * (hi - lo), 1.0)
+    maps = None
+    if p <= ENUMERATE_MAX_P:  # (R, P + 1, 2·K·P): (u, 1) @ maps[r] gives every face
+        faces = unconstrained_faces(H, lo, hi)  # (R, K, 2P, P + 1)
+        scaled = faces[:, :, :p].copy()
+        scaled[..., p] -= 0.5 * (lo + hi)[:, None]
+        scaled /= half[:, None, :, None]  # t = (α − mid) / half
+        both = np.stack([scaled, faces[:, :, p:]], axis=1)  # (R, 2, K, P, P + 1)
+        maps = np.ascontiguousarray(np.moveaxis(both, 4, 1)).reshape(r, p + 1, -1)
+    out = Screen(
+        np.ascontiguousarray(gain),
+        offset,
+        np.ascontiguousarray(lo).ravel(),
+        np.ascontiguousarray(hi).ravel(),
+        half_s.ravel(),
+        maps,
+        0.5 * (lo + hi),
+        half,
     )
-    for i in range(0, b, chunk):
-        part = one(problem, g[i : i + chunk])
-        for whole, piece in zip(_fields(out), _fields(part), strict=True):
-            whole[i : i + chunk] = piece
+    for a in vars(out).values():
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
     return out
 
 
-def solve_regions(problem: FirstOrderProblem, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every region's own exact optimum for one goal (no winner taken).
+def face_terms(
+    H: np.ndarray, M: np.ndarray, k: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> Faces:
+    """Each face's minimiser as an affine map of the goal: α = a + G g (f = k − M g)."""
+    X, v = face_operators(H, lo, hi)  # (R, K, P, P), (R, K, P)
+    a = v - np.einsum("rkpq,rkq->rkp", X, k[:, None] + np.einsum("rpq,rkq->rkp", H, v))
+    out = Faces(np.ascontiguousarray(a), np.ascontiguousarray(X @ M[:, None]))
+    for arr in (out.a, out.G):
+        arr.setflags(write=False)
+    return out
 
-    Args:
-        problem: From :func:`build_first_order`.
-        goal: Goal shape [m], shape (N,), finite where the weight is non-zero.
+
+def plane_data(*terms: np.ndarray) -> tuple[PlaneTerms, Screen] | None:
+    """The ``plane`` kernel's data (its closed form, and the screen for region optima)."""
+    plane = plane_terms(*terms)
+    return None if plane is None else (plane, screen_terms(*terms))
+
+
+# --- the screen -------------------------------------------------------------------------
+
+
+def _bounds(
+    sc: Screen, g: np.ndarray, r: int, p: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """u (…, R, P), φ (…, R), lower bound (…, R) and "u in its box" (…, R) for goals (…, N)."""
+    z = g @ sc.gain
+    z += sc.offset
+    rp = r * p
+    u = z[..., :rp]
+    d = np.maximum(u, sc.lo)
+    np.minimum(d, sc.hi, out=d)
+    d -= u
+    d *= d
+    d *= sc.half_s
+    lead = g.shape[:-1]
+    gap = d.reshape(*lead, r, p).max(axis=-1)
+    v = z[..., rp : 2 * rp]
+    v *= v
+    phi = z[..., 2 * rp :] - v.reshape(*lead, r, p).sum(axis=-1)
+    return u.reshape(*lead, r, p), phi, phi + gap, gap == 0.0
+
+
+def _exact(
+    pb: IKProblem, sc: Screen, regions: np.ndarray, u: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact box optima of the given regions (C,) from their unconstrained minimisers (C, P).
 
     Returns:
-        alpha per region [steps], shape (R, P), and objective per region [m²], shape (R,).
+        The optimum scaled to its box, t = (α − mid) / half in [−1, 1], shape (C, P), and its
+        excess over φ, ½(α − u)ᵀH(α − u), shape (C,).
     """
-    pb = problem
-    g = np.where(pb.weights > 0, np.asarray(goal, dtype=float), 0.0)
-    if pb.enumerates:
-        x = _region_candidates(pb, g[None])[0][0]
-    else:
-        x = solve_box_qp(pb.H, pb.k - pb.M @ g, pb.lo, pb.hi).x
-    e = np.einsum("rnp,rp->rn", pb.J, x) + pb.c - g
-    return x, 0.5 * np.einsum("rn,n,rn->r", e, pb.weights, e)
+    c, p = u.shape
+    if sc.maps is None:
+        H = pb.H[regions]
+        sol = solve_box_qp(H, -np.einsum("cpq,cq->cp", H, u), pb.lo[regions], pb.hi[regions])
+        excess = sol.value + 0.5 * np.einsum("cp,cpq,cq->c", u, H, u)
+        return (sol.x - sc.mid[regions]) / sc.half[regions], excess
+    u1 = np.empty((c, 1, p + 1))
+    u1[:, 0, :p], u1[:, 0, p] = u, 1.0
+    y = (u1 @ sc.maps[regions]).reshape(c, 2, -1, p)  # (C, 2, K, P): scaled α, then excess
+    val = np.einsum("ckp,ckp->ck", y[:, 1], y[:, 1])
+    val[np.abs(y[:, 0]).max(axis=2) > _FEASIBLE] = np.inf
+    best = val.argmin(axis=1)
+    rows = np.arange(c)
+    return y[rows, 0, best], val[rows, best]
 
 
-def solve_one(
-    problem: FirstOrderProblem, goal: np.ndarray
-) -> tuple[np.ndarray, int, np.ndarray, float]:
-    """The latency path for one goal: (alpha (P,), region, residual (N,), objective).
-
-    Args:
-        problem: From :func:`build_first_order`.
-        goal: Goal shape [m], shape (N,), zero (or any finite value) where the weight is zero.
-    """
-    pb = problem
-    if pb.plane is None:
-        s = solve_first_order(pb, goal)
-        return s.alpha[0], int(s.region[0]), s.residual[0], float(s.objective[0])
-    a, r = solve_plane(pb.plane, goal)
-    resid = pb.J[r] @ a
-    resid += pb.c[r]
-    resid -= goal
-    return a, r, resid, 0.5 * float(resid @ (resid if pb.unit_weights else pb.weights * resid))
+_FEASIBLE = 1.0 + 1e-9
+"""A face's minimiser counts as inside its box within 1e-9 of the half-width."""
 
 
-def _fields(s: FirstOrderSolution) -> tuple[np.ndarray, ...]:
-    return s.alpha, s.objective, s.region, s.residual, s.converged
+def _alpha(sc: Screen, region: np.ndarray | int, t: np.ndarray) -> np.ndarray:
+    """Motor positions [steps] from box-scaled t, clipped into the box."""
+    return sc.mid[region] + sc.half[region] * np.minimum(np.maximum(t, -1.0), 1.0)
 
 
-def _finish(
-    pb: FirstOrderProblem, g: np.ndarray, a: np.ndarray, region: np.ndarray
-) -> FirstOrderSolution:
+def _screen_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
+    sc = pb.data
+    r, _, p = pb.J.shape
+    u, phi, lower, inside = _bounds(sc, g, r, p)
+    value = np.where(inside, lower, np.inf)  # exact where u lies in its box
+    t = np.empty((r, p))
+    todo = np.argsort(lower)[:p]  # the likeliest regions first, for a good bound
+    todo = todo[~inside[todo]]
+    if todo.size:
+        t[todo], e = _exact(pb, sc, todo, u[todo])
+        value[todo] = phi[todo] + e
+    todo = np.flatnonzero((lower < value.min()) & (value == np.inf))
+    if todo.size:
+        t[todo], e = _exact(pb, sc, todo, u[todo])
+        value[todo] = phi[todo] + e
+    win = int(value.argmin())
+    alpha = u[win] if inside[win] else _alpha(sc, win, t[win])
+    resid = pb.J[win] @ alpha
+    resid += pb.c[win]
+    resid -= g
+    wr = resid if pb.unit_weights else pb.weights * resid
+    return alpha, win, resid, 0.5 * float(resid @ wr), True
+
+
+def _screen_batch(pb: IKProblem, g: np.ndarray) -> Solution:
+    sc = pb.data
+    r, _, p = pb.J.shape
+    b = g.shape[0]
+    u, phi, lower, inside = _bounds(sc, g, r, p)
+    value = np.where(inside, lower, np.inf)  # (B, R): exact where known
+    t = np.zeros((b, r, p))
+    k = min(r, p)
+    first = np.argpartition(lower, k - 1, axis=1)[:, :k] if k < r else np.tile(np.arange(r), (b, 1))
+    rows = np.repeat(np.arange(b), k)
+    for pairs in ((rows, first.ravel()), None):
+        if pairs is None:
+            pairs = np.nonzero((lower < value.min(axis=1)[:, None]) & (value == np.inf))
+        else:
+            keep = value[pairs] == np.inf
+            pairs = (pairs[0][keep], pairs[1][keep])
+        for i in range(0, pairs[0].size, _PAIRS):
+            bb, kk = pairs[0][i : i + _PAIRS], pairs[1][i : i + _PAIRS]
+            t[bb, kk], e = _exact(pb, sc, kk, u[bb, kk])
+            value[bb, kk] = phi[bb, kk] + e
+    region = value.argmin(axis=1)
+    rows = np.arange(b)
+    held = inside[rows, region]
+    alpha = np.where(held[:, None], u[rows, region], _alpha(sc, region, t[rows, region]))
+    return _finish(pb, g, alpha, region)
+
+
+# --- the other kernels -------------------------------------------------------------------
+
+
+def _finish(pb: IKProblem, g: np.ndarray, a: np.ndarray, region: np.ndarray) -> Solution:
     """The exact objective and residual at the chosen α, from the model itself."""
-    resid = np.einsum("bnp,bp->bn", pb.J[region], a)
-    resid += pb.c[region]
-    resid -= g  # (B, N)
-    wr = resid if pb.unit_weights else resid * pb.weights
-    obj = 0.5 * np.einsum("bn,bn->b", resid, wr)
-    return FirstOrderSolution(a, obj, region, resid, np.ones(g.shape[0], dtype=bool))
+    resid, obj = pb.objective(region, a, g)
+    return Solution(a, region, resid, obj, np.ones(g.shape[0], dtype=bool))
 
 
-def _solve_plane(
-    pb: FirstOrderProblem, g: np.ndarray, work: PlaneWork | None = None
-) -> FirstOrderSolution:
-    a, region = solve_plane(pb.plane, g, work)
+def _plane_batch(pb: IKProblem, g: np.ndarray, work: PlaneWork | None = None) -> Solution:
+    a, region = solve_plane(pb.data[0], g, work)
     return _finish(pb, g, a, region)
 
 
-def _region_candidates(pb: FirstOrderProblem, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _plane_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
+    a, r = solve_plane(pb.data[0], g)
+    resid = pb.J[r] @ a
+    resid += pb.c[r]
+    resid -= g
+    return (
+        a,
+        r,
+        resid,
+        0.5 * float(resid @ (resid if pb.unit_weights else pb.weights * resid)),
+        True,
+    )
+
+
+def _face_candidates(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each region's best face candidate: alpha (B, R, P) and objective − ½gᵀWg (B, R)."""
-    alpha = pb.cand_a + np.einsum("rkpn,bn->brkp", pb.cand_G, g)  # (B, R, K, P)
+    fc: Faces = pb.data
+    alpha = fc.a + np.einsum("rkpn,bn->brkp", fc.G, g)  # (B, R, K, P)
     tol = 1e-9 * (pb.hi - pb.lo)[:, None, :]  # (R, 1, P)
     feasible = np.all(
         (alpha >= pb.lo[:, None, :] - tol) & (alpha <= pb.hi[:, None, :] + tol), axis=-1
@@ -346,25 +342,141 @@ def _region_candidates(pb: FirstOrderProblem, g: np.ndarray) -> tuple[np.ndarray
     return np.clip(best, pb.lo, pb.hi), np.take_along_axis(val, k[:, :, None], axis=2)[:, :, 0]
 
 
-def _solve_enumerated(pb: FirstOrderProblem, g: np.ndarray) -> FirstOrderSolution:
-    alpha, val = _region_candidates(pb, g)
+def _faces_batch(pb: IKProblem, g: np.ndarray) -> Solution:
+    alpha, val = _face_candidates(pb, g)
     region = np.argmin(val, axis=1)
     return _finish(pb, g, alpha[np.arange(g.shape[0]), region], region)
 
 
-def _solve_active_set(pb: FirstOrderProblem, g: np.ndarray) -> FirstOrderSolution:
-    r, n, p = pb.J.shape
+def _active_set_regions(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    sol = solve_box_qp(pb.H, pb.k - pb.M @ g, pb.lo, pb.hi)
+    return sol.x, sol.value + 0.5 * pb.cwc - pb.wc @ g
+
+
+def _active_set_batch(pb: IKProblem, g: np.ndarray) -> Solution:
+    parts = [_active_set_regions(pb, goal) for goal in g]
+    region = np.array([int(np.argmin(v)) for _, v in parts], dtype=np.int64)
+    alpha = np.array([x[k] for (x, _), k in zip(parts, region, strict=True)])
+    return _finish(pb, g, alpha, region)
+
+
+def first_order_start(pb: IKProblem, region: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """Each goal's first-order optimum inside its own region: α [steps], shape (B, P).
+
+    Args:
+        pb: The problem (for a higher-order model: its linearisation).
+        region: A region per goal, shape (B,).
+        goals: Goal shapes [m], shape (B, N), zero where the weight is zero.
+    """
+    H, lo, hi = pb.H[region], pb.lo[region], pb.hi[region]
+    f = pb.k[region] - np.einsum("bpn,bn->bp", pb.M[region], goals)
+    if pb.kernel == "plane" and goals.shape[0] == 1:  # P = 2, positive definite: floats
+        h = H[0].tolist()
+        x = box_qp_2(
+            h[0][0], h[0][1], h[1][1], *f[0].tolist(), lo[0, 0], hi[0, 0], lo[0, 1], hi[0, 1]
+        )
+        return np.array([x])
+    if pb.kernel == "plane":
+        x = box_qp_2(
+            H[:, 0, 0], H[:, 0, 1], H[:, 1, 1], f[:, 0], f[:, 1], lo[:, 0], hi[:, 0], lo[:, 1],
+            hi[:, 1], clip=np.clip, pick=np.where,
+        )  # fmt: skip
+        return np.stack(x, axis=1)
+    return solve_box_qp(H, f, lo, hi).x
+
+
+def region_optima(pb: IKProblem, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every region's own exact optimum for one goal (no winner taken).
+
+    Args:
+        pb: The problem.
+        goal: Goal shape [m], shape (N,), zero where the weight is zero.
+
+    Returns:
+        alpha per region [steps], shape (R, P), and objective per region [m²], shape (R,).
+    """
+    g = np.asarray(goal, dtype=float)
+    r, _, p = pb.J.shape
+    sc = pb.data[1] if pb.kernel == "plane" else pb.data
+    if isinstance(sc, Screen):
+        u, phi, _, _ = _bounds(sc, g, r, p)
+        every = np.arange(r)
+        t, e = _exact(pb, sc, every, u)
+        x, val = _alpha(sc, every, t), phi + e
+    elif pb.kernel == "faces":
+        xb, vb = _face_candidates(pb, g[None])
+        x, val = xb[0], vb[0]
+    else:
+        x, val = _active_set_regions(pb, g)
+    return x, val + 0.5 * float(g @ (pb.weights * g))
+
+
+def _box_batch(pb: IKProblem, g: np.ndarray) -> Solution:
+    """Any box kernel on a batch, in chunks."""
     b = g.shape[0]
-    f = (pb.k - np.einsum("rpn,bn->brp", pb.M, g)).reshape(b * r, p)
-    H = np.broadcast_to(pb.H, (b, r, p, p)).reshape(b * r, p, p)
-    lo = np.broadcast_to(pb.lo, (b, r, p)).reshape(b * r, p)
-    hi = np.broadcast_to(pb.hi, (b, r, p)).reshape(b * r, p)
-    sol = solve_box_qp(H, f, lo, hi, method="active_set")
-    x = sol.x.reshape(b, r, p)
-    val = sol.value.reshape(b, r) + 0.5 * pb.cwc - g @ pb.wc.T
-    region = np.argmin(val, axis=1)
-    rows = np.arange(b)
-    a = x[rows, region]
-    resid = np.einsum("bnp,bp->bn", pb.J[region], a) + pb.c[region] - g
-    obj = 0.5 * np.einsum("bn,n,bn->b", resid, pb.weights, resid)
-    return FirstOrderSolution(a, obj, region, resid, sol.converged.reshape(b, r).all(axis=1))
+    if pb.kernel == "plane":
+        r = pb.J.shape[0]
+        chunk = max(64, min(_PLANE_CHUNK, _PLANE_SCRATCH // PlaneWork.bytes_per_goal(r)))
+        one = partial(_plane_batch, work=PlaneWork(r, min(b, chunk)))
+    else:
+        one, chunk = _BATCH[pb.kernel], _CHUNK
+    if b <= chunk:
+        return one(pb, g)
+    parts = [one(pb, g[i : i + chunk]) for i in range(0, b, chunk)]
+    return Solution(*(np.concatenate(f) for f in zip(*(s.fields() for s in parts), strict=True)))
+
+
+_BATCH = {"screen": _screen_batch, "faces": _faces_batch, "active_set": _active_set_batch}
+
+
+def _box_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
+    s = _box_batch(pb, g[None])
+    return s.alpha[0], int(s.region[0]), s.residual[0], float(s.objective[0]), bool(s.converged[0])
+
+
+# --- polytope regions --------------------------------------------------------------------
+
+
+def solve_polytope_regions(
+    pb: IKProblem, goal: np.ndarray
+) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
+    """First-order IK over polytope regions for one goal, exact by branch and bound.
+
+    Args:
+        pb: A problem with ``polytope`` set (its box kernel solves the bounding boxes).
+        goal: Goal shape [m], shape (N,), zero where the weight is zero.
+
+    Returns:
+        (α (P,), region, residual (N,), objective, converged).
+    """
+    A, b, interior = pb.polytope
+    r, n, p = pb.J.shape
+    g = np.asarray(goal, dtype=float)
+    _, lower = region_optima(pb, g)  # (R,): each cell's bounding box bounds it below
+    best, best_r, best_x, ok = np.inf, -1, np.full(p, np.nan), True
+    for k in np.argsort(lower, kind="stable"):
+        if lower[k] >= best:
+            break
+        sol = solve_polytope_qp(pb.H[k], pb.k[k] - pb.M[k] @ g, A[k], b[k], x0=interior[k])
+        ok &= sol.converged
+        e = pb.J[k] @ sol.x + pb.c[k] - g
+        obj = 0.5 * float(e @ (pb.weights * e))
+        if obj < best:
+            best, best_r, best_x = obj, int(k), sol.x
+    resid = pb.J[best_r] @ best_x + pb.c[best_r] - g
+    return best_x, best_r, resid, best, ok
+
+
+def _polytope_batch(pb: IKProblem, g: np.ndarray) -> Solution:
+    return Solution.stack([solve_polytope_regions(pb, goal) for goal in g])
+
+
+SOLVERS = {
+    "plane": (_plane_one, _box_batch),
+    "screen": (_screen_one, _box_batch),
+    "faces": (_box_one, _box_batch),
+    "active_set": (_box_one, _box_batch),
+    "polytope": (solve_polytope_regions, _polytope_batch),
+}
+"""Kernel name → (one goal (N,) → (α, region, residual, objective, converged), goals (B, N) →
+:class:`~pipeline.runtime.result.Solution`)."""

@@ -3,8 +3,8 @@
 A ``grid`` or ``tree`` partition's regions are boxes. A ``kmeans`` region is its Voronoi cell
 inside the motor box, ``cell_A α ≤ cell_b`` together with ``lower ≤ α ≤ upper``
 (:mod:`pipeline.runtime.partition`). For the branch and bound of
-:mod:`pipeline.runtime.polytope` each cell also gets its tight bounding box, from 2P linear
-programs solved exactly by :func:`~pipeline.runtime.polytope.solve_polytope_qp`.
+:func:`~pipeline.runtime.first_order.solve_polytope_regions` each cell also gets its tight bounding box, from 2P linear
+programs solved exactly by :func:`~pipeline.runtime.kernels.solve_polytope_qp`.
 
 numpy and the standard library only.
 """
@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.runtime.polytope import solve_polytope_qp
+from pipeline.runtime.kernels import solve_polytope_qp
 
 __all__ = ["RegionConstraints", "region_constraints"]
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["IKStatus", "IKResult", "BatchIKResult", "marker_residual_mm"]
+__all__ = ["IKStatus", "IKResult", "BatchIKResult", "Solution", "marker_residual_mm"]
 
 
 class IKStatus(enum.StrEnum):
@@ -28,8 +28,6 @@ class IKStatus(enum.StrEnum):
     """The goal is not reachable; α is the closest reachable solution (exact optimum)."""
     MAX_ITER = "max_iter"
     """An iterative solver stopped at its iteration limit; α is feasible but maybe not optimal."""
-    INFEASIBLE = "infeasible"
-    """No region admits a feasible α (an empty polytope); α is NaN."""
 
 
 def marker_residual_mm(
@@ -69,6 +67,40 @@ def _frozen(arr: object, dtype: type | None = None) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
+class Solution:
+    """A solve's arrays for B goals, before the bundle turns them into results.
+
+    Attributes:
+        alpha: Motor positions [steps], shape (B, P).
+        region: Region per goal, shape (B,).
+        residual: s(α) − g [m] (0 where the weight is 0), shape (B, N).
+        objective: ½ Σ w (s(α) − g)² [m²], shape (B,).
+        converged: False where an iterative method stopped at its limit, shape (B,).
+    """
+
+    alpha: np.ndarray
+    region: np.ndarray
+    residual: np.ndarray
+    objective: np.ndarray
+    converged: np.ndarray
+
+    @classmethod
+    def stack(cls, parts: list[tuple]) -> Solution:
+        """One solution from B one-goal tuples (α, region, residual, objective, converged)."""
+        return cls(
+            np.array([q[0] for q in parts]),
+            np.array([q[1] for q in parts], dtype=np.int64),
+            np.array([q[2] for q in parts]),
+            np.array([q[3] for q in parts]),
+            np.array([q[4] for q in parts], dtype=bool),
+        )
+
+    def fields(self) -> tuple[np.ndarray, ...]:
+        """The arrays in field order (for concatenating chunks)."""
+        return self.alpha, self.region, self.residual, self.objective, self.converged
+
+
+@dataclass(frozen=True, eq=False)
 class IKResult:
     """One IK solution.
 
@@ -96,7 +128,7 @@ class IKResult:
             object.__setattr__(self, "status", IKStatus(self.status))
         if self.alpha.ndim != 1:
             raise ValueError(f"alpha must have shape (P,), got {self.alpha.shape}")
-        if self.status is not IKStatus.INFEASIBLE and not math.isfinite(self.objective):
+        if not math.isfinite(self.objective):
             raise ValueError(
                 f"objective must be finite for status {self.status.value}, got {self.objective}"
             )

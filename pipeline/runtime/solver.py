@@ -2,22 +2,20 @@
 
 :class:`ModelSolver` is built once from a model (at bundle load) and then answers goals:
 
-* **first order, box regions** (``grid``, ``tree``): the exact solver of
-  :mod:`pipeline.runtime.first_order` on the model's own affine terms, vectorised over
-  regions and goals (closed form for P = 2);
-* **first order, k-means regions**: exact branch and bound over the Voronoi cells
-  (:mod:`pipeline.runtime.polytope`), bounded by each cell's bounding box;
-* **higher order**: a first-order start from every region's model linearised at the region's
-  centre, then projected Levenberg–Marquardt (:mod:`pipeline.runtime.higher_order`) inside the
-  region chosen by ``policy``: ``"tree"`` (the stored selector's pick, O(depth)),
-  ``"first_order"`` (the first-order solution's region) or ``"best"`` (the ``best_k`` regions
-  with the lowest first-order objective, keeping the best refined one). The selector is
-  grown on whole shape vectors, so under ``"tree"`` a partial goal (markers left out, zero
-  weights, a tip point) is answered as under ``"best"``.
+* **first order**: the model's own affine terms become an
+  :class:`~pipeline.runtime.problem.IKProblem`, solved exactly by the kernel
+  :mod:`pipeline.runtime.dispatch` picks (box regions, or k-means cells by branch and bound);
+* **higher order**: projected Levenberg–Marquardt (:mod:`pipeline.runtime.higher_order`)
+  inside the region chosen by ``policy``: ``"tree"`` (the stored selector's pick, O(depth)),
+  ``"first_order"`` (the region of the first-order solution of every region's polynomial
+  linearised at its centre) or ``"best"`` (the ``best_k`` regions with the lowest such
+  first-order objective, keeping the best refined one). The selector is grown on whole shape
+  vectors, so under ``"tree"`` a partial goal (markers left out, zero weights, a tip point)
+  is answered as under ``"best"``.
 
-Problems for goals that leave markers out (NaN) or carry weights are built on first use and
-cached; the cache is guarded by a lock, and all arrays are read-only, so a solver can be
-shared between threads.
+The first-order problems for goals that leave markers out (NaN) or carry weights are built on
+first use and kept in one cache, guarded by a lock; all arrays are read-only, so a solver can
+be shared between threads.
 
 numpy and the standard library only.
 """
@@ -25,45 +23,28 @@ numpy and the standard library only.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.errors import IKError
-from pipeline.runtime.first_order import (
-    FirstOrderProblem,
-    build_first_order,
-    solve_first_order,
-    solve_one,
-    solve_regions,
+from pipeline.runtime.dispatch import build_problem, solve, solve_one
+from pipeline.runtime.first_order import first_order_start, region_optima
+from pipeline.runtime.higher_order import (
+    MU0,
+    MU0_NEAR,
+    POLICIES,
+    poly_terms,
+    refine,
+    refine_batch,
 )
-from pipeline.runtime.higher_order import POLICIES, refine
 from pipeline.runtime.model import LocalPolyModel
-from pipeline.runtime.polytope import PolytopeRegions, solve_polytope_regions
+from pipeline.runtime.problem import IKProblem
 from pipeline.runtime.regions import RegionConstraints, region_constraints
+from pipeline.runtime.result import Solution
 
-__all__ = ["RawSolution", "ModelSolver"]
+__all__ = ["ModelSolver"]
 
 _CACHE_MAX = 64
-
-
-@dataclass(frozen=True, eq=False)
-class RawSolution:
-    """A solve's arrays before they become a result.
-
-    Attributes:
-        alpha: Motor positions [steps], shape (B, P).
-        region: Region per goal, shape (B,).
-        residual: s(α) − g [m] (0 where the weight is 0), shape (B, N).
-        objective: ½ Σ w (s(α) − g)² [m²], shape (B,).
-        converged: False where an iterative method stopped at its limit, shape (B,).
-    """
-
-    alpha: np.ndarray
-    region: np.ndarray
-    residual: np.ndarray
-    objective: np.ndarray
-    converged: np.ndarray
 
 
 class ModelSolver:
@@ -84,34 +65,38 @@ class ModelSolver:
         self.policy = policy
         self.best_k = max(1, int(best_k))
         self.constraints: RegionConstraints = region_constraints(model.partition)
+        k = self.constraints
         r = model.n_regions
         if model.order == 1:
             J, c = model.first_order_terms()
         else:  # linearise every region's polynomial at its centre
             idx = np.arange(r)
-            J = model.jacobian(self.constraints.interior, region=idx)  # (R, N, P)
-            c = model.predict(self.constraints.interior, region=idx) - np.einsum(
-                "rnp,rp->rn", J, self.constraints.interior
-            )
+            J = model.jacobian(k.interior, region=idx)  # (R, N, P)
+            c = model.predict(k.interior, region=idx) - np.einsum("rnp,rp->rn", J, k.interior)
         self.J, self.c = J, c
         for a in (self.J, self.c):
             a.setflags(write=False)
-        self._full = build_first_order(J, c, self.constraints.lo, self.constraints.hi)
-        self._ones = np.ones(J.shape[1])
-        self._ones.setflags(write=False)
-        k = self.constraints
-        self._regions = (
-            None if k.is_box else PolytopeRegions(J, c, k.A, k.b, k.lo, k.hi, k.interior)
-        )
-        self._problems: dict[bytes, FirstOrderProblem] = {}
+        self._polytope = None if k.is_box else (k.A, k.b, k.interior)
+        self._full = build_problem(J, c, k.lo, k.hi, polytope=self._polytope)
+        self._problems: dict[bytes, IKProblem] = {}
         self._lock = threading.Lock()
+        self.terms = poly_terms(model, k.lo, k.hi) if model.order > 1 else None
+        sel = model.selector
+        self._tree = (
+            None
+            if sel is None
+            else tuple(
+                a.tolist()
+                for a in (sel.feature, sel.threshold, sel.left, sel.right, sel.nan_left, sel.region)
+            )
+        )
 
     @property
     def exact(self) -> bool:
-        """True when solves are exact (first order, box or polytope regions)."""
+        """True when solves are exact (first-order models)."""
         return self.model.order == 1
 
-    def problem(self, weights: np.ndarray | None) -> FirstOrderProblem:
+    def problem(self, weights: np.ndarray | None) -> IKProblem:
         """The first-order problem for coordinate weights (N,) (zeros leave coordinates out; None: all ones)."""
         if weights is None or np.all(weights == 1.0):
             return self._full
@@ -119,9 +104,8 @@ class ModelSolver:
         with self._lock:
             hit = self._problems.get(key)
         if hit is None:
-            hit = build_first_order(
-                self.J, self.c, self.constraints.lo, self.constraints.hi, weights
-            )
+            k = self.constraints
+            hit = build_problem(self.J, self.c, k.lo, k.hi, weights, self._polytope)
             with self._lock:
                 if len(self._problems) >= _CACHE_MAX:
                     self._problems.clear()
@@ -132,93 +116,118 @@ class ModelSolver:
         self, goal: np.ndarray, weights: np.ndarray | None
     ) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
         """One checked goal (NaN replaced; weights (N,), None for all ones): (α, region, residual, objective, converged)."""
-        pb = self.problem(weights)
-        if self.model.order == 1 and self.constraints.is_box:
-            alpha, region, resid, obj = solve_one(pb, goal)
-            return alpha, region, resid, obj, True
-        if weights is None:
-            weights = self._ones
         if self.model.order == 1:
-            return self._polytope(goal, weights)
-        return self._higher(pb, goal, weights)
+            alpha, region, resid, obj, ok = solve_one(self.problem(weights), goal)
+            if weights is not None:
+                resid = np.where(weights > 0, resid, 0.0)
+            return alpha, region, resid, obj, ok
+        return self._higher(goal, weights)
 
-    def solve_many(self, goals: np.ndarray, weights: np.ndarray | None) -> RawSolution:
+    def solve_many(self, goals: np.ndarray, weights: np.ndarray | None) -> Solution:
         """Checked goals (B, N) with weights (B, N) (None: all ones); vectorised where the model allows."""
-        b = goals.shape[0]
-        if self.model.order == 1 and self.constraints.is_box:
-            if weights is None or np.all(weights == weights[0]):
-                s = solve_first_order(self.problem(None if weights is None else weights[0]), goals)
-                return RawSolution(
-                    s.alpha, s.region, s.residual, s.objective, np.ones(b, dtype=bool)
-                )
-            alpha = np.empty((b, self.J.shape[2]))
-            region = np.empty(b, dtype=np.int64)
-            resid = np.empty_like(goals)
-            obj = np.empty(b)
+        if weights is not None and np.all(weights == weights[0]):
+            weights = None if np.all(weights[0] == 1.0) else weights
+            if weights is not None and self.model.order == 1:
+                return solve(self.problem(weights[0]), goals)
+        if self.model.order == 1:
+            if weights is None:
+                return solve(self._full, goals)
             rows, inverse = np.unique(weights, axis=0, return_inverse=True)
+            parts: list[tuple[np.ndarray, Solution]] = []
             for k, w in enumerate(rows):
                 sel = np.flatnonzero(inverse.ravel() == k)
-                s = solve_first_order(self.problem(w), goals[sel])
-                alpha[sel], region[sel], resid[sel], obj[sel] = (
-                    s.alpha,
-                    s.region,
-                    s.residual,
-                    s.objective,
-                )
-            return RawSolution(alpha, region, resid, obj, np.ones(b, dtype=bool))
-        if weights is None:
-            weights = np.broadcast_to(self._ones, goals.shape)
-        parts = [self.solve_one(goals[i], weights[i]) for i in range(b)]
-        return RawSolution(
-            np.array([p[0] for p in parts]),
-            np.array([p[1] for p in parts], dtype=np.int64),
-            np.array([p[2] for p in parts]),
-            np.array([p[3] for p in parts]),
-            np.array([p[4] for p in parts], dtype=bool),
+                parts.append((sel, solve(self.problem(w), goals[sel])))
+            return _scatter(goals.shape[0], parts)
+        if self.policy == "tree" and self._polytope is None:
+            full = (
+                np.ones(goals.shape[0], dtype=bool) if weights is None else np.all(weights > 0, 1)
+            )
+            sel = np.flatnonzero(full)
+            rest = np.flatnonzero(~full)
+            parts = []
+            if sel.size:
+                regions = np.asarray(self.model.select_region(goals[sel]), dtype=np.int64)
+                w = None if weights is None else weights[sel]
+                g = goals[sel]
+                a0 = first_order_start(self.problem(None), regions, g)
+                parts.append((sel, refine_batch(self.terms, regions, g, w, a0)))
+            if rest.size:
+                parts.append((rest, self._loop(goals[rest], weights[rest])))
+            return _scatter(goals.shape[0], parts)
+        return self._loop(goals, weights)
+
+    def _loop(self, goals: np.ndarray, weights: np.ndarray | None) -> Solution:
+        return Solution.stack(
+            [
+                self.solve_one(goals[i], None if weights is None else weights[i])
+                for i in range(goals.shape[0])
+            ]
         )
 
-    def _polytope(
-        self, goal: np.ndarray, w: np.ndarray
-    ) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
-        sol = solve_polytope_regions(self._regions, goal, w, self.problem(w))
-        resid = self.J[sol.region] @ sol.alpha + self.c[sol.region] - goal
-        return sol.alpha, sol.region, np.where(w > 0, resid, 0.0), sol.objective, sol.converged
+    def _pick(self, goal: list) -> int:
+        feature, threshold, left, right, nan_left, region = self._tree
+        node = 0
+        while left[node] >= 0:
+            v = goal[feature[node]]
+            go_left = nan_left[node] if v != v else v <= threshold[node]
+            node = left[node] if go_left else right[node]
+        return region[node]
 
     def _higher(
-        self, pb: FirstOrderProblem, goal: np.ndarray, w: np.ndarray
+        self, goal: np.ndarray, w: np.ndarray | None
     ) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
-        starts, lin_obj = solve_regions(pb, goal)  # each region's first-order optimum, (R, P), (R,)
         policy = self.policy
-        if policy == "tree" and not np.all(w > 0):
+        if policy == "tree" and w is not None and not np.all(w > 0):
             # The selector was grown on whole shape vectors: a partial goal (some markers, a
-            # tip point) would walk it on missing features, so refine the best few regions.
+            # tip point) has no meaningful leaf, so refine the best first-order regions.
             policy = "best"
         if policy == "tree":
-            candidates = [int(self.model.select_region(goal))]
-        elif policy == "first_order":
-            candidates = [int(np.argmin(lin_obj))]
+            candidates = [self._pick(goal.tolist())]
         else:
-            candidates = [int(r) for r in np.argsort(lin_obj, kind="stable")[: self.best_k]]
+            _, lin_obj = region_optima(self.problem(w), goal)
+            if policy == "first_order":
+                candidates = [int(np.argmin(lin_obj))]
+            else:
+                candidates = [int(r) for r in np.argsort(lin_obj, kind="stable")[: self.best_k]]
         best = None
         for r in candidates:
-            out = self.refine_in(r, goal, w, starts[r])
+            out = self.refine_in(r, goal, w)
             if best is None or out[3] < best[3]:
                 best = out
         return best
 
     def refine_in(
-        self, r: int, goal: np.ndarray, w: np.ndarray, start: np.ndarray
+        self, r: int, goal: np.ndarray, w: np.ndarray | None, start: np.ndarray | None = None
     ) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
-        """Projected LM with region r's polynomial from ``start``: (α, r, residual, objective, converged)."""
-        m = self.model
-        k = self.constraints
-        shape = {"box": (k.lo[r], k.hi[r])} if k.is_box else {"polytope": k.polytope(r)}
-        out = refine(
-            lambda a: m.predict(a, region=r),
-            lambda a: m.jacobian(a, region=r),
-            goal,
-            start,
-            weights=w,
-            **shape,
-        )
-        return out.alpha, r, np.where(w > 0, out.residual, 0.0), out.objective, out.converged
+        """Projected LM with region r's polynomial: (α, r, residual, objective, converged).
+
+        Args:
+            r: The region.
+            goal: Checked goal [m], shape (N,) (zero where the weight is zero).
+            w: Weights, shape (N,), or None for all ones.
+            start: Starting motor positions [steps], shape (P,); default the region's centre.
+        """
+        poly = None if self._polytope is None else self.constraints.polytope(r)
+        if start is not None or poly is not None:
+            starts = [self.constraints.interior[r] if start is None else start]
+        else:  # the box centre and the first-order optimum there: two paths, keep the better
+            starts = [None, first_order_start(self.problem(w), np.array([r]), goal[None])[0]]
+        best = None
+        for a0, mu0 in zip(starts, (MU0, MU0_NEAR)[: len(starts)], strict=True):
+            out = refine(self.terms, r, goal, w, poly, a0, mu0)
+            if best is None or out[2] < best[2]:
+                best = out
+        alpha, resid, obj, ok = best
+        if w is not None:
+            resid = np.where(w > 0, resid, 0.0)
+        return alpha, r, resid, obj, ok
+
+
+def _scatter(b: int, parts: list[tuple[np.ndarray, Solution]]) -> Solution:
+    """One solution for B goals from solutions of row subsets."""
+    first = parts[0][1]
+    out = [np.empty((b, *a.shape[1:]), dtype=a.dtype) for a in first.fields()]
+    for rows, sol in parts:
+        for whole, piece in zip(out, sol.fields(), strict=True):
+            whole[rows] = piece
+    return Solution(*out)

@@ -18,19 +18,23 @@ is therefore the exact box optimum, with no branch. Every quantity before a clip
 the goal, so one matrix product gives them all, already scaled by √(S_i/2) and √(H_jj/2); the
 rest is about twenty element-wise operations on (B, 2R) arrays, the same for every goal.
 
-This is the fast path of :mod:`pipeline.runtime.first_order`. numpy and the standard library
-only.
+Here g is any parameter on which the linear term depends affinely (f = k − Mg); in IK it is
+the goal. :func:`box_qp_2` is the same closed form for one problem given by its entries, written
+once for Python floats and numpy arrays alike (Levenberg–Marquardt steps).
+
+numpy and the standard library only; nothing here knows about IK.
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 
-__all__ = ["PlaneTerms", "PlaneWork", "plane_terms", "solve_plane"]
+__all__ = ["PlaneTerms", "PlaneWork", "box_qp_2", "plane_terms", "solve_plane"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,3 +251,47 @@ def solve_plane(
     a_j = x[rows, col] * t.m_unscale[col]
     alpha = np.stack([np.where(second, a_j, a_i), np.where(second, a_i, a_j)], axis=1)
     return np.minimum(np.maximum(alpha, t.lo[region]), t.hi[region]), region
+
+
+def _clip_float(x: float, lo: float, hi: float) -> float:
+    return min(max(x, lo), hi)
+
+
+def _pick_float(c: bool, a: float, b: float) -> float:
+    return a if c else b
+
+
+def box_qp_2(
+    h00,
+    h01,
+    h11,
+    f0,
+    f1,
+    lo0,
+    hi0,
+    lo1,
+    hi1,
+    clip: Callable = _clip_float,
+    pick: Callable = _pick_float,
+):
+    """The exact minimiser of ½xᵀHx + fᵀx on the box [lo0, hi0] × [lo1, hi1], H positive definite.
+
+    Every argument is a Python float (the default ``clip`` and ``pick``) or, with
+    ``clip=np.clip`` and ``pick=np.where``, an array of one shape (a stack of problems).
+
+    Returns:
+        (x0, x1), floats or arrays.
+    """
+    det = h00 * h11 - h01 * h01
+    u0, u1 = (h01 * f1 - h11 * f0) / det, (h01 * f0 - h00 * f1) / det
+    # axis 0 clipped, axis 1 at its best along that line, then clipped; and the mirror case
+    a0 = clip(u0, lo0, hi0)
+    s1 = u1 - h01 / h11 * (a0 - u0)
+    a1 = clip(s1, lo1, hi1)
+    b1 = clip(u1, lo1, hi1)
+    s0 = u0 - h01 / h00 * (b1 - u1)
+    b0 = clip(s0, lo0, hi0)
+    va = (det / h11) * (a0 - u0) ** 2 + h11 * (a1 - s1) ** 2
+    vb = (det / h00) * (b1 - u1) ** 2 + h00 * (b0 - s0) ** 2
+    first = va <= vb
+    return pick(first, a0, b0), pick(first, a1, b1)

@@ -1,4 +1,4 @@
-"""Exact convex QPs over small polytopes, and first-order IK over polytope regions.
+"""Exact convex QPs over small polytopes by the primal active-set method.
 
 :func:`solve_polytope_qp` solves  min ½ xᵀHx + fᵀx  s.t.  A x ≤ b  (H symmetric PSD, the
 polytope bounded) by the primal active-set method (Nocedal & Wright, *Numerical
@@ -9,13 +9,8 @@ too. A feasible start is found by the same method on the phase-one problem
 min t s.t. A x − t ≤ b, t ≥ 0. Ties in the ratio test go to the lowest index (Bland's rule)
 against cycling at degenerate vertices, which Voronoi cells have.
 
-:func:`solve_polytope_regions` is first-order IK over regions given as polytopes (k-means
-Voronoi cells intersected with the motor box). It is exact by branch and bound: the box
-relaxation of every region (a box containing it) is solved vectorised by
-:mod:`pipeline.runtime.first_order`, which bounds each region's objective from below; regions
-are then solved exactly in order of that bound until the bound exceeds the best found.
-
-numpy and the standard library only.
+This is the runtime's one active-set method. numpy and the standard library only; nothing
+here knows about IK.
 """
 
 from __future__ import annotations
@@ -25,15 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.errors import IKError
-from pipeline.runtime.first_order import FirstOrderProblem, build_first_order, solve_regions
 
-__all__ = [
-    "PolytopeQPSolution",
-    "solve_polytope_qp",
-    "PolytopeRegions",
-    "PolytopeIKSolution",
-    "solve_polytope_regions",
-]
+__all__ = ["PolytopeQPSolution", "solve_polytope_qp"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,97 +151,3 @@ def solve_polytope_qp(
         x0 = y[:p]
     x, work, it2, ok = _active_set(H, f, A, b, np.asarray(x0, dtype=float), max_iter)
     return PolytopeQPSolution(x, float(0.5 * x @ H @ x + f @ x), tuple(work), iters + it2, ok)
-
-
-@dataclass(frozen=True, eq=False)
-class PolytopeRegions:
-    """First-order models over R polytope regions, with box relaxations for bounding.
-
-    Attributes:
-        J: Region Jacobians [m/step], shape (R, N, P).
-        c: Region offsets [m], shape (R, N).
-        A: Region constraints, shape (R, m, P): region r is {α : A_r α ≤ b_r}.
-        b: Region bounds, shape (R, m).
-        lo: Lower corner of a box containing region r [steps], shape (R, P).
-        hi: Upper corner of that box [steps], shape (R, P).
-        interior: A point inside each region (its k-means centre) [steps], shape (R, P).
-    """
-
-    J: np.ndarray
-    c: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    interior: np.ndarray
-
-    def __post_init__(self) -> None:
-        r, n, p = self.J.shape
-        m = self.A.shape[1]
-        want = {
-            "c": (r, n),
-            "A": (r, m, p),
-            "b": (r, m),
-            "lo": (r, p),
-            "hi": (r, p),
-            "interior": (r, p),
-        }
-        for name, shape in want.items():
-            if getattr(self, name).shape != shape:
-                raise ValueError(f"{name} must have shape {shape}, got {getattr(self, name).shape}")
-
-
-@dataclass(frozen=True, eq=False)
-class PolytopeIKSolution:
-    """Solution for one goal over polytope regions.
-
-    Attributes:
-        alpha: Optimal motor positions [steps], shape (P,).
-        objective: ½‖W^½(J α + c − g)‖² [m²].
-        region: Winning region.
-        solved: How many regions needed an exact polytope solve (the rest were pruned).
-        converged: False if some exact solve hit its iteration limit.
-    """
-
-    alpha: np.ndarray
-    objective: float
-    region: int
-    solved: int
-    converged: bool
-
-
-def solve_polytope_regions(
-    regions: PolytopeRegions,
-    goal: np.ndarray,
-    weights: np.ndarray | None = None,
-    relaxation: FirstOrderProblem | None = None,
-) -> PolytopeIKSolution:
-    """First-order IK over polytope regions for one goal, exact by branch and bound.
-
-    Args:
-        regions: The models and their regions.
-        goal: Goal shape [m], shape (N,), finite where the weight is non-zero.
-        weights: Coordinate weights ≥ 0, shape (N,); default ones.
-        relaxation: The same models over the regions' bounding boxes with these weights,
-            from :func:`~pipeline.runtime.first_order.build_first_order` (built here if None;
-            pass it to keep repeated solves fast).
-    """
-    r, n, p = regions.J.shape
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
-    g = np.where(w > 0, np.asarray(goal, dtype=float), 0.0)
-    relax = relaxation or build_first_order(regions.J, regions.c, regions.lo, regions.hi, w)
-    _, lower = solve_regions(relax, g)  # (R,): each region's box relaxation bounds it below
-    best, best_r, best_x, solved, ok = np.inf, -1, np.full(p, np.nan), 0, True
-    for k in np.argsort(lower, kind="stable"):
-        if lower[k] >= best:
-            break
-        H, M = relax.H[k], relax.M[k]
-        f = relax.k[k] - M @ g
-        sol = solve_polytope_qp(H, f, regions.A[k], regions.b[k], x0=regions.interior[k])
-        solved += 1
-        ok &= sol.converged
-        e = regions.J[k] @ sol.x + regions.c[k] - g
-        obj = 0.5 * float(e @ (w * e))
-        if obj < best:
-            best, best_r, best_x = obj, int(k), sol.x
-    return PolytopeIKSolution(best_x, best, best_r, solved, ok)
