@@ -89,47 +89,20 @@ def _quiet_stdout() -> Iterator[None]:
             os.close(saved)
 
 
+def _first_order_arrays(ik: IKBundle) -> tuple[np.ndarray, ...]:
+    """J (R, N, P), c (R, N), lo, hi (R, P) of a first-order box bundle, from its public model."""
+    J, c = ik.model.first_order_terms()
+    boxes = ik.model.partition.boxes
+    return J, c, boxes[..., 0], boxes[..., 1]
+
+
 def _osqp_loop(ik: IKBundle, goals: np.ndarray) -> tuple[float, np.ndarray]:
     """Per goal: every region's QP by OSQP (set up once per region, q updated), best kept."""
-    import osqp
-    from scipy import sparse
+    from tests.reference_ik import OSQPRegions
 
-    J, c = ik._solver.J, ik._solver.c
-    lo, hi = ik._solver.constraints.lo, ik._solver.constraints.hi
-    r, n, p = J.shape
-    solvers, scales = [], []
-    for k in range(r):
-        mid, half = 0.5 * (lo[k] + hi[k]), 0.5 * (hi[k] - lo[k])
-        Jz = J[k] * half  # α = mid + half z
-        H = Jz.T @ Jz
-        s = float(np.abs(H).max())
-        prob = osqp.OSQP()
-        prob.setup(
-            P=sparse.triu(sparse.csc_matrix(H / s), format="csc"),
-            q=np.zeros(p),
-            A=sparse.csc_matrix(np.eye(p)),
-            l=-np.ones(p),
-            u=np.ones(p),
-            eps_abs=1e-10,
-            eps_rel=1e-10,
-            polishing=True,
-            verbose=False,
-            max_iter=100_000,
-        )
-        solvers.append(prob)
-        scales.append((mid, half, Jz, s))
-    objs = []
+    loop = OSQPRegions(*_first_order_arrays(ik))
     t0 = time.perf_counter()
-    for g in goals:
-        best = np.inf
-        for k in range(r):
-            mid, half, Jz, s = scales[k]
-            e0 = J[k] @ mid + c[k] - g
-            solvers[k].update(q=Jz.T @ e0 / s)
-            res = solvers[k].solve(raise_error=False)
-            e = Jz @ res.x + e0
-            best = min(best, 0.5 * float(e @ e))
-        objs.append(best)
+    objs = [loop.best_objective(g) for g in goals]
     return (time.perf_counter() - t0) / len(goals) * 1e6, np.array(objs)
 
 
@@ -184,19 +157,10 @@ def _scipy_minimize(model, goals: np.ndarray, lower: np.ndarray, upper: np.ndarr
 
 
 def _reference_objectives(ik: IKBundle, goals: np.ndarray) -> np.ndarray:
-    from scipy.optimize import lsq_linear
+    from tests.reference_ik import bvls_regions
 
-    J, c = ik._solver.J, ik._solver.c
-    lo, hi = ik._solver.constraints.lo, ik._solver.constraints.hi
-    out = []
-    for g in goals:
-        best = np.inf
-        for k in range(J.shape[0]):
-            res = lsq_linear(J[k], g - c[k], bounds=(lo[k], hi[k]), method="bvls", tol=1e-15)
-            e = J[k] @ res.x + c[k] - g
-            best = min(best, 0.5 * float(e @ e))
-        out.append(best)
-    return np.array(out)
+    arrays = _first_order_arrays(ik)
+    return np.array([bvls_regions(*arrays, g)[1] for g in goals])
 
 
 def _row(name: str, value: str, target: str) -> None:
@@ -304,7 +268,7 @@ def bench_tree_pick(table: tuple[np.ndarray, np.ndarray]) -> None:
         tree = IKBundle.load(Path(tmp) / "m.npz", policy="tree")
         first = IKBundle.load(Path(tmp) / "m.npz", policy="first_order")
         best = IKBundle.load(Path(tmp) / "m.npz", policy="best")
-        best._solver.best_k = model.n_regions
+        best._solver.best_k = model.n_regions  # every region: the reference
     rng = np.random.default_rng(1)
     goals = model.predict(rng.uniform(data.lower, data.upper, (60 if QUICK else 300, 2)))
     print(
@@ -319,6 +283,244 @@ def bench_tree_pick(table: tuple[np.ndarray, np.ndarray]) -> None:
         rb, rt = best.solve(g), tree.solve(g)
         hits += rt.objective <= rb.objective + 1e-15
     _row("tree's pick is the best region", f"{hits / len(goals):.0%} of goals", "(reported)")
+
+
+def _bundle(model, folder: Path, name: str) -> IKBundle:
+    from pipeline.export import export_bundle
+
+    model.save(folder / f"{name}.model.npz")
+    export_bundle(folder / f"{name}.model.npz", folder / f"{name}.npz")
+    return IKBundle.load(folder / f"{name}.npz")
+
+
+def _cpu_us_blocks(cases: dict, blocks: int = 5) -> dict:
+    """Median thread-CPU time per single solve [µs] of each (bundle, goals) case, measured in
+    alternating blocks so that a burst of load hits every case alike."""
+    out: dict = {k: [] for k in cases}
+    for b in range(blocks):
+        for k, (ik, goals) in cases.items():
+            part = goals[b::blocks]
+            out[k].append(_cpu_median_us(ik.solve, part))
+    return {k: float(np.median(v)) for k, v in out.items()}
+
+
+def _batch_rate(ik: IKBundle, goals: np.ndarray, total: int) -> float:
+    """solve_batch throughput [goals per thread-CPU second], median of three runs."""
+    batch = np.tile(goals, (max(1, total // len(goals)), 1))[:total]
+    ik.solve_batch(batch[:100])
+    runs = []
+    for _ in range(3):
+        c0 = time.thread_time()
+        ik.solve_batch(batch)
+        runs.append(time.thread_time() - c0)
+    return len(batch) / float(np.median(runs))
+
+
+def bench_motors() -> None:
+    """First-order bundles of P = 2, 3, 4 motors with the same number of regions."""
+    from pipeline.models.fit import FitConfig, FitData, fit_model
+    from tests.problems import finger_shape
+
+    regions, n_goals = 40, (600 if QUICK else 3000)
+    print(
+        f"\n[motors] simulated P-tendon finger (tests/problems.py), first-order tree, {regions} "
+        f"regions each, fitted on 3000 samples; {n_goals} goals (prediction + 1 mm noise)"
+    )
+    cases = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for p in (2, 3, 4):
+            rng = np.random.default_rng(p)
+            alpha = rng.uniform(0.0, 1000.0, (3000, p))
+            shapes = finger_shape(alpha, p)
+            data = FitData(alpha, shapes, shapes[0], np.zeros(p), np.full(p, 1000.0), np.arange(3))
+            model = fit_model(data, FitConfig(order=1, partition="tree", regions=regions))
+            ik = _bundle(model, Path(tmp), f"p{p}")
+            goals = ik.predict(rng.uniform(0.0, 1000.0, (n_goals, p)))
+            goals += rng.normal(scale=1e-3, size=goals.shape)
+            for g in goals[:100]:
+                ik.solve(g)
+            cases[p] = (ik, goals)
+    single = _cpu_us_blocks(cases)
+    rates = {
+        p: _batch_rate(ik, goals, 20_000 if QUICK else 100_000) for p, (ik, goals) in cases.items()
+    }
+    for p, (ik, _) in cases.items():
+        kernel = ik._solver._full.kernel
+        target = {2: "", 3: "≤ 3× P = 2", 4: "≤ 6× P = 2"}[p]
+        _row(
+            f"P = {p} ({kernel}): single solve, thread CPU",
+            f"{single[p]:.1f} µs = {single[p] / single[2]:.2f}× P = 2",
+            target,
+        )
+        _row(
+            "  solve_batch, per thread CPU second",
+            f"{rates[p]:,.0f} goals/s = {rates[2] / rates[p]:.2f}× slower",
+            target,
+        )
+    n_ref = 30 if QUICK else 150
+    for p, (ik, goals) in cases.items():
+        ref = _reference_objectives(ik, goals[:n_ref])
+        ours = np.array([ik.solve(g).objective for g in goals[:n_ref]])
+        _row(
+            f"P = {p}: objective vs BVLS in every region, max rel.",
+            f"{np.max(np.abs(ours - ref) / ref):.1e}",
+            "≤ 1e-9",
+        )
+
+
+def bench_higher_order(table: tuple[np.ndarray, np.ndarray]) -> None:
+    """Orders 2..5 with the tree selector against the first-order bundle of the same table."""
+    from scipy.optimize import least_squares
+
+    from pipeline.models.fit import FitConfig, FitData, fit_model
+
+    alpha, shapes = table
+    data = FitData(alpha, shapes, shapes[0], alpha.min(axis=0), alpha.max(axis=0), np.arange(3))
+    n_goals = 200 if QUICK else 1000
+    rng = np.random.default_rng(7)
+    cases, models = {}, {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for order in (1, 2, 3, 4, 5):
+            cfg = FitConfig(order=order, partition="tree", regions=40 if order == 1 else 9)
+            models[order] = fit_model(data, cfg)
+            cases[order] = _bundle(models[order], Path(tmp), f"o{order}")
+    goals = cases[1].predict(rng.uniform(data.lower, data.upper, (n_goals, 2)))
+    goals += rng.normal(scale=1e-3, size=goals.shape)
+    for ik in cases.values():
+        for g in goals[:50]:
+            ik.solve(g)
+    print(
+        f"\n[higher order] finger data: first-order tree (40 regions) against trees of 9 regions "
+        f"with the selector, orders 2-5; {n_goals} goals"
+    )
+    single = _cpu_us_blocks({k: (ik, goals) for k, ik in cases.items()})
+    n_ls = 30 if QUICK else 150
+    for order, ik in cases.items():
+        if order == 1:
+            _row("order 1 (numpy, exact): single solve, thread CPU", f"{single[1]:.1f} µs", "")
+            continue
+        _row(
+            f"order {order}, tree selector: single solve, thread CPU",
+            f"{single[order]:.1f} µs = {single[order] / single[1]:.1f}× order 1",
+            "≤ 10×",
+        )
+        model, boxes, worse = models[order], models[order].partition.boxes, []
+        for g in goals[:n_ls]:
+            res = ik.solve(g)
+            lo, hi = boxes[res.region, :, 0], boxes[res.region, :, 1]
+            ref = least_squares(
+                lambda a, r=res.region, g=g, m=model: m.predict(a, region=r) - g,
+                0.5 * (lo + hi),
+                jac=lambda a, r=res.region, m=model: m.jacobian(a, region=r),
+                bounds=(lo, hi),
+                method="trf",
+                xtol=1e-15,
+                ftol=1e-15,
+                gtol=1e-15,
+            )
+            worse.append((res.objective - ref.cost) / ref.cost)
+        worse = np.array(worse)
+        _row(
+            "  vs least_squares (trf) from the region centre",
+            f"{np.mean(worse <= 1e-6):.1%} within 1e-6 or better (worst {worse.max():+.1e})",
+            "within 1e-6 or better",
+        )
+        _row(
+            "  solve_batch, per thread CPU second",
+            f"{_batch_rate(ik, goals, 2000 if QUICK else 10_000):,.0f} goals/s",
+            "vectorised",
+        )
+
+
+BEFORE = "968c7d7"
+"""main just before the runtime restructure (issue #18): the 'before' of bench_before_after."""
+
+_MEASURE = r"""
+import json, sys, time
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from pipeline.runtime import IKBundle
+ik = IKBundle.load(sys.argv[2])
+goals = np.load(sys.argv[3])
+for g in goals[:200]:
+    ik.solve(g)
+times = []
+for g in goals:
+    t0 = time.thread_time_ns(); ik.solve(g); times.append(time.thread_time_ns() - t0)
+batch = np.tile(goals, (int(sys.argv[4]) // len(goals), 1))
+ik.solve_batch(batch[:1000])
+runs = []
+for _ in range(3):
+    c0 = time.thread_time(); ik.solve_batch(batch); runs.append(time.thread_time() - c0)
+print(json.dumps({"single_us": float(np.median(times)) / 1e3, "rate": len(batch) / float(np.median(runs))}))
+"""
+
+
+def bench_before_after(finger: tuple[np.ndarray, np.ndarray]) -> None:
+    """P = 2 single latency and batch throughput: this tree against main before #18."""
+    import json
+    import subprocess
+
+    from pipeline.models.fit import FitConfig, FitData, fit_model
+
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "before"
+        old.mkdir()
+        try:
+            archive = subprocess.run(
+                ["git", "-C", str(ROOT), "archive", BEFORE, "pipeline"],
+                capture_output=True,
+                check=True,
+            ).stdout
+        except (OSError, subprocess.CalledProcessError):
+            print(f"\n[before/after] commit {BEFORE} not in this checkout's history (skipped)")
+            return
+        subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+        alpha, shapes = finger
+        data = FitData(alpha, shapes, shapes[0], alpha.min(axis=0), alpha.max(axis=0), np.arange(3))
+        ik = _bundle(
+            fit_model(data, FitConfig(order=1, partition="tree", regions=40)), Path(tmp), "f"
+        )
+        rng = np.random.default_rng(3)
+        goals = ik.predict(rng.uniform(data.lower, data.upper, (1000 if QUICK else 3000, 2)))
+        np.save(Path(tmp) / "goals.npy", goals + rng.normal(scale=1e-3, size=goals.shape))
+        total = "30000" if QUICK else "300000"
+        runs: dict[str, list] = {"before": [], "after": []}
+        for _ in range(2 if QUICK else 3):
+            for name, root in (("before", old), ("after", ROOT)):
+                out = subprocess.run(
+                    [
+                        sys.executable,
+                        "-c",
+                        _MEASURE,
+                        str(root),
+                        str(Path(tmp) / "f.npz"),
+                        str(Path(tmp) / "goals.npy"),
+                        total,
+                    ],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                )
+                runs[name].append(json.loads(out.stdout))
+    print(
+        f"\n[before/after] finger data, first-order tree, 40 regions, P = 2: main at {BEFORE} against this tree, alternating runs"
+    )
+    med = {
+        k: {f: float(np.median([r[f] for r in v])) for f in ("single_us", "rate")}
+        for k, v in runs.items()
+    }
+    b, a = med["before"], med["after"]
+    _row(
+        "single solve, thread CPU: before / after",
+        f"{b['single_us']:.1f} / {a['single_us']:.1f} µs",
+        "after ≤ before",
+    )
+    _row(
+        "solve_batch per CPU second: before / after",
+        f"{b['rate']:,.0f} / {a['rate']:,.0f}",
+        "after ≥ before",
+    )
 
 
 def _numpy_call_us() -> float:
@@ -396,6 +598,9 @@ def main() -> None:
             bench_case("finger data", finger_bundle, finger)
     if finger is not None:
         bench_tree_pick(finger)
+        bench_before_after(finger)
+        bench_higher_order(finger)
+    bench_motors()
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ def random_polytope(
     return jr.T @ jr, 3.0 * rng.normal(size=p), A, b
 
 
-def _finger_shape(alpha: np.ndarray, p: int) -> np.ndarray:
+def finger_shape(alpha: np.ndarray, p: int) -> np.ndarray:
     """A smooth P-tendon finger, (B, 9) [m]: 3 markers bend towards each tendon's side, shorten
     and twist about the base axis (four independent effects, so four tendons are not redundant)."""
     z = alpha / 1000.0
@@ -82,16 +82,16 @@ def smooth_regions(p: int, r: int = 8, count: int = 1500, seed: int = 0) -> dict
     h = 1e-3
     J = np.stack(
         [
-            (_finger_shape(mid + h * e, p) - _finger_shape(mid - h * e, p)) / (2 * h)
+            (finger_shape(mid + h * e, p) - finger_shape(mid - h * e, p)) / (2 * h)
             for e in np.eye(p)
         ],
         axis=-1,
     )  # (R, 9, P)
-    c = _finger_shape(mid, p) - np.einsum("rnp,rp->rn", J, mid)
+    c = finger_shape(mid, p) - np.einsum("rnp,rp->rn", J, mid)
     alpha = rng.uniform(0, 1000, (count, p))
-    goals = _finger_shape(alpha, p) + rng.normal(scale=1e-3, size=(count, 9))
+    goals = finger_shape(alpha, p) + rng.normal(scale=1e-3, size=(count, 9))
     far = rng.random(count) < 0.1
     goals[far] += rng.normal(scale=0.05, size=(far.sum(), 9))
     corner = rng.random(count) < 0.1
-    goals[corner] = _finger_shape(1000.0 * rng.integers(0, 2, (corner.sum(), p)), p)
+    goals[corner] = finger_shape(1000.0 * rng.integers(0, 2, (corner.sum(), p)), p)
     return {"J": J, "c": c, "lo": lo, "hi": hi, "goals": goals}

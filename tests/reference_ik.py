@@ -160,3 +160,47 @@ def bvls_regions(
         objs.append(0.5 * e @ (w * e))
     k = int(np.argmin(objs))
     return xs[k], objs[k], k, np.array(objs)
+
+
+class OSQPRegions:
+    """OSQP set up once per box region, each goal only updating the linear term: the fastest
+    way to run OSQP over the regions, for timing against (the benchmark's baseline)."""
+
+    def __init__(self, J: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        import osqp
+        from scipy import sparse
+
+        self.J, self.c = J, c
+        r, _, p = J.shape
+        self.solvers, self.scales = [], []
+        for k in range(r):
+            mid, half = 0.5 * (lo[k] + hi[k]), 0.5 * (hi[k] - lo[k])
+            Jz = J[k] * half  # α = mid + half z
+            H = Jz.T @ Jz
+            s = float(np.abs(H).max())
+            prob = osqp.OSQP()
+            prob.setup(
+                P=sparse.triu(sparse.csc_matrix(H / s), format="csc"),
+                q=np.zeros(p),
+                A=sparse.csc_matrix(np.eye(p)),
+                l=-np.ones(p),
+                u=np.ones(p),
+                eps_abs=1e-10,
+                eps_rel=1e-10,
+                polishing=True,
+                verbose=False,
+                max_iter=100_000,
+            )
+            self.solvers.append(prob)
+            self.scales.append((mid, Jz, s))
+
+    def best_objective(self, goal: np.ndarray) -> float:
+        """The lowest region objective ½‖J α + c − g‖² [m²] for one goal (N,)."""
+        best = np.inf
+        for k, (mid, Jz, s) in enumerate(self.scales):
+            e0 = self.J[k] @ mid + self.c[k] - goal
+            self.solvers[k].update(q=Jz.T @ e0 / s)
+            res = self.solvers[k].solve(raise_error=False)
+            e = Jz @ res.x + e0
+            best = min(best, 0.5 * float(e @ e))
+        return best
