@@ -15,7 +15,7 @@ import numpy as np
 
 from pipeline.errors import FitError
 
-__all__ = ["solve_region", "press"]
+__all__ = ["solve_region", "press", "press_many"]
 
 
 def _solve(x: np.ndarray, y: np.ndarray, ridge: float) -> tuple[np.ndarray, int]:
@@ -94,3 +94,32 @@ def press(x: np.ndarray, u: np.ndarray, ridge: float = 0.0) -> float:
         return float("inf")
     resid = u - x @ (inv @ (x.T @ u))
     return float(((resid / (1.0 - h)[:, None]) ** 2).sum())
+
+
+def press_many(x: np.ndarray, u: np.ndarray, rows: np.ndarray, ridge: float = 0.0) -> np.ndarray:
+    """:func:`press` of C fits at once, fit c using the samples ``rows[c]`` (batched, same values).
+
+    Args:
+        x: Monomials of every sample in each fit's own coordinates, shape (C, n, T).
+        u: Displacements [m], shape (n, N); rows with any NaN are ignored.
+        rows: Which samples each fit uses, shape (C, n), bool.
+        ridge: Ridge weight λ >= 0.
+
+    Returns:
+        PRESS [m²] of each fit, shape (C,) (inf where :func:`press` gives inf).
+    """
+    c_count, _, t = x.shape
+    rows = rows & np.isfinite(u).all(axis=1)[None, :]  # (C, n)
+    u0 = np.where(np.isfinite(u), u, 0.0)
+    xm = x * rows[:, :, None]
+    penalty = np.full(t, ridge)
+    penalty[0] = 0.0
+    inv = np.linalg.pinv(np.einsum("cit,cis->cts", xm, xm) + np.diag(penalty))  # (C, T, T)
+    h = np.einsum("cit,cts,cis->ci", x, inv, x)  # (C, n)
+    coef = inv @ np.einsum("cit,in->ctn", xm, u0)  # (C, T, N)
+    resid = u0[None] - x @ coef  # (C, n, N)
+    denom = np.where(rows, 1.0 - h, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):  # leverage 1: inf below anyway
+        score = (((resid / denom[:, :, None]) ** 2) * rows[:, :, None]).sum(axis=(1, 2))
+    bad = (rows & (h > 1.0 - 1e-9)).any(axis=1) | (rows.sum(axis=1) <= t)
+    return np.where(bad, np.inf, score)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.models.regression import press
+from pipeline.models.regression import press, press_many
 from pipeline.runtime.model import monomials
 from pipeline.runtime.partition import Partition
 
@@ -91,7 +91,10 @@ def _best_split(
     min_leaf: int,
     ridge: float,
 ) -> tuple[float, int, float]:
-    """(children's PRESS, motor, threshold) of a leaf's best split; (inf, -1, 0) if none."""
+    """(children's PRESS, motor, threshold) of a leaf's best split; (inf, -1, 0) if none.
+
+    Every threshold of a motor is scored in one batched :func:`press_many` call per side.
+    """
     order = int(exponents.sum(axis=1).max())
     best = (float("inf"), -1, 0.0)
     for p in range(alpha.shape[1]):
@@ -102,17 +105,27 @@ def _best_split(
         cut = np.arange(order, mids.shape[0] - order)  # k + 1 distinct values on each side
         if cut.shape[0] > _MAX_CANDIDATES:
             cut = cut[np.linspace(0, cut.shape[0] - 1, _MAX_CANDIDATES).round().astype(int)]
-        for thr in mids[cut]:
-            go_left = alpha[:, p] <= thr
-            if min(go_left.sum(), (~go_left).sum()) < min_leaf:
-                continue
-            lbox, rbox = box.copy(), box.copy()
-            lbox[p, 1] = rbox[p, 0] = thr
-            score = press(
-                _box_features(alpha[go_left], lbox, exponents), u[go_left], ridge
-            ) + press(_box_features(alpha[~go_left], rbox, exponents), u[~go_left], ridge)
-            if score < best[0]:
-                best = (score, p, float(thr))
+        thresholds = mids[cut]
+        go_left = alpha[None, :, p] <= thresholds[:, None]  # (C, n)
+        n_left = go_left.sum(axis=1)
+        keep = np.minimum(n_left, alpha.shape[0] - n_left) >= min_leaf
+        if not keep.any():
+            continue
+        thresholds, go_left = thresholds[keep], go_left[keep]
+        score = np.zeros(thresholds.shape[0])
+        for side, rows in ((1, go_left), (0, ~go_left)):
+            boxes = np.repeat(box[None], thresholds.shape[0], axis=0)  # (C, P, 2)
+            boxes[:, p, side] = thresholds
+            centre = boxes.mean(axis=2)  # (C, P)
+            half = np.where(
+                boxes[:, :, 1] > boxes[:, :, 0], (boxes[:, :, 1] - boxes[:, :, 0]) / 2, 1.0
+            )
+            z = (alpha[None] - centre[:, None]) / half[:, None]  # (C, n, P)
+            x = monomials(z.reshape(-1, z.shape[2]), exponents).reshape(z.shape[0], z.shape[1], -1)
+            score += press_many(x, u, rows, ridge)
+        i = int(np.argmin(score))  # the first of equal scores, as the scalar loop kept
+        if score[i] < best[0]:
+            best = (float(score[i]), p, float(thresholds[i]))
     return best
 
 
