@@ -6,10 +6,12 @@ picklable value handed to a pure, top-level function. :func:`map_tasks` runs the
 scheduling. One worker (or one task) runs inline, without a pool. Each worker limits BLAS to
 one thread, so W workers use W cores. Given a :class:`~pipeline.cluster.ClusterConfig`, the
 same tasks run on a Dask cluster instead (:mod:`pipeline.cluster`), with the same results.
+Tasks run inline also limit BLAS to one thread, so one worker gives the same bits as two.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -33,12 +35,17 @@ def resolve_workers(workers: int) -> int:
     return workers or os.cpu_count() or 1
 
 
-def _single_threaded_blas() -> None:
+def _single_threaded_blas() -> Any:
+    """Limit BLAS to one thread (until the returned limiter's ``restore_original_limits``).
+
+    Inline tasks run under it too: a multi-threaded BLAS sums in another order, and the last
+    bits of a spline or Gaussian-process fit would then depend on the number of workers.
+    """
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
-        return
-    threadpool_limits(1)
+        return contextlib.nullcontext()
+    return threadpool_limits(1)
 
 
 def map_tasks(
@@ -69,10 +76,11 @@ def map_tasks(
     n = resolve_workers(workers)
     if n == 1 or len(tasks) <= 1:
         out = []
-        for i, task in enumerate(tasks):
-            out.append(fn(task))
-            if progress:
-                progress(i + 1)
+        with _single_threaded_blas():
+            for i, task in enumerate(tasks):
+                out.append(fn(task))
+                if progress:
+                    progress(i + 1)
         return out
     results: list[Any] = [None] * len(tasks)
     with ProcessPoolExecutor(
