@@ -225,3 +225,20 @@ def test_neighbour_borrowing_rescues_starved_regions():
         )
         model = fit_model(data, cfg)
         assert np.abs(model.predict(alpha) - shapes).max() < 1e-9
+
+
+def test_batched_press_equals_the_scalar_press_of_each_subset():
+    """press_many over C row subsets gives press of each subset (NaN rows and tiny subsets included)."""
+    from pipeline.models.regression import press, press_many
+
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(4, 40, 3))
+    u = rng.normal(size=(40, 6))
+    u[3, 2] = np.nan
+    rows = rng.random((4, 40)) < 0.5
+    rows[3] = False
+    rows[3, :3] = True  # 3 samples for 3 coefficients: inf
+    got = press_many(x, u, rows, ridge=0.1)
+    want = [press(x[c][rows[c]], u[rows[c]], ridge=0.1) for c in range(4)]
+    assert np.isinf(got[3]) and np.isinf(want[3])
+    assert np.allclose(got[:3], want[:3], rtol=1e-10)
