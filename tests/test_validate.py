@@ -43,18 +43,23 @@ def test_goal_from_the_models_own_prediction_returns_alpha0(partition, order):
 
 
 def _small_study(**kw):
+    """Local models fitted to the samples only, unless ``kw`` adds targets and peers."""
     return StudyConfig(
-        folds=3,
-        orders=(1, 2),
-        partitions=("grid", "kmeans", "tree"),
-        regions=(1, 4),
-        ik_samples_iterative=3,
-        **kw,
+        **{
+            "folds": 3,
+            "orders": (1, 2),
+            "partitions": ("grid", "kmeans", "tree"),
+            "regions": (1, 4),
+            "ik_samples_iterative": 3,
+            "targets": ("samples",),
+            "peers": (),
+            **kw,
+        }
     )
 
 
 def test_cross_validation_is_deterministic_for_a_seed():
-    """The same seed gives the same scores, inline or on two workers; another seed differs."""
+    """The same seed gives the same scores (peers and spline-fitted regions too), inline or on two workers; another seed differs."""
     alpha = grid_alpha(15, 11)
     shapes = polynomial_shapes(alpha, 3) + np.random.default_rng(0).normal(
         scale=1e-4, size=(165, 6)
@@ -62,12 +67,15 @@ def test_cross_validation_is_deterministic_for_a_seed():
     data = data_for(alpha, shapes)
 
     def scores(result):
-        return [{k: v for k, v in r.items() if k not in TIMING} for r in result.rows]
+        rows = result.rows + result.peers
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
-    a = run_study(data, _small_study(), workers=1)
-    b = run_study(data, _small_study(), workers=2)
-    c = run_study(data, _small_study(seed=1), workers=1)
-    assert scores(a) == scores(b) and len(a.rows) == 3 * 3 * 2 * 2
+    every = {"targets": ("samples", "spline"), "peers": ("rbf", "gp")}
+    a = run_study(data, _small_study(**every), workers=1)
+    b = run_study(data, _small_study(**every), workers=2)
+    c = run_study(data, _small_study(seed=1, **every), workers=1)
+    assert scores(a) == scores(b) and len(a.rows) == 3 * 3 * 2 * 2 + 3 * 2 * 2
+    assert len(a.peers) == 3 * 2
     assert scores(a) != scores(c)
 
 

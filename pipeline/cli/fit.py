@@ -46,6 +46,13 @@ def fit(
     regions: Annotated[
         str, typer.Option("--regions", help="Number of regions R, or a grid AxB.")
     ] = "1",
+    target: Annotated[
+        str,
+        typer.Option(
+            "--target",
+            help="Fit the regions to the samples, or to a thin-plate spline of them (spline).",
+        ),
+    ] = "samples",
 ) -> None:
     """Fit local polynomial models over a partition of the motor box ([fit] in params.toml)."""
     from pipeline.models.artifact import config_from_params, fit_file
@@ -54,13 +61,14 @@ def fit(
     fit_params = section(_common.params(), "fit")
     count, shape = parse_regions(regions)
     config = config_from_params(
-        fit_params, order=order, partition=partition, regions=count, grid_shape=shape
+        fit_params, order=order, partition=partition, regions=count, grid_shape=shape, target=target
     )
     result = fit_file(table, out, config, fit_params)
     _common.echo_outcome(
         out,
         result.up_to_date,
         f"{result.regions} regions, order {result.order}",
-        f"wrote {out}: {partition}, {result.regions} regions, order {result.order}, "
+        f"wrote {out}: {partition}, {result.regions} regions, order {result.order}"
+        f"{', fitted to the spline' if target == 'spline' else ''}, "
         f"training RMS {result.train_rms_mm:.3f} mm per marker",
     )

@@ -96,7 +96,8 @@ def validate(
     )
     orders = ", ".join(map(str, s.select_orders))
     typer.echo(
-        f"selected from order(s) {orders}: {b['partition']}, order {b['order']}, {b['regions']} regions — forward "
+        f"selected from order(s) {orders}: {b['partition']}, order {b['order']}, {b['regions']} regions"
+        f"{', fitted to the spline' if b['target'] == 'spline' else ''} — forward "
         f"{b['mean']['forward_mean_mm']:.3f} mm, IK {b['mean']['ik_alpha_error']:.2f} steps"
     )
     if s.best_any_order is not b:
@@ -114,3 +115,18 @@ def validate(
     for name, cross in s.crossover.items():
         reach = f"{cross['regions']} regions" if cross else "not reached"
         typer.echo(f"first-order {name} reaches it at: {reach}")
+    if s.best_peer is not None:
+        peers = ", ".join(
+            f"{c['partition']} {c['mean']['forward_mean_mm']:.3f} mm" for c in s.peers
+        )
+        ref = s.best_peer["mean"]["forward_mean_mm"]
+        gap = b["mean"]["forward_mean_mm"] - ref
+        typer.echo(
+            f"peers (forward error, same folds): {peers}; the selection is "
+            + (
+                f"ahead of the best ({s.best_peer['partition']}) by {-gap:.3f} mm"
+                if gap <= 0
+                else f"behind the best ({s.best_peer['partition']}) by {gap:.3f} mm "
+                f"({100 * gap / ref:.1f} %)"
+            )
+        )

@@ -4,10 +4,12 @@ The fitted model itself, :class:`pipeline.runtime.model.LocalPolyModel`, lives i
 numpy-only runtime; this package may use scipy and scikit-learn.
 """
 
+from pipeline.models.distil import dense_grid, distil_data
 from pipeline.models.features import monomial_exponents, n_terms
 from pipeline.models.fit import (
     BORROW,
     PARTITIONS,
+    TARGETS,
     FitConfig,
     FitData,
     build_partition,
@@ -21,10 +23,13 @@ from pipeline.models.tree import TreeGrowth, grow_tree
 __all__ = [
     "BORROW",
     "PARTITIONS",
+    "TARGETS",
     "FitConfig",
     "FitData",
     "TreeGrowth",
     "build_partition",
+    "dense_grid",
+    "distil_data",
     "fit_model",
     "fit_on_partition",
     "grid_partition",

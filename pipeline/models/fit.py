@@ -9,6 +9,9 @@ sample within ``margin`` of the region in normalised α, ∞-norm outside a box 
 distance beyond the nearest centre for k-means). Each region's polynomial is expressed in
 that region's own normalised coordinates (its box, or for k-means the bounding box of its
 samples); see :mod:`pipeline.runtime.model`.
+
+With ``target = "spline"`` the regions are fitted not to the samples but to a thin-plate
+spline's predictions on a dense grid (:mod:`pipeline.models.distil`); the model is the same kind.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import FitError
+from pipeline.models.distil import distil_data
 from pipeline.models.features import monomial_exponents
 from pipeline.models.partitions import grid_partition, grid_shape_for, kmeans_partition
 from pipeline.models.regression import solve_region
@@ -32,6 +36,7 @@ from pipeline.table import ShapeTable
 __all__ = [
     "PARTITIONS",
     "BORROW",
+    "TARGETS",
     "FitConfig",
     "FitData",
     "build_partition",
@@ -42,6 +47,7 @@ __all__ = [
 
 PARTITIONS = ("grid", "kmeans", "tree")
 BORROW = ("none", "nearest", "margin")
+TARGETS = ("samples", "spline")
 
 
 @dataclass(frozen=True)
@@ -59,6 +65,8 @@ class FitConfig:
         seed: Seed of k-means and of the selector tree.
         selector: Fit the shape → region selector tree (when R > 1).
         min_leaf: Fewest samples per ``tree`` leaf; 0 means T + 1 (T coefficients).
+        target: What the regions are fitted to: ``samples``, or ``spline`` (a thin-plate
+            spline's predictions on a dense grid, :mod:`pipeline.models.distil`).
     """
 
     order: int = 1
@@ -71,6 +79,7 @@ class FitConfig:
     seed: int = 0
     selector: bool = True
     min_leaf: int = 0
+    target: str = "samples"
 
     def __post_init__(self) -> None:
         if self.partition not in PARTITIONS:
@@ -89,6 +98,8 @@ class FitConfig:
             raise FitError("ridge, margin and min_leaf must be >= 0")
         if self.borrow not in BORROW:
             raise FitError(f"unknown borrowing {self.borrow!r}; use one of {', '.join(BORROW)}")
+        if self.target not in TARGETS:
+            raise FitError(f"unknown fit target {self.target!r}; use one of {', '.join(TARGETS)}")
 
     def to_json(self) -> dict[str, Any]:
         """The configuration as JSON-ready values."""
@@ -261,5 +272,7 @@ def fit_on_partition(data: FitData, config: FitConfig, partition: Partition) -> 
 
 
 def fit_model(data: FitData, config: FitConfig) -> LocalPolyModel:
-    """Build the partition ``config`` asks for and fit it."""
+    """Build the partition ``config`` asks for and fit it (to the spline, for that target)."""
+    if config.target == "spline":
+        data = distil_data(data, config.seed)
     return fit_on_partition(data, config, build_partition(data, config))

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from pipeline.models.fit import FitConfig
+from pipeline.errors import ConfigError
+from pipeline.models.fit import TARGETS, FitConfig
 from pipeline.params import check_keys
+from pipeline.validate.peers import PEERS
 from pipeline.validate.study import DEFAULT_REGIONS, StudyConfig
 from pipeline.validate.summary import Selection
 
@@ -25,6 +27,8 @@ VALIDATE_KEYS = (
     "ik_samples_iterative",
     "select_by",
     "select_orders",
+    "targets",
+    "peers",
 )
 """The keys of ``[validate]``."""
 
@@ -65,6 +69,18 @@ def validate_config(
         fit=fit,
         ik_samples=int(table.get("ik_samples", 0)),
         ik_samples_iterative=int(table.get("ik_samples_iterative", 10)),
+        targets=_names(table, "targets", TARGETS),
+        peers=_names(table, "peers", PEERS),
     )
     allowed: Any = select_orders if select_orders is not None else table.get("select_orders", [1])
     return study, Selection(str(table.get("select_by", "forward_mean_mm")), allowed)
+
+
+def _names(table: dict[str, Any], key: str, default: tuple[str, ...]) -> tuple[str, ...]:
+    """A list-of-names key of ``[validate]`` (``targets``, ``peers``) as a tuple."""
+    value = table.get(key, list(default))
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(
+            f"[validate] {key} must be a list of names from {list(default)}; got {value!r}"
+        )
+    return tuple(value)

@@ -4,7 +4,8 @@ One column per partition. Top row: held-out forward error (mean per marker, mm);
 IK control error ‖α̂ − α‖ (steps). x is the number of regions on a log scale; each point is
 the mean over folds and its bar spans ± one standard deviation across folds; configurations
 not scored on every fold (a tree that stopped growing early in some fold) are left out. The dashed line
-is the best global (one-region) model. Named after Figure 5 of the original learning-cube
+is the best global (one-region) model; first-order regions fitted to the spline are the red
+line; each peer is a dotted reference line in the forward-error row (peers have no IK). Named after Figure 5 of the original learning-cube
 study, which plotted the same comparison.
 """
 
@@ -41,9 +42,21 @@ def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> No
     for j, partition in enumerate(partitions):
         for i, (metric, label) in enumerate(rows):
             ax = axes[i, j]
-            for n, order in enumerate(orders):
+            lines = [
+                (
+                    (partition, order, "samples"),
+                    "o",
+                    colours(n / max(len(orders) - 1, 1) * 0.85),
+                    f"order {order}",
+                )
+                for n, order in enumerate(orders)
+            ]
+            lines.append(
+                ((partition, 1, "spline"), "s", "tab:red", "order 1, fitted to the spline")
+            )
+            for key, marker, colour, name in lines:
                 pts = sorted(
-                    (c for c in complete if c["partition"] == partition and c["order"] == order),
+                    (c for c in complete if (c["partition"], c["order"], c["target"]) == key),
                     key=lambda c: c["regions"],
                 )
                 if not pts:
@@ -52,12 +65,20 @@ def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> No
                     [c["regions"] for c in pts],
                     [c["mean"][metric] for c in pts],
                     yerr=[c["std"][metric] for c in pts],
-                    marker="o",
+                    marker=marker,
                     markersize=3,
                     capsize=2,
                     linewidth=1.2,
-                    color=colours(n / max(len(orders) - 1, 1) * 0.85),
-                    label=f"order {order}",
+                    color=colour,
+                    label=name,
+                )
+            for n, peer in enumerate(summary.peers if i == 0 else ()):
+                ax.axhline(
+                    peer["mean"][metric],
+                    color=("tab:orange", "tab:purple")[n % 2],
+                    linestyle=":",
+                    linewidth=1.2,
+                    label=f"peer {peer['partition']}",
                 )
             if summary.best_global is not None:
                 ax.axhline(

@@ -13,7 +13,7 @@ import numpy as np
 
 from pipeline.runtime.model import LocalPolyModel
 
-__all__ = ["marker_distances_mm", "forward_errors", "ik_errors"]
+__all__ = ["marker_distances_mm", "forward_errors", "ik_errors", "prediction_errors"]
 
 
 def marker_distances_mm(predicted: np.ndarray, measured: np.ndarray) -> np.ndarray:
@@ -31,7 +31,12 @@ def forward_errors(
     model: LocalPolyModel, alpha: np.ndarray, shapes: np.ndarray
 ) -> tuple[float, float]:
     """Mean and 95th percentile of the forward error [mm] on samples (alpha (B, P), shapes (B, N))."""
-    d = marker_distances_mm(model.predict(alpha), shapes)
+    return prediction_errors(model.predict(alpha), shapes)
+
+
+def prediction_errors(predicted: np.ndarray, measured: np.ndarray) -> tuple[float, float]:
+    """Mean and 95th percentile [mm] of the per-marker distances of two shape arrays (B, N) [m]."""
+    d = marker_distances_mm(predicted, measured)
     d = d[np.isfinite(d)]
     return float(d.mean()), float(np.percentile(d, 95))
 

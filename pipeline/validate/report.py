@@ -1,7 +1,8 @@
 """Writing a study's outputs: ``cv.csv``, ``report.md``, ``fig5.png`` and ``selected.json``.
 
-``cv.csv`` is tidy: one row per (partition, order, regions, fold) with exactly the columns of
-:data:`pipeline.validate.study.CV_COLUMNS`. ``selected.json`` names the configuration chosen
+``cv.csv`` is tidy: one row per (partition, order, regions, target, fold) with exactly the
+columns of :data:`pipeline.validate.study.CV_COLUMNS`, then one per (peer, fold) with the
+peer's name as ``partition``, ``order``, ``target`` and the IK columns empty and ``regions`` 1. ``selected.json`` names the configuration chosen
 by cross-validation for ``softik export``: partition, order, regions (and grid shape), the full
 fit configuration, the input table's path and sha256, the metric and the orders the selection
 was allowed, and the best configuration over every order. It holds no wall-clock timings, so
@@ -29,6 +30,8 @@ SELECTED_SCHEMA = "softik.selected"
 
 
 def _fmt(value: Any) -> str:
+    if value is None:
+        return ""
     if isinstance(value, float):
         return f"{value:.6g}"
     return str(value)
@@ -39,7 +42,7 @@ def write_cv_csv(path: str | os.PathLike[str], result: StudyResult) -> None:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(CV_COLUMNS)
-    for row in result.rows:
+    for row in result.rows + result.peers:
         writer.writerow([_fmt(row[c]) for c in CV_COLUMNS])
     atomic_write_text(path, buf.getvalue())
 
@@ -54,6 +57,7 @@ def selected_config(summary: Summary, fit: dict[str, Any]) -> dict[str, Any]:
         "order": best["order"],
         "regions": best["regions"],
         "grid_shape": shape,
+        "target": best["target"],
     }
 
 
@@ -74,6 +78,7 @@ def write_selected(
         "order": best["order"],
         "regions": best["regions"],
         "grid_shape": best["grid_shape"] or None,
+        "target": best["target"],
         "fit": selected_config(summary, fit),
         "table": table,
         "table_sha256": table_sha256,
@@ -89,6 +94,7 @@ def write_selected(
             "order": summary.best_any_order["order"],
             "regions": summary.best_any_order["regions"],
             "grid_shape": summary.best_any_order["grid_shape"] or None,
+            "target": summary.best_any_order["target"],
             "cv_mean": _accuracy(summary.best_any_order["mean"]),
         },
         "provenance": provenance,
@@ -106,7 +112,8 @@ def _name(c: dict[str, Any] | None) -> str:
         return "none"
     grid = f" ({c['grid_shape']})" if c["grid_shape"] else ""
     regions = f"{c['regions']} region" + ("" if c["regions"] == 1 else "s")
-    return f"{c['partition']}, order {c['order']}, {regions}{grid}"
+    spline = ", fitted to the spline" if c.get("target") == "spline" else ""
+    return f"{c['partition']}, order {c['order']}, {regions}{grid}{spline}"
 
 
 def _orders(orders: tuple[int, ...]) -> str:
@@ -150,11 +157,57 @@ def _selected_section(summary: Summary, selected_path: str) -> list[str]:
     ]
 
 
+def _peers_section(summary: Summary) -> list[str]:
+    """The peers beside the best first-order configuration of each target and the selection."""
+    top = summary.best_peer
+    if top is None:
+        return []
+    lines = [
+        "## Peers",
+        "",
+        "Generic regressors fitted on the same training folds and scored on the same held-out "
+        "samples (`[validate] peers`). They have no exact IK, so they are never selected or "
+        "exported: rbf is a thin-plate spline (smoothing by inner 3-fold cross-validation in "
+        "each training fold), gp a Gaussian process (anisotropic RBF + white-noise kernel on "
+        "z-scored α).",
+        "",
+        "| model | forward mean [mm] | forward p95 [mm] | against the best peer | fit [ms] |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    ref = top["mean"]["forward_mean_mm"]
+
+    def row(label: str, c: dict[str, Any]) -> str:
+        m = c["mean"]
+        gap = 100.0 * (m["forward_mean_mm"] / ref - 1.0)
+        return (
+            f"| {label} | {m['forward_mean_mm']:.3f} ± {c['std']['forward_mean_mm']:.3f} "
+            f"| {m['forward_p95_mm']:.3f} | {gap:+.1f} % | {m['fit_s'] * 1e3:.0f} |"
+        )
+
+    lines += [row(f"peer {p['partition']}", p) for p in summary.peers]
+    complete = [c for c in summary.configs if c["folds"] == top["folds"] and c["order"] == 1]
+    for target, label in (("samples", "fitted to the samples"), ("spline", "fitted to the spline")):
+        mine = [c for c in complete if c["target"] == target]
+        if mine:
+            c = min(mine, key=lambda c: c["mean"]["forward_mean_mm"])
+            lines.append(row(f"best first order {label}: {_name(c)}", c))
+    lines.append(row(f"selected: {_name(summary.best)}", summary.best))
+    gap = summary.best["mean"]["forward_mean_mm"] - ref
+    verdict = (
+        f"at least as accurate as the best peer ({top['partition']}, {ref:.3f} mm), by "
+        f"{-gap:.3f} mm"
+        if gap <= 0
+        else f"behind the best peer ({top['partition']}, {ref:.3f} mm) by {gap:.3f} mm "
+        f"({100 * gap / ref:.1f} %)"
+    )
+    return lines + ["", f"The selection is {verdict}.", ""]
+
+
 def _line(c: dict[str, Any]) -> str:
     m, s = c["mean"], c["std"]
     return (
         f"| {c['partition']} | {c['order']} | {c['regions']}"
-        f"{' (' + c['grid_shape'] + ')' if c['grid_shape'] else ''} | {c['folds']} "
+        f"{' (' + c['grid_shape'] + ')' if c['grid_shape'] else ''} | {c['target']} | {c['folds']} "
         f"| {m['forward_mean_mm']:.3f} ± {s['forward_mean_mm']:.3f} | {m['forward_p95_mm']:.3f} "
         f"| {m['ik_alpha_error']:.2f} ± {s['ik_alpha_error']:.2f} | {m['ik_residual_mm']:.3f} "
         f"| {m['fit_s'] * 1e3:.1f} | {m['ik_query_s'] * 1e6:.1f} |"
@@ -186,7 +239,8 @@ def write_report(
         "",
         *_selected_section(summary, selected_path),
         "",
-        "## Local first-order models against the best global model",
+        *_peers_section(summary),
+        "## Local first-order models fitted to the samples against the best global model",
         "",
     ]
     if glob is not None:
@@ -256,21 +310,22 @@ def write_report(
         "",
         "## All configurations (mean ± std over folds)",
         "",
-        "| partition | order | regions | folds | forward mean [mm] | forward p95 [mm] | IK control error [steps] | IK residual [mm] | fit [ms] | IK query [µs] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| partition | order | regions | target | folds | forward mean [mm] | forward p95 [mm] | IK control error [steps] | IK residual [mm] | fit [ms] | IK query [µs] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     lines += [
         _line(c)
-        for c in sorted(summary.configs, key=lambda c: (c["partition"], c["order"], c["regions"]))
+        for c in sorted(
+            summary.configs,
+            key=lambda c: (c["partition"], c["target"], c["order"], c["regions"]),
+        )
     ]
     if result.skipped:
         lines += ["", "## Skipped", ""]
-        seen: set[tuple[str, int, int]] = set()
+        seen: set[tuple[str, int, int, str]] = set()
         for s in result.skipped:
-            key = (s["partition"], s["order"], s["regions"])
+            key = (s["partition"], s["order"], s["regions"], s["target"])
             if key not in seen:
                 seen.add(key)
-                lines.append(
-                    f"- {s['partition']}, order {s['order']}, {s['regions']} regions: {s['reason']}"
-                )
+                lines.append(f"- {_name({**s, 'grid_shape': ''})}: {s['reason']}")
     atomic_write_text(path, "\n".join(lines) + "\n")

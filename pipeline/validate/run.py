@@ -43,7 +43,7 @@ class ValidateResult:
         selected: The selection file.
         summary: The study's summary (None when up to date).
         seconds: Wall time of the study [s] (0 when up to date).
-        rows: Scored (configuration, fold) pairs.
+        rows: Scored (configuration, fold) and (peer, fold) pairs (the rows of cv.csv).
         skipped: Configurations that could not be fitted.
         workers: Local worker processes used (0 on a Dask cluster).
     """
@@ -112,7 +112,7 @@ def validate_file(
         return ValidateResult(True, out_dir, selected, None, 0.0, 0, 0, 0)
     data = FitData.from_table(read_table(table_path))
     result = run_study(data, config, workers, progress, cluster)
-    summary = summarise(result.rows, config.folds, selection)
+    summary = summarise(result.rows, config.folds, selection, result.peers)
     write_cv_csv(out_dir / "cv.csv", result)
     write_fig5(
         out_dir / "fig5.png",
@@ -135,7 +135,7 @@ def validate_file(
         selected,
         summary,
         result.seconds,
-        len(result.rows),
+        len(result.rows) + len(result.peers),
         len(result.skipped),
         result.workers,
     )

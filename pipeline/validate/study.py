@@ -14,6 +14,13 @@ data cannot support (fewer training samples per region than the order has coeffi
 dropped from the sweep; a configuration whose fit still fails (a starved region) is recorded
 as skipped, with the reason. Tasks run through :func:`pipeline.compute.map_tasks`, on local
 processes or on a Dask cluster; the rows are sorted afterwards, so the result is the same.
+
+Two more families share the folds. With ``spline`` among ``targets``, each first-order grid
+and tree task also fits the regions to a thin-plate spline of its training fold
+(:mod:`pipeline.models.distil`; the spline's smoothing is chosen by inner cross-validation on
+that training fold alone), swept over every R (the dense grid supports any). And each peer
+(:mod:`pipeline.validate.peers`) is one task per fold, scored for forward error only; its rows
+are kept apart (``StudyResult.peers``) and never compete in the selection.
 """
 
 from __future__ import annotations
@@ -36,10 +43,13 @@ from pipeline.models import (
     grow_tree_for,
     n_terms,
 )
+from pipeline.models.distil import distil_data
+from pipeline.models.fit import TARGETS
 from pipeline.models.partitions import grid_shape_for
 from pipeline.runtime.partition import Partition
 from pipeline.validate.ik import solve_goals
 from pipeline.validate.metrics import forward_errors, ik_errors
+from pipeline.validate.peers import PEERS, check_peer_sizes, score_peer
 
 if TYPE_CHECKING:
     from pipeline.cluster import ClusterConfig
@@ -51,6 +61,7 @@ CV_COLUMNS = (
     "partition",
     "order",
     "regions",
+    "target",
     "fold",
     "forward_mean_mm",
     "forward_p95_mm",
@@ -77,6 +88,9 @@ class StudyConfig:
             (0: all).
         ik_samples_iterative: Held-out samples per fold solved by the slower solvers
             (higher orders: projected LM; k-means cells: polytope branch and bound) (0: all).
+        targets: What the local models are fitted to: ``samples`` (every order and
+            partition), ``spline`` (first order, grid and tree partitions).
+        peers: Generic regressors scored beside them (:data:`pipeline.validate.peers.PEERS`).
     """
 
     folds: int = 5
@@ -87,6 +101,8 @@ class StudyConfig:
     fit: FitConfig = field(default_factory=FitConfig)
     ik_samples: int = 0
     ik_samples_iterative: int = 10
+    targets: tuple[str, ...] = TARGETS
+    peers: tuple[str, ...] = PEERS
 
     def __post_init__(self) -> None:
         if self.folds < 2:
@@ -99,6 +115,24 @@ class StudyConfig:
             FitConfig(order=k)
         if min(self.regions) < 1 or self.ik_samples < 0 or self.ik_samples_iterative < 0:
             raise ConfigError("regions must be >= 1 and ik_samples, ik_samples_iterative >= 0")
+        if not self.targets or not set(self.targets) <= set(TARGETS):
+            raise ConfigError(
+                f"[validate] targets must list some of {list(TARGETS)}; got {list(self.targets)}"
+            )
+        if not set(self.peers) <= set(PEERS) or len(set(self.peers)) != len(self.peers):
+            raise ConfigError(
+                f"[validate] peers must list distinct peers of {list(PEERS)}, or [] for none; "
+                f"got {list(self.peers)}"
+            )
+
+    @property
+    def spline_target(self) -> bool:
+        """Whether the study fits first-order grid/tree regions to the spline."""
+        return (
+            "spline" in self.targets
+            and 1 in self.orders
+            and any(p in ("grid", "tree") for p in self.partitions)
+        )
 
 
 @dataclass(frozen=True)
@@ -106,19 +140,22 @@ class StudyResult:
     """Everything the study measured.
 
     Attributes:
-        rows: One dict per (partition, order, regions, fold) with :data:`CV_COLUMNS` keys
+        rows: One dict per (partition, order, regions, target, fold) with :data:`CV_COLUMNS` keys
             plus ``requested`` (the R asked for), ``grid_shape`` (grid only) and
             ``selector_hit`` (share of held-out shapes the selector tree sends to the region
             holding their own α; None without a selector).
         skipped: One dict per configuration that could not be fitted, with ``reason``.
         seconds: Wall time of the whole study [s].
         workers: Local worker processes used; 0 when the study ran on a Dask cluster.
+        peers: One dict per (peer, fold) with :data:`CV_COLUMNS` keys (``order`` and the IK
+            columns None), in the order of ``StudyConfig.peers``.
     """
 
     rows: list[dict[str, Any]]
     skipped: list[dict[str, Any]]
     seconds: float
     workers: int
+    peers: list[dict[str, Any]] = field(default_factory=list)
 
 
 def fold_of(n_samples: int, folds: int, seed: int) -> np.ndarray:
@@ -143,6 +180,17 @@ class _Task:
     fit: FitConfig
     ik_samples: int
     ik_samples_iterative: int
+    spline_regions: tuple[int, ...] = ()  # first-order sweep fitted to the spline; () for none
+
+
+@dataclass(frozen=True)
+class _PeerTask:
+    fold: int
+    peer: str
+    train: FitData
+    test_alpha: np.ndarray
+    test_shapes: np.ndarray
+    seed: int
 
 
 def supported_regions(
@@ -154,10 +202,15 @@ def supported_regions(
 
 
 def _score(
-    task: _Task, order: int, partition: Partition, config: FitConfig, build_s: float
+    task: _Task,
+    train: FitData,
+    order: int,
+    partition: Partition,
+    config: FitConfig,
+    build_s: float,
 ) -> dict[str, Any]:
     t0 = time.perf_counter()
-    model = fit_on_partition(task.train, config, partition)
+    model = fit_on_partition(train, config, partition)
     fit_s = build_s + time.perf_counter() - t0
     fwd_mean, fwd_p95 = forward_errors(model, task.test_alpha, task.test_shapes)
     exact = model.order == 1 and partition.kind != "kmeans"
@@ -169,6 +222,7 @@ def _score(
         "partition": task.partition,
         "order": order,
         "regions": model.n_regions,
+        "target": config.target,
         "fold": task.fold,
         "forward_mean_mm": fwd_mean,
         "forward_p95_mm": fwd_p95,
@@ -187,29 +241,30 @@ def _selector_hit(model: Any, alpha: np.ndarray, shapes: np.ndarray) -> float | 
     return float(np.mean(model.select_region(shapes) == model.region_of(alpha)))
 
 
-def run_task(task: _Task) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Fit and score every (order, R) of one (fold, partition); pure, so it runs in any process.
-
-    k-means partitions do not depend on the order, so each R is clustered once per task.
-    """
-    import sklearn.tree  # noqa: F401  (imported before timing, so no fit_s pays for it)
-
+def _sweep(
+    task: _Task,
+    train: FitData,
+    target: str,
+    sweeps: tuple[tuple[int, tuple[int, ...]], ...],
+    setup_s: float = 0.0,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Fit and score every (order, R) of ``sweeps`` on ``train`` (``setup_s``: its cost [s])."""
     rows: list[dict[str, Any]] = []
     skipped: list[dict[str, Any]] = []
     partitions: dict[int, tuple[Partition, float]] = {}
-    for order, sweep in zip(task.orders, task.regions, strict=True):
-        base = replace(task.fit, order=order, partition=task.partition)
-        growth, growth_s = None, 0.0
+    for order, sweep in sweeps:
+        base = replace(task.fit, order=order, partition=task.partition, target=target)
+        growth, growth_s = None, setup_s
         if task.partition == "tree":
             t0 = time.perf_counter()
-            growth = grow_tree_for(task.train, base, max(sweep))
-            growth_s = time.perf_counter() - t0
+            growth = grow_tree_for(train, base, max(sweep))
+            growth_s += time.perf_counter() - t0
         done: set[Any] = set()
         for requested in sweep:
             config = replace(base, regions=requested)
             key: Any = requested
             if task.partition == "grid":
-                key = grid_shape_for(requested, task.train.alpha)
+                key = grid_shape_for(requested, train.alpha)
                 config = replace(config, grid_shape=key)
             elif growth is not None:
                 key = min(requested, growth.max_leaves)
@@ -221,25 +276,59 @@ def run_task(task: _Task) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
                     partition, build_s = partitions[requested]
                 else:
                     t0 = time.perf_counter()
-                    partition = build_partition(task.train, config, growth)
+                    partition = build_partition(train, config, growth)
                     build_s = growth_s + time.perf_counter() - t0
                     if task.partition == "kmeans":
                         partitions[requested] = (partition, build_s)
-                row = _score(task, order, partition, config, build_s)
+                row = _score(task, train, order, partition, config, build_s)
             except FitError as e:
-                skipped.append(
-                    {
-                        "partition": task.partition,
-                        "order": order,
-                        "regions": requested,
-                        "fold": task.fold,
-                        "reason": str(e),
-                    }
-                )
+                skipped.append(_skip(task, order, requested, target, e))
                 continue
             row["requested"] = requested
             row["grid_shape"] = "x".join(map(str, key)) if task.partition == "grid" else ""
             rows.append(row)
+    return rows, skipped
+
+
+def _skip(task: _Task, order: int, regions: int, target: str, e: FitError) -> dict[str, Any]:
+    return {
+        "partition": task.partition,
+        "order": order,
+        "regions": regions,
+        "target": target,
+        "fold": task.fold,
+        "reason": str(e),
+    }
+
+
+def run_task(task: _Task | _PeerTask) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Score one (fold, partition) or one (fold, peer); pure, so it runs in any process.
+
+    A (fold, partition) task fits every (order, R) of its sweep to the samples, then (with
+    ``spline_regions``) fits one spline to the training fold and every first-order R to it;
+    the spline's fit is counted in those rows' ``fit_s``. k-means partitions do not depend on
+    the order, so each R is clustered once per task.
+    """
+    import sklearn.tree  # noqa: F401  (imported before timing, so no fit_s pays for it)
+
+    if isinstance(task, _PeerTask):
+        row = score_peer(
+            task.peer, task.fold, task.train, task.test_alpha, task.test_shapes, task.seed
+        )
+        return [row], []
+    rows, skipped = _sweep(
+        task, task.train, "samples", tuple(zip(task.orders, task.regions, strict=True))
+    )
+    if task.spline_regions:
+        t0 = time.perf_counter()
+        try:
+            dense = distil_data(task.train, task.fit.seed)
+        except FitError as e:
+            return rows, skipped + [_skip(task, 1, r, "spline", e) for r in task.spline_regions]
+        more, failed = _sweep(
+            task, dense, "spline", ((1, task.spline_regions),), time.perf_counter() - t0
+        )
+        rows, skipped = rows + more, skipped + failed
     return rows, skipped
 
 
@@ -262,18 +351,26 @@ def run_study(
     from pipeline.compute import resolve_workers
 
     fold = fold_of(data.alpha.shape[0], config.folds, config.seed)
-    tasks = []
     n_train = data.alpha.shape[0] - math.ceil(
         data.alpha.shape[0] / config.folds
     )  # smallest training set
     sweeps = {
         k: supported_regions(config.regions, n_train, k, data.alpha.shape[1]) for k in config.orders
     }
-    orders = tuple(k for k in config.orders if sweeps[k])
+    orders = tuple(k for k in config.orders if sweeps[k] and "samples" in config.targets)
+    check_peer_sizes(
+        config.peers, config.spline_target, data.alpha.shape[0], data.alpha.shape[1], config.folds
+    )
+    tasks: list[_Task | _PeerTask] = []
     for k in range(config.folds):
         train = data.subset(np.flatnonzero(fold != k))
         test = np.random.default_rng([config.seed, k]).permutation(np.flatnonzero(fold == k))
+        for peer in config.peers:  # the slowest tasks first
+            tasks.append(
+                _PeerTask(k, peer, train, data.alpha[test], data.shapes[test], config.fit.seed)
+            )
         for partition in config.partitions:
+            spline = config.spline_target and partition in ("grid", "tree")
             tasks.append(
                 _Task(
                     fold=k,
@@ -286,6 +383,7 @@ def run_study(
                     fit=config.fit,
                     ik_samples=config.ik_samples,
                     ik_samples_iterative=config.ik_samples_iterative,
+                    spline_regions=tuple(sorted(set(config.regions))) if spline else (),
                 )
             )
     t0 = time.perf_counter()
@@ -297,11 +395,23 @@ def run_study(
         (lambda done: progress(done, total)) if progress else None,
         cluster=cluster,
     )
-    rows = [row for r, _ in results for row in r]
+    rows = [row for r, _ in results for row in r if row["partition"] not in PEERS]
+    peers = [row for r, _ in results for row in r if row["partition"] in PEERS]
     skipped = [entry for _, failed in results for entry in failed]
     rows.sort(
-        key=lambda r: (config.partitions.index(r["partition"]), r["order"], r["regions"], r["fold"])
+        key=lambda r: (
+            config.partitions.index(r["partition"]),
+            TARGETS.index(r["target"]),
+            r["order"],
+            r["regions"],
+            r["fold"],
+        )
     )
+    peers.sort(key=lambda r: (config.peers.index(r["partition"]), r["fold"]))
     return StudyResult(
-        rows, skipped, time.perf_counter() - t0, resolve_workers(workers) if cluster is None else 0
+        rows,
+        skipped,
+        time.perf_counter() - t0,
+        resolve_workers(workers) if cluster is None else 0,
+        peers,
     )

@@ -1,6 +1,6 @@
 """Summaries of a study: per-configuration means over folds, the selection, the crossover.
 
-A configuration is (partition, order, regions); its score is the mean over folds of a metric
+A configuration is (partition, order, regions, target); its score is the mean over folds of a metric
 (``forward_mean_mm`` by default, or ``ik_alpha_error``), and only configurations scored on
 every fold compete. A :class:`Selection` says which metric picks the exported configuration
 and which orders it may pick: first order by default, whose IK is an exact box-constrained QP
@@ -8,7 +8,9 @@ per region (microseconds a goal) where higher orders need iterative projected LM
 (milliseconds); the best configuration over all orders is kept beside it, so the report can
 show what the restriction costs in accuracy. The *best global model* is the best order with
 one region. The *crossover* of a partition is the fewest regions at which first-order local
-models reach the best global model's forward error.
+models reach the best global model's forward error. Both are about models fitted to the
+samples (target ``samples``); the selection may pick either target. Peers are summarised the
+same way (forward error and fit time) beside them and never selected.
 """
 
 from __future__ import annotations
@@ -20,11 +22,21 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
+from pipeline.models.fit import TARGETS
 from pipeline.validate.study import CV_COLUMNS
 
-__all__ = ["METRICS", "TIMING_METRICS", "SELECT_BY", "Selection", "Summary", "summarise"]
+__all__ = [
+    "METRICS",
+    "PEER_METRICS",
+    "TIMING_METRICS",
+    "SELECT_BY",
+    "Selection",
+    "Summary",
+    "summarise",
+]
 
-METRICS = CV_COLUMNS[4:]  # every scored column of cv.csv
+METRICS = CV_COLUMNS[5:]  # every scored column of cv.csv
+PEER_METRICS = ("forward_mean_mm", "forward_p95_mm", "fit_s")  # what a peer is scored on
 # Wall-clock measurements: reported in cv.csv and report.md, never written into selected.json
 # (and so into bundles), which must be byte-identical for the same inputs.
 TIMING_METRICS = ("fit_s", "ik_query_s")
@@ -84,8 +96,8 @@ class Summary:
     """Means and spreads per configuration, and what they say.
 
     Attributes:
-        configs: One dict per (partition, order, regions): ``mean`` and ``std`` dicts per
-            metric, ``folds`` scored, ``grid_shape``.
+        configs: One dict per (partition, order, regions, target): ``mean`` and ``std`` dicts
+            per metric, ``folds`` scored, ``grid_shape``.
         best: The selected configuration (one of ``configs``), of an allowed order.
         best_any_order: The configuration ``select_by`` would pick over every order (``best``
             itself when that is of an allowed order).
@@ -95,6 +107,9 @@ class Summary:
         best_first_order: Per partition, the best first-order configuration by ``select_by``.
         select_by: The selection metric.
         select_orders: The orders the selection was allowed to pick, sorted.
+        peers: One dict per peer (``partition`` is its name): ``mean`` and ``std`` of
+            :data:`PEER_METRICS`, ``folds``; in the study's order.
+        best_peer: The peer of lowest mean forward error, or None without peers.
     """
 
     configs: list[dict[str, Any]]
@@ -105,10 +120,33 @@ class Summary:
     best_first_order: dict[str, dict[str, Any] | None]
     select_by: str
     select_orders: tuple[int, ...]
+    peers: list[dict[str, Any]]
+    best_peer: dict[str, Any] | None
+
+
+def _peer_summaries(peer_rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for row in peer_rows:
+        groups.setdefault(row["partition"], []).append(row)
+    out = []
+    for name, members in groups.items():
+        values = {m: np.array([r[m] for r in members], dtype=float) for m in PEER_METRICS}
+        out.append(
+            {
+                "partition": name,
+                "folds": len(members),
+                "mean": {m: float(v.mean()) for m, v in values.items()},
+                "std": {m: float(v.std()) for m, v in values.items()},
+            }
+        )
+    return out
 
 
 def summarise(
-    rows: list[dict[str, Any]], folds: int, selection: Selection | None = None
+    rows: list[dict[str, Any]],
+    folds: int,
+    selection: Selection | None = None,
+    peers: Sequence[dict[str, Any]] = (),
 ) -> Summary:
     """Group ``rows`` (see :class:`pipeline.validate.study.StudyResult`) and select.
 
@@ -116,23 +154,26 @@ def summarise(
         rows: The study's scored (configuration, fold) rows.
         folds: Number of folds; only configurations scored on all of them compete.
         selection: Metric and allowed orders (default: forward error, first order only).
+        peers: The peers' (peer, fold) rows.
 
     Raises:
         ConfigError: No configuration was scored on every fold, or none of an allowed order.
     """
     selection = selection if selection is not None else Selection()
     select_by = selection.select_by
-    groups: dict[tuple[str, int, int], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, int, int, str], list[dict[str, Any]]] = {}
     for row in rows:
-        groups.setdefault((row["partition"], row["order"], row["regions"]), []).append(row)
+        key = (row["partition"], row["order"], row["regions"], row["target"])
+        groups.setdefault(key, []).append(row)
     configs = []
-    for (partition, order, regions), members in groups.items():
+    for (partition, order, regions, target), members in groups.items():
         values = {m: np.array([r[m] for r in members], dtype=float) for m in METRICS}
         configs.append(
             {
                 "partition": partition,
                 "order": order,
                 "regions": regions,
+                "target": target,
                 "grid_shape": members[0].get("grid_shape", ""),
                 "folds": len(members),
                 "mean": {m: float(v.mean()) for m, v in values.items()},
@@ -145,8 +186,8 @@ def summarise(
             "no configuration could be scored on every fold; use fewer regions or lower orders"
         )
 
-    def score(c: dict[str, Any], metric: str = select_by) -> tuple[float, int, int]:
-        return (c["mean"][metric], c["order"], c["regions"])
+    def score(c: dict[str, Any], metric: str = select_by) -> tuple[float, int, int, int]:
+        return (c["mean"][metric], c["order"], c["regions"], TARGETS.index(c["target"]))
 
     allowed = tuple(sorted(selection.orders or {c["order"] for c in configs}))
     candidates = [c for c in complete if c["order"] in allowed]
@@ -157,13 +198,14 @@ def summarise(
         )
     best_any_order = min(complete, key=score)
     best = min(candidates, key=score)
-    singles = [c for c in complete if c["regions"] == 1]
+    own = [c for c in complete if c["target"] == "samples"]
+    singles = [c for c in own if c["regions"] == 1]
     best_global = min(singles, key=lambda c: score(c, "forward_mean_mm")) if singles else None
     crossover: dict[str, dict[str, Any] | None] = {}
     best_first: dict[str, dict[str, Any] | None] = {}
     for partition in dict.fromkeys(c["partition"] for c in configs):
         first = sorted(
-            (c for c in complete if c["partition"] == partition and c["order"] == 1),
+            (c for c in own if c["partition"] == partition and c["order"] == 1),
             key=lambda c: c["regions"],
         )
         best_first[partition] = min(first, key=score) if first else None
@@ -174,6 +216,17 @@ def summarise(
             and c["mean"]["forward_mean_mm"] <= best_global["mean"]["forward_mean_mm"]
         ]
         crossover[partition] = reach[0] if reach else None
+    peer_configs = _peer_summaries(peers)
+    best_peer = min(peer_configs, key=lambda c: c["mean"]["forward_mean_mm"], default=None)
     return Summary(
-        configs, best, best_any_order, best_global, crossover, best_first, select_by, allowed
+        configs,
+        best,
+        best_any_order,
+        best_global,
+        crossover,
+        best_first,
+        select_by,
+        allowed,
+        peer_configs,
+        best_peer,
     )
