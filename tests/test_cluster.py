@@ -203,7 +203,8 @@ def test_validate_on_the_cluster_matches_the_local_run(
     local, a = local_validate
     b = validate_file(finger_table, tmp_path / "report", STUDY, selected=tmp_path / "selected.json",
                       cluster=ClusterConfig(dask_cluster.address))  # fmt: skip
-    assert a.rows == b.rows == 3 * 2 * 2 * 2 and b.workers == 0
+    samples, spline, peers = 3 * 2 * 2 * 2, 3 * 2 * 2, 3 * 2  # (configuration or peer, fold)
+    assert a.rows == b.rows == samples + spline + peers and b.workers == 0
     _assert_same_outputs(local, tmp_path)
     assert "on a Dask cluster" in (tmp_path / "report" / "report.md").read_text()
 
