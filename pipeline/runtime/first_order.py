@@ -67,7 +67,11 @@ __all__ = [
 _CHUNK = 128
 """Goals per chunk in enumerated and screened batch solves, so candidates stay in cache."""
 
-_PAIRS = 512
+_PAIRS = 8192
+
+_SCREEN_CHUNK = 1024
+"""Goals per chunk in screened batch solves: regions' pairs are solved one region at a time,
+so long chunks amortise the per-region calls."""
 """Most (goal, region) pairs solved exactly at once by the screen (bounds the scratch)."""
 
 _PLANE_CHUNK = 1024
@@ -140,8 +144,11 @@ def screen_terms(
     gu, ou = hinv @ M, -np.einsum("rpq,rq->rp", hinv, k)  # u = ou + gu g: (R, P, N), (R, P)
     lt = np.swapaxes(np.linalg.cholesky(H), 1, 2) / np.sqrt(2.0)  # (R, P, P)
     gv, ov = lt @ gu, np.einsum("rpq,rq->rp", lt, ou)
-    gain = np.concatenate([gu.reshape(r * p, n), gv.reshape(r * p, n), -wc]).T
-    offset = np.concatenate([ou.ravel(), ov.ravel(), 0.5 * cwc])
+    g1 = np.concatenate([gu, np.zeros((r, 1, n))], axis=1)  # (u, 1) per region: (R, P + 1, N)
+    o1 = np.concatenate([ou, np.ones((r, 1))], axis=1)
+    gain = np.concatenate([g1.reshape(-1, n), gv.reshape(r * p, n), -wc]).T
+    offset = np.concatenate([o1.ravel(), ov.ravel(), 0.5 * cwc])
+    one = np.ones((r, 1))
     half_s = 0.5 / np.diagonal(hinv, axis1=1, axis2=2)
     half = np.where(hi > lo, 0.5 * (hi - lo), 1.0)
     maps = None
@@ -155,9 +162,9 @@ def screen_terms(
     out = Screen(
         np.ascontiguousarray(gain),
         offset,
-        np.ascontiguousarray(lo).ravel(),
-        np.ascontiguousarray(hi).ravel(),
-        half_s.ravel(),
+        np.concatenate([lo, one], axis=1).ravel(),
+        np.concatenate([hi, one], axis=1).ravel(),
+        np.concatenate([half_s, 0 * one], axis=1).ravel(),
         maps,
         0.5 * (lo + hi),
         half,
@@ -192,47 +199,67 @@ def plane_data(*terms: np.ndarray) -> tuple[PlaneTerms, Screen] | None:
 def _bounds(
     sc: Screen, g: np.ndarray, r: int, p: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """u (…, R, P), φ (…, R), lower bound (…, R) and "u in its box" (…, R) for goals (…, N)."""
+    """(u, 1) (…, R, P + 1), φ (…, R), lower bound (…, R) and "u in its box" (…, R), goals (…, N)."""
     z = g @ sc.gain
     z += sc.offset
-    rp = r * p
-    u = z[..., :rp]
-    d = np.maximum(u, sc.lo)
+    rq, rp = r * (p + 1), r * p
+    u1 = z[..., :rq]
+    d = np.maximum(u1, sc.lo)
     np.minimum(d, sc.hi, out=d)
-    d -= u
+    d -= u1
     d *= d
     d *= sc.half_s
     lead = g.shape[:-1]
-    gap = d.reshape(*lead, r, p).max(axis=-1)
-    v = z[..., rp : 2 * rp]
+    gap = d.reshape(*lead, r, p + 1).max(axis=-1)
+    v = z[..., rq : rq + rp]
     v *= v
-    phi = z[..., 2 * rp :] - v.reshape(*lead, r, p).sum(axis=-1)
-    return u.reshape(*lead, r, p), phi, phi + gap, gap == 0.0
+    phi = z[..., rq + rp :] - v.reshape(*lead, r, p).sum(axis=-1)
+    return u1.reshape(*lead, r, p + 1), phi, phi + gap, gap == 0.0
 
 
 def _exact(
     pb: IKProblem, sc: Screen, regions: np.ndarray, u: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Exact box optima of the given regions (C,) from their unconstrained minimisers (C, P).
+    """Exact box optima of the given regions (C,) from their unconstrained minimisers u, given
+    as (u, 1), shape (C, P + 1).
 
     Returns:
         The optimum scaled to its box, t = (α − mid) / half in [−1, 1], shape (C, P), and its
         excess over φ, ½(α − u)ᵀH(α − u), shape (C,).
     """
-    c, p = u.shape
+    c, p = u.shape[0], u.shape[1] - 1
     if sc.maps is None:
+        u = u[:, :p]
         H = pb.H[regions]
         sol = solve_box_qp(H, -np.einsum("cpq,cq->cp", H, u), pb.lo[regions], pb.hi[regions])
         excess = sol.value + 0.5 * np.einsum("cp,cpq,cq->c", u, H, u)
         return (sol.x - sc.mid[regions]) / sc.half[regions], excess
-    u1 = np.empty((c, 1, p + 1))
-    u1[:, 0, :p], u1[:, 0, p] = u, 1.0
-    y = (u1 @ sc.maps[regions]).reshape(c, 2, -1, p)  # (C, 2, K, P): scaled α, then excess
+    y = (u[:, None] @ sc.maps[regions]).reshape(c, 2, -1, p)  # (C, 2, K, P): scaled α, excess
     val = np.einsum("ckp,ckp->ck", y[:, 1], y[:, 1])
     val[np.abs(y[:, 0]).max(axis=2) > _FEASIBLE] = np.inf
     best = val.argmin(axis=1)
     rows = np.arange(c)
     return y[rows, 0, best], val[rows, best]
+
+
+def _exact_grouped(
+    pb: IKProblem, sc: Screen, regions: np.ndarray, u: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_exact` for many (region, u) pairs of a batch: one product per region, so the
+    face maps are read in place instead of gathered for every pair."""
+    if sc.maps is None:
+        return _exact(pb, sc, regions, u)
+    c, p = u.shape[0], u.shape[1] - 1
+    t, val = np.empty((c, p)), np.empty(c)
+    order = np.argsort(regions, kind="stable")
+    for idx in np.split(order, np.flatnonzero(np.diff(regions[order])) + 1):
+        y = (u[idx] @ sc.maps[regions[idx[0]]]).reshape(idx.size, 2, -1, p)
+        v = np.einsum("ckp,ckp->ck", y[:, 1], y[:, 1])
+        v[np.abs(y[:, 0]).max(axis=2) > _FEASIBLE] = np.inf
+        best = v.argmin(axis=1)
+        rows = np.arange(idx.size)
+        t[idx], val[idx] = y[rows, 0, best], v[rows, best]
+    return t, val
 
 
 _FEASIBLE = 1.0 + 1e-9
@@ -260,7 +287,7 @@ def _screen_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarr
         t[todo], e = _exact(pb, sc, todo, u[todo])
         value[todo] = phi[todo] + e
     win = int(value.argmin())
-    alpha = u[win] if inside[win] else _alpha(sc, win, t[win])
+    alpha = u[win, :p] if inside[win] else _alpha(sc, win, t[win])
     resid = pb.J[win] @ alpha
     resid += pb.c[win]
     resid -= g
@@ -286,12 +313,12 @@ def _screen_batch(pb: IKProblem, g: np.ndarray) -> Solution:
             pairs = (pairs[0][keep], pairs[1][keep])
         for i in range(0, pairs[0].size, _PAIRS):
             bb, kk = pairs[0][i : i + _PAIRS], pairs[1][i : i + _PAIRS]
-            t[bb, kk], e = _exact(pb, sc, kk, u[bb, kk])
+            t[bb, kk], e = _exact_grouped(pb, sc, kk, u[bb, kk])
             value[bb, kk] = phi[bb, kk] + e
     region = value.argmin(axis=1)
     rows = np.arange(b)
     held = inside[rows, region]
-    alpha = np.where(held[:, None], u[rows, region], _alpha(sc, region, t[rows, region]))
+    alpha = np.where(held[:, None], u[rows, region, :p], _alpha(sc, region, t[rows, region]))
     return _finish(pb, g, alpha, region)
 
 
@@ -419,7 +446,7 @@ def _box_batch(pb: IKProblem, g: np.ndarray) -> Solution:
         chunk = max(64, min(_PLANE_CHUNK, _PLANE_SCRATCH // PlaneWork.bytes_per_goal(r)))
         one = partial(_plane_batch, work=PlaneWork(r, min(b, chunk)))
     else:
-        one, chunk = _BATCH[pb.kernel], _CHUNK
+        one, chunk = _BATCH[pb.kernel], (_SCREEN_CHUNK if pb.kernel == "screen" else _CHUNK)
     if b <= chunk:
         return one(pb, g)
     parts = [one(pb, g[i : i + chunk]) for i in range(0, b, chunk)]

@@ -39,7 +39,7 @@ region, or the best few regions of the first-order solution."""
 MAX_ITER = 100
 """Steps tried per goal and region before the solve reports it did not converge."""
 
-FTOL = 1e-13
+FTOL = 1e-10
 """Stop when the Gauss–Newton model predicts a decrease below FTOL × the objective."""
 
 _ABS = 1e-30
