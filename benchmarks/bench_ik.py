@@ -316,11 +316,23 @@ def _batch_rate(ik: IKBundle, goals: np.ndarray, total: int) -> float:
     return len(batch) / float(np.median(runs))
 
 
-def bench_motors() -> None:
-    """First-order bundles of P = 2, 3, 4 motors with the same number of regions."""
+def _motor_case(p: int, folder: Path, regions: int, n_goals: int) -> tuple[IKBundle, np.ndarray]:
+    """A first-order tree bundle of the simulated P-tendon finger, and goals for it."""
     from pipeline.models.fit import FitConfig, FitData, fit_model
     from tests.problems import finger_shape
 
+    rng = np.random.default_rng(p)
+    alpha = rng.uniform(0.0, 1000.0, (3000, p))
+    shapes = finger_shape(alpha, p)
+    data = FitData(alpha, shapes, shapes[0], np.zeros(p), np.full(p, 1000.0), np.arange(3))
+    model = fit_model(data, FitConfig(order=1, partition="tree", regions=regions))
+    ik = _bundle(model, folder, f"p{p}")
+    goals = ik.predict(rng.uniform(0.0, 1000.0, (n_goals, p)))
+    return ik, goals + rng.normal(scale=1e-3, size=goals.shape)
+
+
+def bench_motors() -> None:
+    """First-order bundles of P = 2, 3, 4 motors with the same number of regions."""
     regions, n_goals = 40, (600 if QUICK else 3000)
     print(
         f"\n[motors] simulated P-tendon finger (tests/problems.py), first-order tree, {regions} "
@@ -329,17 +341,9 @@ def bench_motors() -> None:
     cases = {}
     with tempfile.TemporaryDirectory() as tmp:
         for p in (2, 3, 4):
-            rng = np.random.default_rng(p)
-            alpha = rng.uniform(0.0, 1000.0, (3000, p))
-            shapes = finger_shape(alpha, p)
-            data = FitData(alpha, shapes, shapes[0], np.zeros(p), np.full(p, 1000.0), np.arange(3))
-            model = fit_model(data, FitConfig(order=1, partition="tree", regions=regions))
-            ik = _bundle(model, Path(tmp), f"p{p}")
-            goals = ik.predict(rng.uniform(0.0, 1000.0, (n_goals, p)))
-            goals += rng.normal(scale=1e-3, size=goals.shape)
-            for g in goals[:100]:
-                ik.solve(g)
-            cases[p] = (ik, goals)
+            cases[p] = _motor_case(p, Path(tmp), regions, n_goals)
+            for g in cases[p][1][:100]:
+                cases[p][0].solve(g)
     single = _cpu_us_blocks(cases)
     rates = {
         p: _batch_rate(ik, goals, 20_000 if QUICK else 100_000) for p, (ik, goals) in cases.items()
@@ -503,6 +507,19 @@ def bench_before_after(finger: tuple[np.ndarray, np.ndarray]) -> None:
                     check=True,
                 )
                 runs[name].append(json.loads(out.stdout))
+        more = {}  # P = 3, 4 on the simulated finger: one run each (before #18 they were slow)
+        for p in (3, 4):
+            ik_p, goals_p = _motor_case(p, Path(tmp), 40, 500)
+            np.save(Path(tmp) / f"goals{p}.npy", goals_p)
+            for name, root in (("before", old), ("after", ROOT)):
+                args = [str(root), str(Path(tmp) / f"p{p}.npz"), str(Path(tmp) / f"goals{p}.npy")]
+                out = subprocess.run(
+                    [sys.executable, "-c", _MEASURE, *args, "1000"],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                )
+                more[p, name] = json.loads(out.stdout)
     print(
         f"\n[before/after] finger data, first-order tree, 40 regions, P = 2: main at {BEFORE} against this tree, alternating runs"
     )
@@ -521,6 +538,18 @@ def bench_before_after(finger: tuple[np.ndarray, np.ndarray]) -> None:
         f"{b['rate']:,.0f} / {a['rate']:,.0f}",
         "after ≥ before",
     )
+    for p in (3, 4):
+        b, a = more[p, "before"], more[p, "after"]
+        _row(
+            f"P = {p} (simulated finger, 40 regions): single, before / after",
+            f"{b['single_us']:.0f} / {a['single_us']:.0f} µs",
+            "",
+        )
+        _row(
+            "  solve_batch per CPU second, before / after",
+            f"{b['rate']:,.0f} / {a['rate']:,.0f}",
+            "",
+        )
 
 
 def _numpy_call_us() -> float:
