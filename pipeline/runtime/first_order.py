@@ -7,7 +7,7 @@ Each adapter turns an :class:`~pipeline.runtime.problem.IKProblem` and goals int
   :mod:`~pipeline.runtime.kernels.plane`, in chunks of up to 1024 goals (fewer with many
   regions, to keep the scratch under 8 MB) that reuse one set of scratch arrays.
 * ``screen`` (any P, every H positive definite): bound, then solve only the regions that can
-  win. One product of the goal with a (N, R(2P+1)) matrix gives every region's unconstrained
+  win. One product of the goal with a (N, R(2P+2)) matrix gives every region's unconstrained
   minimiser u_r, its objective φ_r, and so the lower bound
 
       φ_r + max_i ½ S_i dist(u_ri, [lo_ri, hi_ri])²,   S_i = 1 / (H_r⁻¹)_ii,
@@ -87,11 +87,13 @@ class Screen:
     """Goal-independent terms of the ``screen`` kernel, R regions of P motors, N entries.
 
     Attributes:
-        gain: shape (N, R(2P+1)); ``g @ gain + offset`` stacks u_r (RP), Lᵀu_r/√2 (RP, H = LLᵀ)
-            and ½cᵀWc − gᵀWc (R), so φ_r = last − ‖Lᵀu_r/√2‖² (the common ½gᵀWg left out).
-        offset: shape (R(2P+1),).
-        lo, hi: Region bounds [steps], flattened, shape (RP,).
-        half_s: ½ S_i = ½ / (H_r⁻¹)_ii, flattened, shape (RP,).
+        gain: shape (N, R(2P+2)); ``g @ gain + offset`` stacks (u_r, 1) (R(P+1)), Lᵀu_r/√2
+            (RP, H = LLᵀ) and ½cᵀWc − gᵀWc (R), so φ_r = last − ‖Lᵀu_r/√2‖² (the common ½gᵀWg
+            left out); the constant 1 after each u_r feeds the face maps.
+        offset: shape (R(2P+2),).
+        lo, hi: Region bounds [steps], each region's P followed by 1 (the constant, never
+            clipped), flattened, shape (R(P+1),).
+        half_s: ½ S_i = ½ / (H_r⁻¹)_ii, each region's P followed by 0, shape (R(P+1),).
         maps: Face maps of :func:`~pipeline.runtime.kernels.boxqp.unconstrained_faces`, laid
             out as (R, P + 1, 2·K·P) so that (u, 1) @ maps[r] gives every face's minimiser
             scaled to the box, t = (α − mid) / half (K·P), then its excess (K·P); None for
