@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from pipeline.params import load_params  # noqa: E402
+from pipeline.config import load_params  # noqa: E402
 
 QUICK = "--quick" in sys.argv
 

@@ -11,7 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from pipeline.params import load_params
+from pipeline.config import load_params
 from pipeline.record import record
 from pipeline.recording import message_counts
 

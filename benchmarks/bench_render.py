@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.params import load_params
+from pipeline.config import load_params
 from pipeline.rig.camera_setup import load_cameras, show_finger
 from pipeline.rig.finger import load_finger
 

@@ -15,7 +15,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from pipeline.params import load_params  # noqa: E402
+from pipeline.config import load_params  # noqa: E402
 from pipeline.rig.finger import VirtualFinger, load_finger  # noqa: E402
 from pipeline.rig.shape_plot import plot_shapes  # noqa: E402
 from pipeline.rig.spec import SolverSettings  # noqa: E402

@@ -34,8 +34,9 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 from urllib.parse import urlsplit
 
+from pipeline.config import check_keys, keys_of
+from pipeline.config.keys import default
 from pipeline.errors import ClusterError, ConfigError, SoftIKError
-from pipeline.params import check_keys
 
 __all__ = ["COMPUTE_KEYS", "INSTALL_HINT", "ClusterConfig", "cluster_from_params", "map_on_cluster"]
 
@@ -44,7 +45,7 @@ R = TypeVar("R")
 
 INSTALL_HINT = "pip install 'softik[cluster]'"
 SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
-COMPUTE_KEYS = ("workers", "scheduler", "retries", "connect_timeout", "worker_wait")
+COMPUTE_KEYS = keys_of("compute")
 """The keys of ``[compute]``: the local pool's ``workers`` (:mod:`pipeline.compute`) and the
 cluster's."""
 
@@ -61,9 +62,9 @@ class ClusterConfig:
     """
 
     address: str
-    retries: int = 2
-    connect_timeout_s: float = 5.0
-    worker_wait_s: float = 60.0
+    retries: int = default("compute", "retries")
+    connect_timeout_s: float = default("compute", "connect_timeout")
+    worker_wait_s: float = default("compute", "worker_wait")
 
     def __post_init__(self) -> None:
         parts = urlsplit(self.address)
@@ -96,14 +97,20 @@ def cluster_from_params(
         ConfigError: An unknown key in ``[compute]``, or a bad address or value.
     """
     check_keys(compute, COMPUTE_KEYS, "compute")
-    address = scheduler if scheduler is not None else str(compute.get("scheduler", ""))
+    address = (
+        scheduler
+        if scheduler is not None
+        else str(compute.get("scheduler", default("compute", "scheduler")))
+    )
     if not address.strip():
         return None
     return ClusterConfig(
         address=address.strip(),
-        retries=int(compute.get("retries", 2)),
-        connect_timeout_s=float(compute.get("connect_timeout", 5.0)),
-        worker_wait_s=float(compute.get("worker_wait", 60.0)),
+        retries=int(compute.get("retries", default("compute", "retries"))),
+        connect_timeout_s=float(
+            compute.get("connect_timeout", default("compute", "connect_timeout"))
+        ),
+        worker_wait_s=float(compute.get("worker_wait", default("compute", "worker_wait"))),
     )
 
 

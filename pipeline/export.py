@@ -26,8 +26,8 @@ from pathlib import Path
 from typing import Any
 
 from pipeline._io import sha256_file
+from pipeline.config import check_keys, keys_of, params_hash
 from pipeline.errors import BundleError, ConfigError
-from pipeline.params import check_keys, params_hash
 from pipeline.runtime._npz import read_npz, write_npz
 from pipeline.runtime.bundle import (
     BUNDLE_SCHEMA,
@@ -39,7 +39,7 @@ from pipeline.runtime.model import LocalPolyModel
 
 __all__ = ["SELECTION_SCHEMA", "ExportResult", "export_bundle", "read_selection"]
 
-_EXPORT_KEYS = ("reach_tolerance_mm",)
+_EXPORT_KEYS = keys_of("export")
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,10 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from pipeline.config import load_params
 from pipeline.evaluate.truth_table import grid_commands, truth_table
 from pipeline.export import export_bundle
 from pipeline.models.artifact import config_from_params, fit_file
-from pipeline.params import load_params
 from pipeline.rig import VirtualFinger, load_finger
 from pipeline.table import write_table
 

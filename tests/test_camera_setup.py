@@ -6,8 +6,8 @@ import copy
 
 import pytest
 
+from pipeline.config import load_params
 from pipeline.errors import CameraError, ConfigError
-from pipeline.params import load_params
 from pipeline.rig.camera import Camera
 from pipeline.rig.camera_setup import load_cameras, load_reference_markers
 

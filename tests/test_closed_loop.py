@@ -161,8 +161,8 @@ def test_bundle_of_another_robot_is_refused(rig, tmp_path):
         tmp_path / "other.parquet", tmp_path / "other.model.npz", config_from_params({}, regions=1)
     )
     export_bundle(tmp_path / "other.model.npz", tmp_path / "other.npz")
+    from pipeline.config import load_params
     from pipeline.evaluate import evaluate
-    from pipeline.params import load_params
 
     with pytest.raises(BundleError, match=r"marker ids \[10, 11, 12, 13, 14, 15\] do not match"):
         evaluate(
@@ -175,8 +175,8 @@ def test_bundle_of_another_robot_is_refused(rig, tmp_path):
 
 def test_table_the_bundle_was_not_fitted_on_is_refused(rig, tmp_path):
     """Passing a different shape table than the bundle's is an error naming both files."""
+    from pipeline.config import load_params
     from pipeline.evaluate import evaluate
-    from pipeline.params import load_params
 
     table = read_table(rig.table)
     write_table(tmp_path / "sub.parquet", table.subset(np.arange(60)))

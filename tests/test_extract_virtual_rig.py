@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pipeline.cli import run
-from pipeline.params import load_params
+from pipeline.config import load_params
 from pipeline.table import read_table
 
 

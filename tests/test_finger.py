@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pipeline.config import load_params
 from pipeline.errors import ConfigError, MotorLimitError, NonConvergenceError
-from pipeline.params import load_params
 from pipeline.rig.finger import VirtualFinger, load_finger
 from pipeline.rig.spec import SolverSettings
 

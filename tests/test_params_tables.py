@@ -18,6 +18,7 @@ import pytest
 
 from pipeline.cli import run
 from pipeline.cluster import cluster_from_params
+from pipeline.config import TABLES, check_keys, from_table, load_params
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import ConfigError, SoftIKError
 from pipeline.evaluate.config import evaluate_config
@@ -25,7 +26,6 @@ from pipeline.export import export_bundle
 from pipeline.extract.config import settings_from_params
 from pipeline.models.artifact import config_from_params
 from pipeline.models.fit import FitConfig
-from pipeline.params import TABLES, check_keys, from_table, load_params
 from pipeline.record.config import RecordConfig
 from pipeline.record.rig import board_config
 from pipeline.rig.camera_setup import load_cameras, load_noise, load_reference_markers, load_scene

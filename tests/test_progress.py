@@ -6,7 +6,7 @@ from recording_rig import tiny_params, tiny_rig
 from rich.progress import Progress
 
 from pipeline._progress import Bar, progress_bar
-from pipeline.params import load_params
+from pipeline.config import load_params
 from pipeline.record import record
 
 

@@ -14,11 +14,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from pipeline.params import load_params
 from realsense_files import virtual_frames, write_recording
 
 from pipeline.cli import run
 from pipeline.errors import CameraError, ConfigError
-from pipeline.params import load_params
 from pipeline.rig.camera import Intrinsics
 from pipeline.rig.camera_setup import load_cameras
 from pipeline.rig.realsense import (

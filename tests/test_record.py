@@ -15,8 +15,8 @@ import pytest
 from mcap.reader import make_reader
 from recording_rig import tiny_params, tiny_rig
 
+from pipeline.config import load_params
 from pipeline.errors import BoardTimeoutError, MotorLimitError, RecordingError
-from pipeline.params import load_params
 from pipeline.record import record
 from pipeline.recording import decode_image, message_counts, read_metadata
 from pipeline.recording.layout import color_topic, depth_topic, info_topic
@@ -154,7 +154,7 @@ _KILL_SCRIPT = """
 import sys, time
 sys.path.insert(0, {tests!r})
 from recording_rig import tiny_params, tiny_rig
-from pipeline.params import load_params
+from pipeline.config import load_params
 from pipeline.record import record
 import pipeline.record.segments as seg
 write = seg.Parts.write

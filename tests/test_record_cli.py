@@ -9,7 +9,7 @@ import pytest
 from mcap.reader import make_reader
 
 from pipeline.cli import run
-from pipeline.params import load_params
+from pipeline.config import load_params
 from pipeline.recording import decode_image, message_counts, read_metadata
 
 

@@ -11,11 +11,11 @@ from evaluate_problems import small_rig
 from mcap.reader import make_reader
 
 from pipeline.cli import run
+from pipeline.config import load_params
 from pipeline.demo.ball import BallLook, detect_ball
 from pipeline.demo.cameras import register_cameras
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import BundleError, CameraError, ConfigError
-from pipeline.params import load_params
 from pipeline.rig.camera_setup import load_cameras, show_finger
 from pipeline.rig.scene import Ball
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from finger_states import arc_state
 
-from pipeline.params import load_params
+from pipeline.config import load_params
 from pipeline.rig.camera import Intrinsics
 from pipeline.rig.camera_setup import load_cameras, show_finger
 from pipeline.rig.noise import NoiseModel

@@ -8,8 +8,8 @@ from typing import Annotated, Any
 
 import typer
 
+from pipeline.config import load_params
 from pipeline.errors import ConfigError
-from pipeline.params import load_params
 
 __all__ = [
     "Quiet",

@@ -24,8 +24,8 @@ def export(
     ),
 ) -> None:
     """Write the self-contained IK bundle a controller loads ([export] in params.toml)."""
+    from pipeline.config import section
     from pipeline.export import export_bundle
-    from pipeline.params import section
 
     p = _common.params()
     result = export_bundle(model, out, section(p, "export"), p.get("fit", {}))

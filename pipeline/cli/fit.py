@@ -55,8 +55,8 @@ def fit(
     ] = "samples",
 ) -> None:
     """Fit local polynomial models over a partition of the motor box ([fit] in params.toml)."""
+    from pipeline.config import section
     from pipeline.models.artifact import config_from_params, fit_file
-    from pipeline.params import section
 
     fit_params = section(_common.params(), "fit")
     count, shape = parse_regions(regions)

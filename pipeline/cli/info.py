@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from pipeline.cli import _common, app
-from pipeline.params import params_hash, section
+from pipeline.config import params_hash, section
 
 
 @app.command("params")

@@ -48,8 +48,8 @@ def validate(
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
     from pipeline.cluster import cluster_from_params
+    from pipeline.config import section
     from pipeline.models.artifact import config_from_params
-    from pipeline.params import section
     from pipeline.table import read_metadata
     from pipeline.validate import validate_config, validate_file
 

@@ -36,9 +36,10 @@ import numpy as np
 
 from pipeline._io import sha256_file
 from pipeline._progress import progress_bar
+from pipeline.config import check_keys, from_table, tables_of
+from pipeline.config.keys import default
 from pipeline.errors import CameraError, ConfigError
 from pipeline.evaluate.targets import check_bundle_matches
-from pipeline.params import check_keys, from_table
 
 __all__ = [
     "DEMO_TABLES",
@@ -50,7 +51,7 @@ __all__ = [
     "run_strikes",
 ]
 
-DEMO_TABLES = ("strike",)
+DEMO_TABLES = tables_of("demo")
 """The sub-tables of ``[demo]``, one per demo that has settings."""
 
 
@@ -67,12 +68,12 @@ class StrikeConfig:
         chroma_tolerance: Colour segmentation tolerance (see :class:`~pipeline.demo.ball.BallLook`).
     """
 
-    radius: float = 0.010
-    color: tuple[float, float, float] = (40.0, 190.0, 70.0)
-    seed: int = 0
-    hit_mm: float = 5.0
-    clearance: float = 0.004
-    chroma_tolerance: float = 0.08
+    radius: float = default("demo.strike", "radius")
+    color: tuple[float, float, float] = default("demo.strike", "color")
+    seed: int = default("demo.strike", "seed")
+    hit_mm: float = default("demo.strike", "hit_mm")
+    clearance: float = default("demo.strike", "clearance")
+    chroma_tolerance: float = default("demo.strike", "chroma_tolerance")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "color", tuple(float(v) for v in self.color))

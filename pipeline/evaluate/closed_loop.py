@@ -32,11 +32,11 @@ import numpy as np
 
 from pipeline._io import sha256_file
 from pipeline._progress import progress_bar
+from pipeline.config import params_hash
 from pipeline.errors import BundleError, NonConvergenceError
 from pipeline.evaluate.config import EvaluateConfig
 from pipeline.evaluate.oracle import solve_oracle
 from pipeline.evaluate.targets import Targets, check_bundle_matches, draw_targets, shape_vector
-from pipeline.params import params_hash
 from pipeline.rig.finger import VirtualFinger
 from pipeline.runtime.bundle import IKBundle
 from pipeline.table import ShapeTable

@@ -10,8 +10,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from pipeline.config import from_table
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError
-from pipeline.params import from_table
 
 __all__ = ["EvaluateConfig", "evaluate_config"]
 
@@ -29,12 +30,12 @@ class EvaluateConfig:
         oracle_polish: Rounds of the oracle's ±1-step neighbour search at most.
     """
 
-    targets: int = 200
-    seed: int = 0
-    global_order: int = 5
-    oracle_step: int = 8
-    oracle_iterations: int = 6
-    oracle_polish: int = 20
+    targets: int = default("evaluate", "targets")
+    seed: int = default("evaluate", "seed")
+    global_order: int = default("evaluate", "global_order")
+    oracle_step: int = default("evaluate", "oracle_step")
+    oracle_iterations: int = default("evaluate", "oracle_iterations")
+    oracle_polish: int = default("evaluate", "oracle_polish")
 
     def __post_init__(self) -> None:
         if self.targets < 1:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.extract.body import Body
 from pipeline.extract.registration import CameraRegistration
@@ -47,13 +48,13 @@ class CenterlineConfig:
         iterations: Principal-curve iterations.
     """
 
-    stations: int = 12
-    wall_margin_m: float = 0.01
-    chroma_tolerance: float = 0.06
-    min_brightness: float = 120.0
-    degree: int = 4
-    stride: int = 2
-    iterations: int = 5
+    stations: int = default("extract.centerline", "stations")
+    wall_margin_m: float = default("extract.centerline", "wall_margin_m")
+    chroma_tolerance: float = default("extract.centerline", "chroma_tolerance")
+    min_brightness: float = default("extract.centerline", "min_brightness")
+    degree: int = default("extract.centerline", "degree")
+    stride: int = default("extract.centerline", "stride")
+    iterations: int = default("extract.centerline", "iterations")
 
     def __post_init__(self) -> None:
         if self.stations < 2 or not 1 <= self.degree <= 8 or self.stride < 1 or self.iterations < 1:

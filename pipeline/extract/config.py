@@ -13,6 +13,8 @@ import json
 import tomllib
 from typing import Any
 
+from pipeline.config import check_keys, default, from_table, keys_of, section
+from pipeline.config.keys import choices
 from pipeline.errors import ConfigError
 from pipeline.extract.body import Body
 from pipeline.extract.centerline import CenterlineConfig
@@ -21,15 +23,14 @@ from pipeline.extract.fusion import FusionConfig
 from pipeline.extract.markers3d import Marker3DConfig
 from pipeline.extract.registration import RegistrationConfig
 from pipeline.extract.tasks import Settings
-from pipeline.params import check_keys, from_table, section
 from pipeline.recording.index import RecordingIndex
 from pipeline.rig.tables import rig_table
 
 __all__ = ["EXTRACT_KEYS", "EXTRACT_TABLES", "MODES", "recorded_params", "settings_from_params"]
 
-MODES = ("markers", "centerline")
+MODES = choices("extract", "mode")
 
-EXTRACT_KEYS = ("mode", "batch", "registration_samples")
+EXTRACT_KEYS = keys_of("extract")
 """The keys of ``[extract]`` itself."""
 EXTRACT_TABLES: dict[str, type] = {
     "detect": DetectConfig,
@@ -103,10 +104,10 @@ def settings_from_params(
     """
     ext = section(params, "extract")
     check_keys(ext, EXTRACT_KEYS, "extract", tables=EXTRACT_TABLES)
-    mode = str(ext.get("mode", "markers"))
+    mode = str(ext.get("mode", default("extract", "mode")))
     if mode not in MODES:
         raise ConfigError(f"extract.mode must be one of {list(MODES)}, got {mode!r}")
-    batch = int(ext.get("batch", 8))
+    batch = int(ext.get("batch", default("extract", "batch")))
     if batch < 1:
         raise ConfigError(f"extract.batch must be >= 1, got {batch}")
     stored = (recorded_params(index) if index is not None else None) or None
@@ -119,7 +120,9 @@ def settings_from_params(
     settings = Settings(
         finger_sizes=sizes,
         references=refs,
-        registration_samples=int(ext.get("registration_samples", 3)),
+        registration_samples=int(
+            ext.get("registration_samples", default("extract", "registration_samples"))
+        ),
         body=body,
         **tables,
     )

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.extract._edges import refine_quad
 from pipeline.rig.camera import Intrinsics
@@ -38,15 +39,15 @@ class DetectConfig:
         threshold_window_step: Step between windows [px].
     """
 
-    dictionary: str = "DICT_4X4_50"
-    refine_window: int = 3
-    refine_iterations: int = 50
-    refine_accuracy: float = 0.01
-    min_perimeter_rate: float = 0.03
-    edge_refine: bool = True
-    threshold_window_min: int = 7
-    threshold_window_max: int = 7
-    threshold_window_step: int = 10
+    dictionary: str = default("extract.detect", "dictionary")
+    refine_window: int = default("extract.detect", "refine_window")
+    refine_iterations: int = default("extract.detect", "refine_iterations")
+    refine_accuracy: float = default("extract.detect", "refine_accuracy")
+    min_perimeter_rate: float = default("extract.detect", "min_perimeter_rate")
+    edge_refine: bool = default("extract.detect", "edge_refine")
+    threshold_window_min: int = default("extract.detect", "threshold_window_min")
+    threshold_window_max: int = default("extract.detect", "threshold_window_max")
+    threshold_window_step: int = default("extract.detect", "threshold_window_step")
 
     def __post_init__(self) -> None:
         if not self.dictionary.startswith("DICT_") or not hasattr(cv2.aruco, self.dictionary):

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 
 __all__ = ["FusionConfig", "Fused", "view_weight", "fuse_points"]
@@ -29,8 +30,8 @@ class FusionConfig:
         floor_m: Smallest rejection radius [m]: agreement within it is never an outlier.
     """
 
-    mad_k: float = 3.0
-    floor_m: float = 0.002
+    mad_k: float = default("extract.fusion", "mad_k")
+    floor_m: float = default("extract.fusion", "floor_m")
 
     def __post_init__(self) -> None:
         if not self.mad_k > 0 or not self.floor_m > 0:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.extract.detect import Detections
 from pipeline.rig.camera import Intrinsics
@@ -57,13 +58,13 @@ class Marker3DConfig:
         max_depth_m: Depth values above this are invalid [m].
     """
 
-    shrink: float = 0.8
-    min_depth_pixels: int = 12
-    mad_k: float = 3.0
-    corner_sigma_px: float = 0.15
-    depth_floor_m: float = 1e-4
-    min_depth_m: float = 0.05
-    max_depth_m: float = 3.0
+    shrink: float = default("extract.markers", "shrink")
+    min_depth_pixels: int = default("extract.markers", "min_depth_pixels")
+    mad_k: float = default("extract.markers", "mad_k")
+    corner_sigma_px: float = default("extract.markers", "corner_sigma_px")
+    depth_floor_m: float = default("extract.markers", "depth_floor_m")
+    min_depth_m: float = default("extract.markers", "min_depth_m")
+    max_depth_m: float = default("extract.markers", "max_depth_m")
 
     def __post_init__(self) -> None:
         if not 0 < self.shrink <= 1:

@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError, ExtractError
 from pipeline.extract.detect import Detections
 from pipeline.extract.markers3d import Marker3DConfig, fit_marker_plane
@@ -57,12 +58,12 @@ class RegistrationConfig:
         depth_sigma_m: Depth noise used to weight 3-D residuals [m].
     """
 
-    min_markers: int = 1
-    warn_markers: int = 3
-    max_reprojection_px: float = 0.5
-    max_depth_residual_m: float = 0.002
-    corner_sigma_px: float = 0.15
-    depth_sigma_m: float = 0.0005
+    min_markers: int = default("extract.registration", "min_markers")
+    warn_markers: int = default("extract.registration", "warn_markers")
+    max_reprojection_px: float = default("extract.registration", "max_reprojection_px")
+    max_depth_residual_m: float = default("extract.registration", "max_depth_residual_m")
+    corner_sigma_px: float = default("extract.registration", "corner_sigma_px")
+    depth_sigma_m: float = default("extract.registration", "depth_sigma_m")
 
     def __post_init__(self) -> None:
         if self.min_markers < 1 or self.warn_markers < self.min_markers:

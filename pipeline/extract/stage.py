@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.compute import map_tasks
+from pipeline.config import params_hash
 from pipeline.errors import ExtractError, TableError
 from pipeline.extract.registration import CameraRegistration
 from pipeline.extract.tasks import (
@@ -34,7 +35,6 @@ from pipeline.extract.tasks import (
     markers_task,
     register_task,
 )
-from pipeline.params import params_hash
 from pipeline.recording import source
 from pipeline.recording.index import RecordingIndex, index_recording
 from pipeline.table import make_table, read_metadata, write_table

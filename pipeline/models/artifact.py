@@ -16,16 +16,16 @@ from typing import Any
 import numpy as np
 
 from pipeline._io import sha256_file
+from pipeline.config import check_keys, keys_of, params_hash
 from pipeline.errors import BundleError
 from pipeline.models.fit import FitConfig, FitData, fit_model
-from pipeline.params import check_keys, params_hash
 from pipeline.runtime._npz import read_npz
 from pipeline.runtime.model import LocalPolyModel
 from pipeline.table import read_table
 
 __all__ = ["FitResult", "config_from_params", "fit_file", "fit_provenance"]
 
-_FIT_KEYS = ("ridge", "borrow", "margin", "seed", "selector", "min_leaf")
+_FIT_KEYS = keys_of("fit")
 
 
 @dataclass(frozen=True)

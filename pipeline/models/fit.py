@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config.keys import choices, default
 from pipeline.errors import FitError
 from pipeline.models.distil import distil_data
 from pipeline.models.features import monomial_exponents
@@ -30,7 +31,7 @@ from pipeline.models.regression import solve_region
 from pipeline.models.selector import fit_selector
 from pipeline.models.tree import TreeGrowth, grow_tree
 from pipeline.runtime.model import LocalPolyModel, monomials
-from pipeline.runtime.partition import Partition, normalise
+from pipeline.runtime.partition import PARTITIONS, Partition, normalise
 from pipeline.table import ShapeTable
 
 __all__ = [
@@ -45,9 +46,8 @@ __all__ = [
     "fit_model",
 ]
 
-PARTITIONS = ("grid", "kmeans", "tree")
-BORROW = ("none", "nearest", "margin")
-TARGETS = ("samples", "spline")
+BORROW = choices("fit", "borrow")
+TARGETS = choices("validate", "targets")
 
 
 @dataclass(frozen=True)
@@ -73,12 +73,12 @@ class FitConfig:
     partition: str = "grid"
     regions: int = 1
     grid_shape: tuple[int, ...] | None = None
-    ridge: float = 0.0
-    borrow: str = "none"
-    margin: float = 0.05
-    seed: int = 0
-    selector: bool = True
-    min_leaf: int = 0
+    ridge: float = default("fit", "ridge")
+    borrow: str = default("fit", "borrow")
+    margin: float = default("fit", "margin")
+    seed: int = default("fit", "seed")
+    selector: bool = default("fit", "selector")
+    min_leaf: int = default("fit", "min_leaf")
     target: str = "samples"
 
     def __post_init__(self) -> None:

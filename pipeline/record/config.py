@@ -5,8 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
+from pipeline.config import from_table
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError
-from pipeline.params import from_table
 from pipeline.recording.layout import COLOR_FORMATS, DEPTH_FORMATS
 
 __all__ = ["RecordConfig"]
@@ -30,17 +31,17 @@ class RecordConfig:
         sweep_max: Highest position per motor [steps]; empty: the motor limits.
     """
 
-    grid: int = 19
-    random: int = 40
-    plan_seed: int = 0
-    frames: int = 1
-    settle_time: float = 0.2
-    color_format: str = "jpeg"
-    jpeg_quality: int = 95
-    depth_format: str = "png"
-    chunk_size: int = 4 << 20
-    sweep_min: tuple[int, ...] = ()
-    sweep_max: tuple[int, ...] = ()
+    grid: int = default("record", "grid")
+    random: int = default("record", "random")
+    plan_seed: int = default("record", "plan_seed")
+    frames: int = default("record", "frames")
+    settle_time: float = default("record", "settle_time")
+    color_format: str = default("record", "color_format")
+    jpeg_quality: int = default("record", "jpeg_quality")
+    depth_format: str = default("record", "depth_format")
+    chunk_size: int = default("record", "chunk_size")
+    sweep_min: tuple[int, ...] = default("record", "sweep_min")
+    sweep_max: tuple[int, ...] = default("record", "sweep_max")
 
     def __post_init__(self) -> None:
         if self.grid < 0 or self.random < 0 or self.grid + self.random == 0:

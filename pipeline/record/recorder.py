@@ -24,8 +24,8 @@ import numpy as np
 
 from pipeline._io import atomic_write_text, canonical_json
 from pipeline._progress import progress_bar
+from pipeline.config import default, params_hash, section
 from pipeline.errors import RecordingError, SoftIKError
-from pipeline.params import params_hash, section
 from pipeline.record.config import RecordConfig
 from pipeline.record.plan import Plan, Schedule, build_plan, schedule
 from pipeline.record.rig import Rig, board_config, open_rig, refuse_playback
@@ -78,7 +78,7 @@ def effective_params(params: dict[str, Any], cameras: int | None) -> dict[str, A
 
 def _timeline(plan: Plan, cfg: RecordConfig, params: dict[str, Any]) -> Schedule:
     board = board_config(params)
-    fps = float(section(params, "cameras").get("fps", 30))
+    fps = float(section(params, "cameras").get("fps", default("cameras", "fps")))
     return schedule(plan, board.max_speed, board.acceleration, cfg.settle_time, cfg.frames, fps)
 
 
@@ -206,7 +206,7 @@ def record(
     hi = np.array(cfg.sweep_max) if cfg.sweep_max else board.max_steps
     plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed)
     plan.check_limits(board.min_steps, board.max_steps)
-    n_cams = int(camera_table(eff).get("count", 1))
+    n_cams = int(camera_table(eff).get("count", default("cameras", "count")))
     content_params = copy.deepcopy(eff)
     content_params.setdefault("serial", {})["baud"] = board.baud  # the protocol's when not given
     for volatile in (

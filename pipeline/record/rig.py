@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config import section
 from pipeline.errors import ConfigError
-from pipeline.params import section
 from pipeline.recording import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
 from pipeline.rig.tables import rig_table

@@ -17,16 +17,14 @@ reference markers from the recording).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import fields
 from typing import Any
 
 import numpy as np
 
+from pipeline.config import check_keys, default, from_table, keys_of, section, tables_of
 from pipeline.errors import ConfigError
-from pipeline.params import check_keys, from_table, section
 from pipeline.rig.camera import Camera, Intrinsics
 from pipeline.rig.noise import NoiseModel
-from pipeline.rig.realsense import REALSENSE_KEYS
 from pipeline.rig.scene import Appearance, CubeGeometry, Scene
 from pipeline.rig.state import FingerState, MarkerPose
 from pipeline.rig.tables import rig_table
@@ -64,29 +62,20 @@ MAX_CAMERAS = 4
 
 INTRINSIC_KEYS = ("fx", "fy", "ppx", "ppy", "distortion", "coeffs")
 """Keys of ``[cameras]`` that a ``[[cameras.poses]]`` entry may override for its camera."""
-CAMERA_KEYS = (
-    "backend",
-    "count",
-    "width",
-    "height",
-    "fps",
-    "depth_scale",
-    "dictionary",
-    "min_reference_markers",
-    "seed",
-    *INTRINSIC_KEYS,
-)
+CAMERA_KEYS = keys_of("cameras")
 """The keys of ``[cameras]`` itself."""
 CAMERA_TABLES: dict[str, tuple[str, ...]] = {
-    "scene": ("finger_color", "light", "ambient"),
-    "noise": tuple(f.name for f in fields(NoiseModel)),
-    "poses": ("serial", "position", "look_at", "up", *INTRINSIC_KEYS),
-    "reference_markers": ("size", "markers"),
-    "realsense": REALSENSE_KEYS,
+    name: keys_of(f"cameras.{name}") + tables_of(f"cameras.{name}") for name in tables_of("cameras")
 }
-"""The keys of each sub-table ``[cameras.NAME]`` (of each entry of ``[[cameras.poses]]``)."""
-REFERENCE_MARKER_KEYS = ("id", "center", "normal", "x_axis")
+"""The keys (and arrays of tables) of each sub-table ``[cameras.NAME]`` (of each entry of
+``[[cameras.poses]]``)."""
+REFERENCE_MARKER_KEYS = keys_of("cameras.reference_markers.markers")
 """The keys of each entry of ``[cameras.reference_markers] markers``."""
+
+
+def _get(cam: dict[str, Any], key: str) -> Any:
+    """``[cameras] key``, or its declared default."""
+    return cam.get(key, default("cameras", key))
 
 
 def _entries(value: Any) -> list[tuple[int, dict[str, Any]]]:
@@ -197,14 +186,14 @@ def load_scene(params: dict[str, Any]) -> Scene:
     table = cam.get("scene", {})
     try:
         appearance = Appearance(
-            finger=tuple(table.get("finger_color", Appearance.finger)),
-            light=tuple(table.get("light", Appearance.light)),
-            ambient=float(table.get("ambient", Appearance.ambient)),
+            finger=tuple(table.get("finger_color", default("cameras.scene", "finger_color"))),
+            light=tuple(table.get("light", default("cameras.scene", "light"))),
+            ambient=float(table.get("ambient", default("cameras.scene", "ambient"))),
         )
         return Scene(
             cube=CubeGeometry((side, side, side)),
             reference_markers=load_reference_markers(params),
-            dictionary=str(cam.get("dictionary", "DICT_4X4_50")),
+            dictionary=str(_get(cam, "dictionary")),
             appearance=appearance,
         )
     except ValueError as e:
@@ -217,10 +206,10 @@ def load_noise(params: dict[str, Any]) -> NoiseModel:
 
 
 def _intrinsics(cam: dict[str, Any], pose_table: dict[str, Any], where: str) -> Intrinsics:
-    width, height = int(cam.get("width", 640)), int(cam.get("height", 480))
-    fps = cam.get("fps", 30)
+    width, height = int(_get(cam, "width")), int(_get(cam, "height"))
+    fps = _get(cam, "fps")
     check_stream(width, height, fps)
-    get = lambda key, default: pose_table.get(key, cam.get(key, default))  # noqa: E731  (per-camera override)
+    get = lambda key, fallback: pose_table.get(key, cam.get(key, fallback))  # noqa: E731  (per-camera override)
     scale = (
         height / 480.0
     )  # focal lengths are given for 480 rows (the vertical field of view is kept)
@@ -228,12 +217,12 @@ def _intrinsics(cam: dict[str, Any], pose_table: dict[str, Any], where: str) -> 
         return Intrinsics(
             width=width,
             height=height,
-            fx=float(get("fx", 615.0)) * scale,
-            fy=float(get("fy", 615.0)) * scale,
+            fx=float(get("fx", default("cameras", "fx"))) * scale,
+            fy=float(get("fy", default("cameras", "fy"))) * scale,
             ppx=float(get("ppx", (width - 1) / 2)),
             ppy=float(get("ppy", (height - 1) / 2)),
-            model=str(get("distortion", "none")),
-            coeffs=tuple(get("coeffs", (0.0,) * 5)),
+            model=str(get("distortion", default("cameras", "distortion"))),
+            coeffs=tuple(get("coeffs", default("cameras", "coeffs"))),
         )
     except ValueError as e:
         raise ConfigError(f"{where}: {e}") from e
@@ -249,7 +238,7 @@ def _virtual_cameras(
             f"[cameras] count = {count} but only {len(poses)} [[cameras.poses]] are listed; add poses or lower count"
         )
     scene, noise = load_scene(params), load_noise(params)
-    need = int(cam.get("min_reference_markers", 1))
+    need = int(_get(cam, "min_reference_markers"))
     cameras: list[Camera] = []
     for i, p in enumerate(poses[:count]):
         where = f"[[cameras.poses]] #{i}"
@@ -257,14 +246,14 @@ def _virtual_cameras(
             pose = CameraPose.look_at(
                 _vec(p, "position", where),
                 _vec(p, "look_at", where),
-                _vec(p, "up", where, (0.0, 0.0, 1.0)),
+                _vec(p, "up", where, default("cameras.poses", "up")),
             )
             config = VirtualCameraConfig(
                 serial=str(p.get("serial", f"virtual-{i}")),
                 intrinsics=_intrinsics(cam, p, where),
                 pose=pose,
-                depth_scale=float(cam.get("depth_scale", 1e-4)),
-                fps=float(cam.get("fps", 30)),
+                depth_scale=float(_get(cam, "depth_scale")),
+                fps=float(_get(cam, "fps")),
             )
         except ValueError as e:
             raise ConfigError(f"{where}: {e}") from e
@@ -304,18 +293,18 @@ def load_cameras(
     """
     cam = camera_table(params)
     given = count if count is not None else cam.get("count")
-    n = int(given if given is not None else 2)
+    n = int(given if given is not None else default("cameras", "count"))
     if not 1 <= n <= MAX_CAMERAS:
         raise ConfigError(f"[cameras] count must be 1 to {MAX_CAMERAS}, got {n}")
-    backend = str(cam.get("backend", "virtual"))
+    backend = str(_get(cam, "backend"))
     if backend == "virtual":
         return _virtual_cameras(
-            params, int(seed if seed is not None else cam.get("seed", 0)), n, clock
+            params, int(seed if seed is not None else _get(cam, "seed")), n, clock
         )
     if backend == "realsense":
         from pipeline.rig.realsense import open_realsense_cameras
 
-        check_stream(int(cam.get("width", 640)), int(cam.get("height", 480)), cam.get("fps", 30))
+        check_stream(int(_get(cam, "width")), int(_get(cam, "height")), _get(cam, "fps"))
         return list(open_realsense_cameras(cam, None if given is None else n))
     raise ConfigError(f"[cameras] backend must be 'virtual' or 'realsense', got {backend!r}")
 

@@ -26,6 +26,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from pipeline.config.keys import default
+
 __all__ = ["NoiseModel"]
 
 _BANK = 1 << 22  # standard normal samples per bank (16 MiB of float32)
@@ -79,18 +81,18 @@ class NoiseModel:
         jitter_px: Standard deviation of the per-frame image shift [px]; 0 for none.
     """
 
-    enabled: bool = True
-    depth_k: float = 0.0024
-    invalid_random: float = 0.002
-    invalid_edge: float = 0.5
-    flying: float = 0.3
-    edge_threshold: float = 0.01
-    grazing_deg: float = 80.0
-    blur_sigma: float = 0.5
-    exposure_sigma: float = 0.02
-    shot_gain: float = 0.3
-    read_noise: float = 1.0
-    jitter_px: float = 0.0
+    enabled: bool = default("cameras.noise", "enabled")
+    depth_k: float = default("cameras.noise", "depth_k")
+    invalid_random: float = default("cameras.noise", "invalid_random")
+    invalid_edge: float = default("cameras.noise", "invalid_edge")
+    flying: float = default("cameras.noise", "flying")
+    edge_threshold: float = default("cameras.noise", "edge_threshold")
+    grazing_deg: float = default("cameras.noise", "grazing_deg")
+    blur_sigma: float = default("cameras.noise", "blur_sigma")
+    exposure_sigma: float = default("cameras.noise", "exposure_sigma")
+    shot_gain: float = default("cameras.noise", "shot_gain")
+    read_noise: float = default("cameras.noise", "read_noise")
+    jitter_px: float = default("cameras.noise", "jitter_px")
 
     def __post_init__(self) -> None:
         for name in ("invalid_random", "invalid_edge", "flying"):

@@ -35,15 +35,15 @@ from __future__ import annotations
 import ctypes
 import importlib
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import numpy as np
 
+from pipeline.config import default, from_table, keys_of
 from pipeline.errors import CameraError, ConfigError
-from pipeline.params import from_table
 from pipeline.rig.camera import DISTORTION_MODELS, Intrinsics, RGBDFrame
 
 __all__ = [
@@ -72,10 +72,10 @@ class RealSenseConfig:
             file, in camera order; paths relative to the working directory.
     """
 
-    serials: tuple[str, ...] = ()
-    sync: bool = True
-    timeout: float = 5.0
-    playback: tuple[str, ...] = ()
+    serials: tuple[str, ...] = default("cameras.realsense", "serials")
+    sync: bool = default("cameras.realsense", "sync")
+    timeout: float = default("cameras.realsense", "timeout")
+    playback: tuple[str, ...] = default("cameras.realsense", "playback")
 
     def __post_init__(self) -> None:
         for name in ("serials", "playback"):
@@ -94,8 +94,8 @@ class RealSenseConfig:
         return from_table(cls, table.get("realsense", {}), "cameras.realsense")
 
 
-REALSENSE_KEYS = tuple(f.name for f in fields(RealSenseConfig))
-"""The keys of ``[cameras.realsense]``."""
+REALSENSE_KEYS = keys_of("cameras.realsense")
+"""The keys of ``[cameras.realsense]`` (the fields of :class:`RealSenseConfig`)."""
 
 
 def _load_libusb() -> bool:
@@ -402,7 +402,7 @@ def open_realsense_cameras(
     """
     cfg = RealSenseConfig.from_cameras(table)
     width, height, fps = (
-        int(table.get(k, d)) for k, d in (("width", 640), ("height", 480), ("fps", 30))
+        int(table.get(k, default("cameras", k))) for k in ("width", "height", "fps")
     )
     if cfg.playback:
         if count is not None and count != len(cfg.playback):
@@ -423,7 +423,7 @@ def open_realsense_cameras(
             ),
             len(cfg.playback),
         )
-    n = int(count if count is not None else table.get("count", 2))
+    n = int(count if count is not None else table.get("count", default("cameras", "count")))
     rs = rs or import_pyrealsense2()
     serials = list(cfg.serials) or sorted(
         d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()

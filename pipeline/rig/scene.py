@@ -23,6 +23,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from pipeline.config.keys import default
 from pipeline.rig.state import FingerState, MarkerPose
 
 __all__ = [
@@ -165,7 +166,7 @@ class Appearance:
         ambient: Fraction of light that reaches every surface regardless of orientation.
     """
 
-    finger: tuple[float, float, float] = (235.0, 140.0, 80.0)
+    finger: tuple[float, float, float] = default("cameras.scene", "finger_color")
     walls: tuple[tuple[float, float, float], ...] = (
         (196.0, 204.0, 212.0),
         (196.0, 204.0, 212.0),
@@ -174,8 +175,8 @@ class Appearance:
         (150.0, 156.0, 160.0),
         (232.0, 232.0, 232.0),
     )
-    light: tuple[float, float, float] = (0.3, -1.0, 1.2)
-    ambient: float = 0.45
+    light: tuple[float, float, float] = default("cameras.scene", "light")
+    ambient: float = default("cameras.scene", "ambient")
 
     def __post_init__(self) -> None:
         if len(self.walls) != 6:

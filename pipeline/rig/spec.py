@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.rig.markers import MarkerLayout
 from pipeline.rig.motors import MotorSpec
@@ -286,10 +287,10 @@ def solver_from_params(params: dict[str, Any]) -> SolverSettings:
     sol = rig_table(params, "solver")
     try:
         return SolverSettings(
-            steps=int(sol.get("steps", 24)),
-            tol=float(sol.get("tol", 1e-9)),
-            max_iter=int(sol.get("max_iter", 40)),
-            anchor_spacing=int(sol.get("anchor_spacing", 100)),
+            steps=int(sol.get("steps", default("rig.solver", "steps"))),
+            tol=float(sol.get("tol", default("rig.solver", "tol"))),
+            max_iter=int(sol.get("max_iter", default("rig.solver", "max_iter"))),
+            anchor_spacing=int(sol.get("anchor_spacing", default("rig.solver", "anchor_spacing"))),
         )
     except (TypeError, ValueError) as e:
         raise ConfigError(f"[rig.solver] holds a malformed value: {e}") from e

@@ -1,4 +1,4 @@
-"""The ``[rig.*]`` tables of params.toml: which tables there are and the keys of each.
+"""The ``[rig.*]`` tables of params.toml, read with their keys checked (declared in :mod:`pipeline.config.keys`).
 
 Every reader of a rig table gets it through :func:`rig_table`, which refuses an unknown table
 under ``[rig]`` and an unknown key in any rig table (a misspelt ``youngs`` would otherwise leave
@@ -15,37 +15,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from pipeline.params import check_keys, section
+from pipeline.config import check_keys, keys_of, section, tables_of
 
 __all__ = ["RIG_TABLES", "rig_table"]
 
-RIG_TABLES: dict[str, tuple[str, ...]] = {
-    "cube": ("side",),
-    "finger": (
-        "length",
-        "diameter",
-        "young",
-        "poisson",
-        "density",
-        "gravity",
-        "mount_position",
-        "mount_d3",
-        "mount_d1",
-    ),
-    "tendons": ("offsets", "ends", "twist", "stiffness"),
-    "motors": ("steps_per_rev", "microsteps", "pulley_radius", "min_steps", "max_steps"),
-    "markers": ("dictionary", "ids", "size", "standoff", "stations"),
-    "instance": (
-        "seed",
-        "stiffness_segments",
-        "stiffness_spread",
-        "offset_spread",
-        "rest_curvature",
-        "mount_tilt_deg",
-        "mount_shift",
-    ),
-    "solver": ("steps", "tol", "max_iter", "anchor_spacing"),
-}
+RIG_TABLES: dict[str, tuple[str, ...]] = {name: keys_of(f"rig.{name}") for name in tables_of("rig")}
 """The keys of each ``[rig.NAME]`` table, by NAME."""
 
 

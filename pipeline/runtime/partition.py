@@ -27,9 +27,10 @@ import numpy as np
 
 from pipeline.runtime._tree import walk_tree
 
-__all__ = ["KINDS", "Partition", "normalise", "voronoi_cells"]
+__all__ = ["PARTITIONS", "Partition", "normalise", "voronoi_cells"]
 
-KINDS = ("grid", "tree", "kmeans")
+PARTITIONS = ("grid", "kmeans", "tree")
+"""The partition kinds, the one list of them (fit, validate and params.toml use it)."""
 
 
 def normalise(alpha: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -113,8 +114,8 @@ class Partition:
     cell_rows: np.ndarray = field(default_factory=lambda: _empty(0, dtype=np.int64))
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"unknown partition kind {self.kind!r}; use one of {list(KINDS)}")
+        if self.kind not in PARTITIONS:
+            raise ValueError(f"unknown partition kind {self.kind!r}; use one of {list(PARTITIONS)}")
         p = self.lower.shape[0]
         if self.upper.shape != (p,) or self.boxes.ndim != 3 or self.boxes.shape[1:] != (p, 2):
             raise ValueError(f"limits must be (P,) and boxes (R, P, 2) with P = {p}")

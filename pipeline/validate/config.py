@@ -8,28 +8,16 @@ from __future__ import annotations
 
 from typing import Any
 
+from pipeline.config import check_keys
+from pipeline.config.keys import default, keys_of
 from pipeline.errors import ConfigError
-from pipeline.models.fit import TARGETS, FitConfig
-from pipeline.params import check_keys
-from pipeline.validate.peers import PEERS
-from pipeline.validate.study import DEFAULT_REGIONS, StudyConfig
+from pipeline.models.fit import FitConfig
+from pipeline.validate.study import StudyConfig
 from pipeline.validate.summary import Selection
 
 __all__ = ["VALIDATE_KEYS", "validate_config"]
 
-VALIDATE_KEYS = (
-    "folds",
-    "seed",
-    "orders",
-    "partitions",
-    "regions",
-    "ik_samples",
-    "ik_samples_iterative",
-    "select_by",
-    "select_orders",
-    "targets",
-    "peers",
-)
+VALIDATE_KEYS = keys_of("validate")
 """The keys of ``[validate]``."""
 
 
@@ -58,29 +46,29 @@ def validate_config(
         ConfigError: An unknown key or a bad value.
     """
     check_keys(table, VALIDATE_KEYS, "validate")
+    v = {key: table.get(key, default("validate", key)) for key in VALIDATE_KEYS}
     study = StudyConfig(
-        folds=folds if folds is not None else int(table.get("folds", 5)),
-        seed=int(table.get("seed", 0)),
-        orders=orders if orders is not None else tuple(table.get("orders", (1, 2, 3, 4, 5))),
-        partitions=partitions
-        if partitions is not None
-        else tuple(table.get("partitions", ("grid", "kmeans", "tree"))),
-        regions=regions if regions is not None else tuple(table.get("regions", DEFAULT_REGIONS)),
+        folds=folds if folds is not None else int(v["folds"]),
+        seed=int(v["seed"]),
+        orders=orders if orders is not None else tuple(v["orders"]),
+        partitions=partitions if partitions is not None else tuple(v["partitions"]),
+        regions=regions if regions is not None else tuple(v["regions"]),
         fit=fit,
-        ik_samples=int(table.get("ik_samples", 0)),
-        ik_samples_iterative=int(table.get("ik_samples_iterative", 10)),
-        targets=_names(table, "targets", TARGETS),
-        peers=_names(table, "peers", PEERS),
+        ik_samples=int(v["ik_samples"]),
+        ik_samples_iterative=int(v["ik_samples_iterative"]),
+        targets=_names(v, "targets"),
+        peers=_names(v, "peers"),
     )
-    allowed: Any = select_orders if select_orders is not None else table.get("select_orders", [1])
-    return study, Selection(str(table.get("select_by", "forward_mean_mm")), allowed)
+    allowed: Any = select_orders if select_orders is not None else v["select_orders"]
+    return study, Selection(str(v["select_by"]), allowed)
 
 
-def _names(table: dict[str, Any], key: str, default: tuple[str, ...]) -> tuple[str, ...]:
+def _names(values: dict[str, Any], key: str) -> tuple[str, ...]:
     """A list-of-names key of ``[validate]`` (``targets``, ``peers``) as a tuple."""
-    value = table.get(key, list(default))
+    value = values[key]
+    if isinstance(value, tuple):
+        return value
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ConfigError(
-            f"[validate] {key} must be a list of names from {list(default)}; got {value!r}"
-        )
+        known = list(default("validate", key))
+        raise ConfigError(f"[validate] {key} must be a list of names from {known}; got {value!r}")
     return tuple(value)

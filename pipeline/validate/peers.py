@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config.keys import choices
 from pipeline.errors import ConfigError, FitError
 from pipeline.models import FitData
 from pipeline.models.spline import fit_spline, min_spline_samples
@@ -29,8 +30,8 @@ from pipeline.validate.metrics import prediction_errors
 
 __all__ = ["PEERS", "check_peer_sizes", "fit_peer", "min_peer_samples", "score_peer"]
 
-PEERS = ("rbf", "gp")
-"""The peers validate knows."""
+PEERS = choices("validate", "peers")
+"""The peers validate knows (declared as ``[validate] peers``' choices)."""
 
 Predictor = Callable[[np.ndarray], np.ndarray]
 

@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pipeline._io import sha256_file
+from pipeline.config import params_hash
 from pipeline.models import FitData
-from pipeline.params import params_hash
 from pipeline.table import read_table
 from pipeline.validate.figure import write_fig5
 from pipeline.validate.report import write_cv_csv, write_report, write_selected

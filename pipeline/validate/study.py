@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.compute import map_tasks
+from pipeline.config.keys import default
 from pipeline.errors import ConfigError, FitError
 from pipeline.models import (
     FitConfig,
@@ -56,7 +57,7 @@ if TYPE_CHECKING:
 
 __all__ = ["DEFAULT_REGIONS", "CV_COLUMNS", "StudyConfig", "StudyResult", "fold_of", "run_study"]
 
-DEFAULT_REGIONS = (1, 3, 5, 7, 9, 13, 17, 23, 33, 46, 64, 84, 109, 138, 170, 207)
+DEFAULT_REGIONS = default("validate", "regions")
 CV_COLUMNS = (
     "partition",
     "order",
@@ -93,16 +94,16 @@ class StudyConfig:
         peers: Generic regressors scored beside them (:data:`pipeline.validate.peers.PEERS`).
     """
 
-    folds: int = 5
-    seed: int = 0
-    orders: tuple[int, ...] = (1, 2, 3, 4, 5)
-    partitions: tuple[str, ...] = ("grid", "kmeans", "tree")
-    regions: tuple[int, ...] = DEFAULT_REGIONS
+    folds: int = default("validate", "folds")
+    seed: int = default("validate", "seed")
+    orders: tuple[int, ...] = default("validate", "orders")
+    partitions: tuple[str, ...] = default("validate", "partitions")
+    regions: tuple[int, ...] = default("validate", "regions")
     fit: FitConfig = field(default_factory=FitConfig)
-    ik_samples: int = 0
-    ik_samples_iterative: int = 10
-    targets: tuple[str, ...] = TARGETS
-    peers: tuple[str, ...] = PEERS
+    ik_samples: int = default("validate", "ik_samples")
+    ik_samples_iterative: int = default("validate", "ik_samples_iterative")
+    targets: tuple[str, ...] = default("validate", "targets")
+    peers: tuple[str, ...] = default("validate", "peers")
 
     def __post_init__(self) -> None:
         if self.folds < 2:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config.keys import choices
 from pipeline.errors import ConfigError
 from pipeline.models.fit import TARGETS
 from pipeline.validate.study import CV_COLUMNS
@@ -40,7 +41,7 @@ PEER_METRICS = ("forward_mean_mm", "forward_p95_mm", "fit_s")  # what a peer is 
 # Wall-clock measurements: reported in cv.csv and report.md, never written into selected.json
 # (and so into bundles), which must be byte-identical for the same inputs.
 TIMING_METRICS = ("fit_s", "ik_query_s")
-SELECT_BY = ("forward_mean_mm", "ik_alpha_error")
+SELECT_BY = choices("validate", "select_by")
 
 
 @dataclass(frozen=True)

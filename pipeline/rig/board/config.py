@@ -6,22 +6,25 @@ rest (protocol, port, timing, retries, motion settings) is the serial line's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from pipeline.config import check_keys
+from pipeline.config.keys import choices, default, keys_of, tables_of
 from pipeline.errors import ConfigError
-from pipeline.params import check_keys
 
 __all__ = ["BoardConfig", "PROTOCOLS", "PROTOCOL_BAUD", "BACKENDS", "SERIAL_KEYS", "SERIAL_TABLES"]
 
-PROTOCOLS = ("softik", "learning-cube")
+PROTOCOLS = choices("serial", "protocol")
 
 PROTOCOL_BAUD = {"softik": 115200, "learning-cube": 9600}
 """Each protocol's firmware line speed [bit/s]: the baud when ``[serial]`` gives none."""
-BACKENDS = ("virtual", "port")
-SERIAL_TABLES: dict[str, tuple[str, ...]] = {"virtual": ("time_scale", "boot_delay")}
+BACKENDS = choices("serial", "backend")
+SERIAL_TABLES: dict[str, tuple[str, ...]] = {
+    name: keys_of(f"serial.{name}") for name in tables_of("serial")
+}
 """The backends' own sub-tables of ``[serial]`` and their keys: ``[serial.virtual]`` is the
 emulated board's clock (:class:`~pipeline.rig.board.virtual.VirtualBoard`)."""
 
@@ -64,15 +67,15 @@ class BoardConfig:
     max_steps: np.ndarray
     max_speed: np.ndarray
     acceleration: np.ndarray
-    protocol: str = "softik"
-    backend: str = "virtual"
-    port: str = "/dev/ttyACM0"
-    baud: int | None = None
-    timeout: float = 0.2
-    retries: int = 5
-    ready_timeout: float = 3.0
-    move_timeout: float = 60.0
-    poll_interval: float = 0.002
+    protocol: str = default("serial", "protocol")
+    backend: str = default("serial", "backend")
+    port: str = default("serial", "port")
+    baud: int | None = default("serial", "baud")
+    timeout: float = default("serial", "timeout")
+    retries: int = default("serial", "retries")
+    ready_timeout: float = default("serial", "ready_timeout")
+    move_timeout: float = default("serial", "move_timeout")
+    poll_interval: float = default("serial", "poll_interval")
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -166,8 +169,6 @@ class BoardConfig:
         return steps
 
 
-SERIAL_KEYS = tuple(
-    f.name for f in fields(BoardConfig) if f.name not in ("min_steps", "max_steps", "extra")
-)
-"""The keys of ``[serial]``: the fields of :class:`BoardConfig` but the robot's motor limits
-(``[rig.motors]``) and the backends' sub-tables."""
+SERIAL_KEYS = keys_of("serial")
+"""The keys of ``[serial]`` (:mod:`pipeline.config.keys`): the fields of :class:`BoardConfig` but
+the robot's motor limits (``[rig.motors]``) and the backends' sub-tables."""

@@ -1,13 +1,14 @@
-"""Loading ``params.toml``: every pipeline parameter, grouped by stage.
+"""Loading ``params.toml`` and reading its raw tables (inside :mod:`pipeline.config` only).
 
 The file is found at the path given on the command line (``softik --params FILE``), else in
 ``$SOFTIK_PARAMS``, else as ``./params.toml``. Each stage reads its own table and records it,
 with a hash, in the artifacts it writes, so a stage whose inputs and parameters did not change
 can skip its work.
 
-A misspelt name must not fall back to a default silently: :func:`load_params` refuses a
-top-level table that is not one of :data:`TABLES`, and the code that reads a table refuses
-its unknown keys and sub-tables with :func:`check_keys` (the only place that knows them).
+A misspelt name or a bad value must not fall back to a default silently: :func:`load_params`
+checks the whole file against the declaration (:mod:`pipeline.config.keys`, checked by
+:mod:`pipeline.config.check`), and the code that reads a table refuses its unknown keys and
+sub-tables with :func:`check_keys` too (a table may come from elsewhere than the file).
 """
 
 from __future__ import annotations
@@ -21,23 +22,12 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from pipeline._io import canonical_json
+from pipeline.config.keys import tables_of
 from pipeline.errors import ConfigError
 
 T = TypeVar("T")
 
-TABLES = (
-    "rig",
-    "cameras",
-    "serial",
-    "record",
-    "extract",
-    "fit",
-    "validate",
-    "export",
-    "evaluate",
-    "demo",
-    "compute",
-)
+TABLES = tables_of("")
 """The top-level tables of ``params.toml``: the stages (and the rig) that read them."""
 
 __all__ = [
@@ -70,16 +60,18 @@ def load_params(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     """Parse the params file into nested dicts.
 
     Raises:
-        ConfigError: The file is missing, is not valid TOML (the message gives the line), or
-            has a top-level key or table other than :data:`TABLES`.
+        ConfigError: The file is missing, is not valid TOML (the message gives the line), has
+            a table or key that is not declared, or a value of the wrong type, shape or range.
     """
+    from pipeline.config.check import check_values
+
     p = find_params_file(path)
     try:
         with open(p, "rb") as fh:
             params = tomllib.load(fh)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: invalid TOML: {e}; fix the file") from e
-    check_keys(params, (), "", tables=TABLES)
+    check_values(params)
     return params
 
 

@@ -1,0 +1,38 @@
+"""config: ``params.toml``, read once at the edge and checked against one declaration.
+
+- :mod:`.keys`: every key's type, shape, range or choices, unit and default (the one place);
+- :mod:`.check`: a loaded file checked against it, one line per bad value;
+- :mod:`.tables`: finding and loading the file, reading raw tables, hashing parameters.
+
+The CLI (or an API caller) calls :func:`load_params` once and hands each stage its tables;
+docs/params.md describes the declaration and how to add a key.
+"""
+
+from pipeline.config.check import check_values
+from pipeline.config.keys import DECLARATION, REQUIRED, Key, default, keys_of, tables_of
+from pipeline.config.tables import (
+    TABLES,
+    check_keys,
+    find_params_file,
+    from_table,
+    load_params,
+    params_hash,
+    section,
+)
+
+__all__ = [
+    "DECLARATION",
+    "REQUIRED",
+    "TABLES",
+    "Key",
+    "check_keys",
+    "check_values",
+    "default",
+    "find_params_file",
+    "from_table",
+    "keys_of",
+    "load_params",
+    "params_hash",
+    "section",
+    "tables_of",
+]
