@@ -37,7 +37,13 @@ from pipeline.runtime.bundle import (
 )
 from pipeline.runtime.model import LocalPolyModel
 
-__all__ = ["SELECTION_SCHEMA", "ExportResult", "export_bundle", "read_selection"]
+__all__ = [
+    "SELECTION_SCHEMA",
+    "SELECTION_SCHEMA_VERSION",
+    "ExportResult",
+    "export_bundle",
+    "read_selection",
+]
 
 _EXPORT_KEYS = keys_of("export")
 
@@ -64,6 +70,9 @@ class ExportResult:
 
 
 SELECTION_SCHEMA = "softik.selected"
+SELECTION_SCHEMA_VERSION = 1
+"""The selection file ``validate`` writes (:func:`pipeline.validate.report.write_selected`) and
+export reads."""
 _SELECTION_KEYS = ("schema", "schema_version", "table", "table_sha256", "fit")
 
 
@@ -94,7 +103,7 @@ def read_selection(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ConfigError(
             f"{p}: not a softik selection (schema {SELECTION_SCHEMA!r}); re-run softik validate"
         )
-    if data.get("schema_version", 1) != 1:
+    if data.get("schema_version", SELECTION_SCHEMA_VERSION) != SELECTION_SCHEMA_VERSION:
         raise ConfigError(
             f"{p}: selection schema version {data.get('schema_version')!r} is not supported; re-run softik validate"
         )

@@ -48,7 +48,7 @@ def validate(
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
     from pipeline.cluster import cluster_from_params
-    from pipeline.config import section
+    from pipeline.config import default, section
     from pipeline.models.artifact import config_from_params
     from pipeline.table import read_metadata
     from pipeline.validate import validate_config, validate_file
@@ -67,7 +67,7 @@ def validate(
     )
     selection.allowed(config.orders)  # fails here, before the progress bar
     read_metadata(table)  # a missing or foreign table fails here, before the progress bar
-    workers = int(section(p, "compute").get("workers", 0))
+    workers = int(section(p, "compute").get("workers", default("compute", "workers")))
     cluster = cluster_from_params(section(p, "compute"), scheduler)
     from pipeline._progress import progress_bar
 

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from pipeline.config import default
 from pipeline.extract.config import settings_from_params
 from pipeline.extract.stage import ExtractSummary, run_extract
 from pipeline.recording.index import index_recording
@@ -35,7 +36,11 @@ def run_from_params(
         params["extract"] = {**params.get("extract", {}), "mode": mode}
     index = index_recording(recording)
     mode_, batch, settings, record = settings_from_params(params, index)
-    n_workers = int(params.get("compute", {}).get("workers", 0)) if workers is None else workers
+    n_workers = (
+        int(params.get("compute", {}).get("workers", default("compute", "workers")))
+        if workers is None
+        else workers
+    )
     cluster = cluster_from_params(params.get("compute", {}), scheduler)
 
     def go(progress: Callable[[int, int], None] | None = None) -> ExtractSummary:

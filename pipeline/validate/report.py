@@ -21,12 +21,11 @@ from typing import Any
 import numpy as np
 
 from pipeline._io import atomic_write_text
+from pipeline.export import SELECTION_SCHEMA, SELECTION_SCHEMA_VERSION
 from pipeline.validate.study import CV_COLUMNS, StudyResult
 from pipeline.validate.summary import TIMING_METRICS, Summary
 
-__all__ = ["SELECTED_SCHEMA", "write_cv_csv", "write_selected", "write_report"]
-
-SELECTED_SCHEMA = "softik.selected"
+__all__ = ["write_cv_csv", "write_selected", "write_report"]
 
 
 def _fmt(value: Any) -> str:
@@ -72,8 +71,8 @@ def write_selected(
     """``selected.json``: what export should fit on the whole table."""
     best = summary.best
     doc = {
-        "schema": SELECTED_SCHEMA,
-        "schema_version": 1,
+        "schema": SELECTION_SCHEMA,
+        "schema_version": SELECTION_SCHEMA_VERSION,
         "partition": best["partition"],
         "order": best["order"],
         "regions": best["regions"],
