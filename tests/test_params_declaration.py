@@ -192,3 +192,20 @@ def test_the_declared_choices_are_the_ones_the_code_accepts():
     assert d["serial"]["backend"].choices == BACKENDS
     assert d["cameras"]["distortion"].choices == DISTORTION_MODELS
     assert d["validate"]["select_by"].choices == SELECT_BY
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[record]\ngrid = 1979-05-27\n", '[record] grid = "1979-05-27": expected an integer'),
+        ("rig = 3\n", "params.toml entry 'rig' must be a table, not int"),
+        ("[cameras]\nnoise = 3\n", "params.toml entry 'cameras.noise' must be a table, not int"),
+    ],
+)
+def test_odd_toml_values_are_one_line_errors_too(tmp_path, text, message):
+    """A TOML date, or a value where a table belongs, is refused in one line, not a traceback."""
+    bad = tmp_path / "odd.toml"
+    bad.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_params(bad)
+    assert str(e.value).startswith(message), str(e.value)

@@ -22,7 +22,7 @@ __all__ = ["check_values", "check_value", "motor_count"]
 
 def _toml(value: Any) -> str:
     """A value as TOML writes it: ``true``, ``"none"``, ``[1, 2]``."""
-    return json.dumps(value, ensure_ascii=False, separators=(", ", " = "))
+    return json.dumps(value, ensure_ascii=False, separators=(", ", " = "), default=str)
 
 
 def _scalar_ok(key: Key, v: Any) -> bool:
@@ -47,7 +47,9 @@ def _scalar_ok(key: Key, v: Any) -> bool:
 
 def motor_count(params: dict[str, Any]) -> int | None:
     """The number of tendons (motors) P: the length of ``[rig.tendons] offsets``, if given."""
-    offsets = params.get("rig", {}).get("tendons", {}).get("offsets")
+    rig = params.get("rig")
+    tendons = rig.get("tendons") if isinstance(rig, dict) else None
+    offsets = tendons.get("offsets") if isinstance(tendons, dict) else None
     return len(offsets) if isinstance(offsets, list) and offsets else None
 
 
