@@ -18,6 +18,7 @@ from pipeline.params import load_params
 from realsense_files import virtual_frames, write_recording
 
 from pipeline.cli import run
+from pipeline.config import load_params
 from pipeline.errors import CameraError, ConfigError
 from pipeline.rig.camera import Intrinsics
 from pipeline.rig.camera_setup import load_cameras
