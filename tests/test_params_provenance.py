@@ -2,9 +2,9 @@
 
 tests/data/provenance_e9409db.json was written by commit e9409db (before the parameters were
 declared in pipeline/config/keys.py and the recording format moved to pipeline/recording/)
-for the shipped params.toml: the hash of the parameters each stage records, and a tiny
-recording's metadata and file hash. Unchanged parameters must give the same bytes, so
-recordings, tables, models and bundles made before stay up to date.
+for that commit's params.toml (tests/data/params_e9409db.toml): the hash of the parameters
+each stage records, and a tiny recording's metadata and file hash. Unchanged parameters must
+give the same bytes, so recordings, tables, models and bundles made before stay up to date.
 """
 
 from __future__ import annotations
@@ -25,11 +25,12 @@ from pipeline.validate.run import _provenance
 from tests.conftest import REPO
 
 BEFORE = json.loads((REPO / "tests" / "data" / "provenance_e9409db.json").read_text())
+PARAMS = REPO / "tests" / "data" / "params_e9409db.toml"
 
 
-def test_each_stage_records_the_same_params_hash_as_before(params_file):
-    """extract, fit, validate and export hash the shipped params as the old code did."""
-    p = load_params(params_file)
+def test_each_stage_records_the_same_params_hash_as_before():
+    """extract, fit, validate and export hash the old params as the old code did."""
+    p = load_params(PARAMS)
     mode, batch, _, recorded = settings_from_params(p)
     fit = config_from_params(p["fit"])
     study, selection = validate_config(p["validate"], fit)
@@ -43,10 +44,10 @@ def test_each_stage_records_the_same_params_hash_as_before(params_file):
     assert params_hash(p["export"]) == BEFORE["export"]["params_sha256"]
 
 
-def test_a_recording_is_byte_identical_to_one_made_before(params_file, tmp_path):
-    """A tiny recording of the shipped params has the old spec hash, metadata and file bytes."""
+def test_a_recording_is_byte_identical_to_one_made_before(tmp_path):
+    """A tiny recording of the old params has the old spec hash, metadata and file bytes."""
     out = tmp_path / "tiny.mcap"
-    record(tiny_params(load_params(params_file)), out, rig_factory=tiny_rig)
+    record(tiny_params(load_params(PARAMS)), out, rig_factory=tiny_rig)
     meta = read_metadata(out)
     before = BEFORE["record"]
     assert meta["spec_sha256"] == before["spec_sha256"]
