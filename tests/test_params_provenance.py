@@ -1,8 +1,8 @@
 """Recorded parameters and their hashes are those of the code before pipeline/config existed.
 
-tests/data/provenance_e9409db.json was written by commit e9409db (before the parameters were
-declared in pipeline/config/keys.py and the recording format moved to pipeline/recording/)
-for that commit's params.toml (tests/data/params_e9409db.toml): the hash of the parameters
+tests/data/provenance_fc50c3a.json was written by main at fc50c3a (before the parameters were
+declared in pipeline/config/keys.py)
+for that commit's params.toml (tests/data/params_fc50c3a.toml): the hash of the parameters
 each stage records, and a tiny recording's metadata and file hash. Unchanged parameters must
 give the same bytes, so recordings, tables, models and bundles made before stay up to date.
 """
@@ -24,8 +24,8 @@ from pipeline.validate import validate_config
 from pipeline.validate.run import _provenance
 from tests.conftest import REPO
 
-BEFORE = json.loads((REPO / "tests" / "data" / "provenance_e9409db.json").read_text())
-PARAMS = REPO / "tests" / "data" / "params_e9409db.toml"
+BEFORE = json.loads((REPO / "tests" / "data" / "provenance_fc50c3a.json").read_text())
+PARAMS = REPO / "tests" / "data" / "params_fc50c3a.toml"
 
 
 def test_each_stage_records_the_same_params_hash_as_before():

@@ -14,7 +14,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from pipeline.params import load_params
 from realsense_files import virtual_frames, write_recording
 
 from pipeline.cli import run
