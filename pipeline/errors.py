@@ -27,6 +27,7 @@ __all__ = [
     "IKError",
     "BadGoalError",
     "BundleError",
+    "CSolverError",
     "ClusterError",
 ]
 
@@ -103,6 +104,10 @@ class BadGoalError(IKError):
 
 class BundleError(SoftIKError):
     """An IK bundle or model artifact is tampered, truncated, of an unknown version, or unsafe."""
+
+
+class CSolverError(SoftIKError):
+    """The C solver of a bundle could not be generated, written or built (no compiler, wrong bundle)."""
 
 
 class ClusterError(SoftIKError):

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,11 +33,16 @@ from pipeline.runtime.model import LocalPolyModel
 from pipeline.runtime.result import BatchIKResult, IKResult, IKStatus, marker_residual_mm
 from pipeline.runtime.solver import ModelSolver
 
-__all__ = ["BUNDLE_SCHEMA", "BUNDLE_SCHEMA_VERSION", "IKBundle"]
+if TYPE_CHECKING:
+    from pipeline.runtime.ccode.library import CSolver
+
+__all__ = ["BACKENDS", "BUNDLE_SCHEMA", "BUNDLE_SCHEMA_VERSION", "IKBundle"]
 
 BUNDLE_SCHEMA = "softik.ik_bundle"
 BUNDLE_SCHEMA_VERSION = 1
 DEFAULT_TOLERANCE_MM = 1.0
+BACKENDS = ("numpy", "c")
+"""Solver backends of :meth:`IKBundle.load`."""
 
 
 class IKBundle:
@@ -53,7 +58,12 @@ class IKBundle:
     """
 
     def __init__(
-        self, model: LocalPolyModel, manifest: dict[str, Any], *, policy: str = "tree"
+        self,
+        model: LocalPolyModel,
+        manifest: dict[str, Any],
+        *,
+        policy: str = "tree",
+        c_solver: CSolver | None = None,
     ) -> None:
         self.model = model
         self.manifest = manifest
@@ -66,19 +76,35 @@ class IKBundle:
         # (N, M): sums a marker's squared coordinates [m²] into mm²
         self._marker_sum_mm2 = np.kron(np.eye(self._n // 3), np.ones((3, 1))) * 1e6
         self._marker_sum_mm2.setflags(write=False)
+        self._c = c_solver
+
+    @property
+    def backend(self) -> str:
+        """``"c"`` when solves run in the compiled solver, else ``"numpy"``."""
+        return "numpy" if self._c is None else "c"
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], *, policy: str = "tree") -> IKBundle:
+    def load(
+        cls, path: str | os.PathLike[str], *, policy: str = "tree", backend: str = "numpy"
+    ) -> IKBundle:
         """Load and check a bundle.
 
         Args:
             path: The ``.npz`` written by ``softik export``.
             policy: Region choice for higher-order models: ``"tree"``, ``"first_order"`` or
                 ``"best"`` (ignored for first-order models, which are solved exactly).
+            backend: ``"numpy"`` (the default), or ``"c"``: :meth:`solve` and
+                :meth:`solve_batch` call the bundle's generated C solver, compiled once with
+                the system compiler and cached (:mod:`pipeline.runtime.ccode.library`);
+                first-order grid or tree bundles only.
 
         Raises:
             BundleError: Missing, truncated, tampered, pickled or unknown-version file.
+            CSolverError: ``backend="c"`` without a C compiler, or for a bundle the C solver
+                does not cover.
         """
+        if backend not in BACKENDS:
+            raise IKError(f"unknown backend {backend!r}; use one of {list(BACKENDS)}")
         arrays, manifest = read_npz(path)
         schema, version = manifest.get("schema"), manifest.get("schema_version")
         if schema != BUNDLE_SCHEMA:
@@ -93,7 +119,13 @@ class IKBundle:
         if not isinstance(manifest.get("model"), dict):
             raise BundleError(f"{path}: the manifest has no model section; re-export the bundle")
         model = LocalPolyModel.from_arrays(arrays, manifest["model"])
-        return cls(model, manifest, policy=policy)
+        c_solver = None
+        if backend == "c":
+            from pipeline.runtime.ccode.generate import c_solver_source
+            from pipeline.runtime.ccode.library import CSolver
+
+            c_solver = CSolver.for_source(c_solver_source(path))
+        return cls(model, manifest, policy=policy, c_solver=c_solver)
 
     @property
     def n_motors(self) -> int:
@@ -137,7 +169,14 @@ class IKBundle:
         if markers is not None:
             goal = expand_goal(goal, markers, self.marker_ids)
         g, w = check_goal(goal, self._n, weights)
-        alpha, region, resid, obj, converged = self._solver.solve_one(g, w)
+        if self._c is None:
+            alpha, region, resid, obj, converged = self._solver.solve_one(g, w)
+        else:
+            a, o, r, res, code = self._c.solve_batch(g[None], None if w is None else w[None])
+            if not round_steps:
+                status = IKStatus.OPTIMAL if code[0] == 0 else IKStatus.OUTSIDE_WORKSPACE
+                return IKResult(a[0], float(o[0]), int(r[0]), res[0], status)
+            alpha, converged = a[0], True
         if round_steps:
             alpha, region, resid, obj = self._rounded(alpha, g, w)
         if w is None:  # every marker counts: per-marker sums by one product, no reductions
@@ -169,6 +208,10 @@ class IKBundle:
             BadGoalError: A goal is malformed; the message names its row.
         """
         g, w = check_goals(goals, self._n, weights)
+        if self._c is not None:
+            a, o, r, res, code = self._c.solve_batch(g, w)
+            status = np.where(code == 0, IKStatus.OPTIMAL.value, IKStatus.OUTSIDE_WORKSPACE.value)
+            return BatchIKResult(a, o, r, res, status)
         raw = self._solver.solve_many(g, w)
         res_mm = marker_residual_mm(raw.residual, w)
         worst = np.nanmax(res_mm, axis=1)

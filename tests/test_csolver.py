@@ -1,0 +1,348 @@
+"""The generated C solver: built by the system compiler, loaded with ctypes, checked against numpy."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import subprocess
+import threading
+
+import numpy as np
+import pytest
+
+from pipeline.errors import CSolverError, IKError
+from pipeline.export import export_bundle
+from pipeline.models.fit import FitConfig, fit_model
+from pipeline.runtime import IKBundle, IKStatus
+from pipeline.runtime.ccode.generate import HEADER, SOURCE, c_solver_source
+from pipeline.runtime.ccode.library import CSolver, build_library, find_compiler
+from tests.csolver_problems import CONFIGS, goal_sets, make_bundles
+
+OBJ_REL = 1e-9
+OBJ_FLOOR = 1e-9
+"""Objectives below this [m²] (per-marker residuals of a few hundredths of a mm) are compared
+at OBJ_REL * OBJ_FLOOR absolute: the rounding of ½ Σ w e² with e the difference of shapes of
+about 0.1 m."""
+FLOAT_OBJ_REL = 1e-4
+FLOAT_SHAPE_ULP = 1e-7
+"""The float build's objectives agree within FLOAT_OBJ_REL plus the most that a residual error
+δ of FLOAT_SHAPE_ULP [m] per coordinate (8 float ulps of a 0.2 m coordinate; the goal's own
+rounding to float is half an ulp) can change ½‖e‖²: ‖e‖‖δ‖ + ½‖δ‖². The relative bound
+governs from residuals of about 1 mm."""
+FLOAT_COND_MAX = 300.0
+"""The float build is compared on goals whose winning region's weighted Jacobian has at most
+this condition number: the float normal equations square it, and rounding the tables to float
+alone moves a worse-conditioned optimum by more than 0.05 steps."""
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """A private cache folder for compiled solvers (SOFTIK_CACHE_DIR) for this module."""
+    folder = tmp_path_factory.mktemp("ccache")
+    old = os.environ.get("SOFTIK_CACHE_DIR")
+    os.environ["SOFTIK_CACHE_DIR"] = str(folder)
+    yield folder
+    if old is None:
+        del os.environ["SOFTIK_CACHE_DIR"]
+    else:
+        os.environ["SOFTIK_CACHE_DIR"] = old
+
+
+@pytest.fixture(scope="module")
+def bundles(tmp_path_factory, finger_data):
+    """The bundles of csolver_problems.CONFIGS (P = 2 finger data, P = 3 synthetic; tree, grid)."""
+    return make_bundles(tmp_path_factory.mktemp("cbundles"), finger_data)
+
+
+@pytest.fixture(scope="module")
+def solvers(bundles, cache):
+    """Per bundle: the numpy bundle, the double C solver and the float C solver."""
+    out = {}
+    for name, path in bundles.items():
+        src = c_solver_source(path)
+        out[name] = (IKBundle.load(path), CSolver.for_source(src), CSolver.for_source(src, "float"))
+    return out
+
+
+def _weights_rows(g, w):
+    return None if w is None else np.broadcast_to(w, g.shape)
+
+
+def _objective_in(ik, alpha, region, g, w):
+    """½ Σ w (s − g)² [m²] of the numpy model of ``region`` at ``alpha``, NaN entries left out."""
+    e = ik.model.predict(alpha, region=region) - np.where(np.isnan(g), 0.0, g)
+    weight = np.where(np.isnan(g), 0.0, 1.0 if w is None else w)
+    return 0.5 * np.sum(weight * e * e, axis=-1)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_c_solver_answers_as_the_numpy_runtime(solvers, name):
+    """On every kind of goal the C objective is numpy's within 1e-9; same region: α within 1e-6 steps; else a tie."""
+    ik, c, _ = solvers[name]
+    boxes = ik.model.partition.boxes
+    total = 0
+    for kind, batches in goal_sets(ik).items():
+        for g, w in batches:
+            ref = ik.solve_batch(g, w)
+            alpha, obj, region, res, codes = c.solve_batch(g, _weights_rows(g, w))
+            total += len(g)
+            assert np.all(codes >= 0), kind
+            tol = OBJ_REL * np.maximum(ref.objective, OBJ_FLOOR)
+            assert np.all(np.abs(obj - ref.objective) <= tol), kind
+            same = region == ref.region
+            assert np.all(np.abs(alpha - ref.alpha)[same] <= 1e-6), kind
+            # a different region is a tie: C's α lies in C's region and achieves C's objective there
+            other = np.flatnonzero(~same)
+            assert np.all(alpha[other] >= boxes[region[other], :, 0] - 1e-9)
+            assert np.all(alpha[other] <= boxes[region[other], :, 1] + 1e-9)
+            for i in other:
+                again = _objective_in(ik, alpha[i], int(region[i]), g[i], w)
+                assert abs(again - obj[i]) <= tol[i], kind
+            status = np.where(codes == 0, IKStatus.OPTIMAL.value, IKStatus.OUTSIDE_WORKSPACE.value)
+            near_edge = np.abs(np.nanmax(ref.residual_mm, axis=1) - ik.tolerance_mm) < 1e-6
+            assert np.all((status == ref.status) | near_edge), kind
+            np.testing.assert_allclose(
+                res[same], ref.residual_mm[same], rtol=0, atol=1e-6, equal_nan=True
+            )
+    assert total >= 2000
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_float_build_agrees_with_the_double_build(solvers, name):
+    """The float build's α is within 0.05 steps and its objective within 1e-4 of the double build's."""
+    ik, c, cf = solvers[name]
+    J = ik._solver.J
+    compared = 0
+    for kind, batches in goal_sets(ik).items():
+        for g, w in batches:
+            wr = _weights_rows(g, w)
+            alpha, obj, region, _, codes = c.solve_batch(g, wr)
+            af, of, rf, _, cfcodes = cf.solve_batch(g, wr)
+            assert np.all(cfcodes >= 0), kind
+            seen = ~np.isnan(g) & ((wr > 0) if wr is not None else True)
+            weight = np.sqrt(np.where(seen, 1.0 if wr is None else wr, 0.0))  # (B, N)
+            cond = np.linalg.cond(weight[:, :, None] * J[region])
+            well = cond <= FLOAT_COND_MAX
+            compared += int(well.sum())
+            delta = np.sqrt(g.shape[1]) * FLOAT_SHAPE_ULP
+            tol = FLOAT_OBJ_REL * obj + np.sqrt(2.0 * obj) * delta + 0.5 * delta**2
+            assert np.all(np.abs(of - obj)[well] <= tol[well]), kind
+            same = well & (rf == region)
+            assert np.all(np.abs(af - alpha)[same] <= 0.05), kind
+    assert compared >= 1500
+
+
+def _one(c: CSolver, goal, weights=None, alpha_out=True):
+    """One softik_ik_solve call: (code, alpha, objective, region), outputs pre-filled with sentinels."""
+    g = None if goal is None else np.ascontiguousarray(goal, dtype=np.float64)
+    w = None if weights is None else np.ascontiguousarray(weights, dtype=np.float64)
+    alpha = np.full(c.n_motors, -7.0)
+    obj = ctypes.c_double(-7.0)
+    region = ctypes.c_int(-7)
+    code = c.solve(
+        None if g is None else g.ctypes.data,
+        None if w is None else w.ctypes.data,
+        alpha.ctypes.data if alpha_out else None,
+        ctypes.addressof(obj),
+        ctypes.addressof(region),
+    )
+    return code, alpha, obj.value, region.value
+
+
+def test_bad_inputs_return_their_documented_codes(solvers):
+    """Infinite goals, bad weights, nothing to fit and null pointers return their codes and write nothing."""
+    ik, c, _ = solvers["finger_tree46"]
+    n = c.n_shape
+    good = ik.predict(0.5 * (ik.lower + ik.upper))
+    code, alpha, obj, region = _one(c, good)
+    assert code == 0 and region >= 0 and obj >= 0
+    cases = {
+        "inf goal": (np.r_[good[:-1], np.inf], None, -1),
+        "-inf goal": (np.r_[-np.inf, good[1:]], None, -1),
+        "negative weight": (good, np.r_[-1.0, np.ones(n - 1)], -2),
+        "NaN weight": (good, np.r_[np.nan, np.ones(n - 1)], -2),
+        "infinite weight": (good, np.r_[np.inf, np.ones(n - 1)], -2),
+        "all NaN": (np.full(n, np.nan), None, -3),
+        "zero weights": (good, np.zeros(n), -3),
+        "weight only where NaN": (np.r_[np.nan, good[1:]], np.r_[1.0, np.zeros(n - 1)], -3),
+        "null goal": (None, None, -4),
+    }
+    for what, (g, w, expected) in cases.items():
+        code, alpha, obj, region = _one(c, g, w)
+        assert code == expected, what
+        assert np.all(alpha == -7.0) and obj == -7.0 and region == -7, what
+    assert _one(c, good, alpha_out=False)[0] == -4
+
+
+def test_a_nan_goal_entry_is_left_out_like_a_zero_weight(solvers):
+    """A NaN entry gives the same answer as weight 0 on a finite value there."""
+    ik, c, _ = solvers["p3_tree"]
+    g = ik.predict(np.array([100.0, 200.0, 300.0])) + 1e-3
+    nan_goal = g.copy()
+    nan_goal[:3] = np.nan
+    w = np.ones(c.n_shape)
+    w[:3] = 0.0
+    a1, o1, r1, *_ = c.solve_batch(nan_goal[None])
+    a2, o2, r2, *_ = c.solve_batch(g[None] + np.r_[5.0, 5.0, 5.0, np.zeros(6)], w[None])
+    assert np.array_equal(a1, a2) and np.array_equal(o1, o2) and np.array_equal(r1, r2)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_c_predict_equals_the_numpy_model(solvers, name):
+    """softik_ik_predict gives numpy's prediction, inside the box and beyond it, to 1e-12 m."""
+    ik, c, _ = solvers[name]
+    rng = np.random.default_rng(3)
+    span = ik.upper - ik.lower
+    alpha = rng.uniform(ik.lower - 0.3 * span, ik.upper + 0.3 * span, (300, ik.n_motors))
+    alpha[:50] = ik.model.partition.boxes[rng.integers(0, ik.model.n_regions, 50), :, 0]  # corners
+    shape = np.empty(c.n_shape)
+    for a in alpha:
+        a = np.ascontiguousarray(a)
+        c.predict(a.ctypes.data, shape.ctypes.data)
+        np.testing.assert_allclose(shape, ik.predict(a), rtol=0, atol=1e-12)
+
+
+def _compile(argv, cwd):
+    return subprocess.run(argv, cwd=cwd, capture_output=True, text=True, check=False)
+
+
+@pytest.mark.parametrize("name", ["finger_tree46", "p3_grid"])
+def test_generated_code_compiles_warning_free_as_c99_and_cpp(bundles, tmp_path, name):
+    """The .c compiles with -std=c99 -Wall -Wextra -Werror -pedantic, as C++ too, in double and float; C++ links it."""
+    src = c_solver_source(bundles[name])
+    (tmp_path / HEADER).write_text(src.header)
+    (tmp_path / SOURCE).write_text(src.source)
+    cc = find_compiler()
+    strict = ["-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-c"]
+    for real in ([], ["-DSOFTIK_REAL=float"]):
+        out = _compile([*cc, "-std=c99", *strict, *real, SOURCE, "-o", "c.o"], tmp_path)
+        assert out.returncode == 0, out.stderr
+        out = _compile(["g++", "-x", "c++", *strict, *real, SOURCE, "-o", "cpp.o"], tmp_path)
+        assert out.returncode == 0, out.stderr
+    (tmp_path / "main.cpp").write_text(
+        '#include "softik_ik.h"\n#include <cstdio>\n'
+        "int main() { softik_real g[SOFTIK_N] = {0}, a[SOFTIK_P]; double o; int r;\n"
+        "  g[SOFTIK_N - 1] = 0.1;\n"
+        "  int code = softik_ik_solve(g, 0, a, &o, &r);\n"
+        '  std::printf("%d %d\\n", code, r); return code < 0; }\n'
+    )
+    out = _compile([*cc, "-std=c99", *strict, SOURCE, "-o", "c.o"], tmp_path)
+    assert out.returncode == 0, out.stderr
+    out = _compile(["g++", "-Wall", "-Werror", "main.cpp", "c.o", "-lm", "-o", "main"], tmp_path)
+    assert out.returncode == 0, out.stderr
+    run = subprocess.run([str(tmp_path / "main")], capture_output=True, text=True, check=False)
+    assert run.returncode == 0 and run.stdout.split()[0] in ("0", "1")
+
+
+def test_a_header_of_another_export_does_not_compile(bundles, tmp_path):
+    """softik_ik.c refuses to compile beside the softik_ik.h of another bundle."""
+    a, b = c_solver_source(bundles["finger_tree46"]), c_solver_source(bundles["finger_grid"])
+    (tmp_path / HEADER).write_text(b.header)
+    (tmp_path / SOURCE).write_text(a.source)
+    out = _compile([*find_compiler(), "-std=c99", "-c", SOURCE, "-o", "x.o"], tmp_path)
+    assert out.returncode != 0
+    assert "was not written with this softik_ik.c" in out.stderr
+
+
+def test_c_export_refuses_higher_order_and_kmeans_bundles(tmp_path, finger_data):
+    """Only first-order grid and tree bundles get a C solver; others are refused in one line."""
+    from tests.csolver_problems import finger_data as load
+
+    data = load(finger_data)
+    for name, cfg, words in [
+        ("kmeans", FitConfig(order=1, partition="kmeans", regions=6), "box regions"),
+        ("cubic", FitConfig(order=3, partition="grid", grid_shape=(2, 2)), "first-order"),
+    ]:
+        fit_model(data, cfg).save(tmp_path / f"{name}.model.npz", {"fit": cfg.to_json()})
+        export_bundle(tmp_path / f"{name}.model.npz", tmp_path / f"{name}.npz")
+        with pytest.raises(CSolverError, match=words) as info:
+            c_solver_source(tmp_path / f"{name}.npz")
+        assert "\n" not in str(info.value)
+
+
+def test_bundle_with_backend_c_solves_as_numpy(bundles, cache):
+    """IKBundle.load(backend='c') answers solve, solve_tip, solve_batch and round_steps as numpy does."""
+    path = bundles["finger_tree46"]
+    ik_np, ik_c = IKBundle.load(path), IKBundle.load(path, backend="c")
+    assert (ik_np.backend, ik_c.backend) == ("numpy", "c")
+    goals = goal_sets(ik_np, seed=5)["full"][0][0][:50]
+    for g in goals:
+        a, b = ik_np.solve(g), ik_c.solve(g)
+        assert a.region == b.region and a.status is b.status
+        np.testing.assert_allclose(b.alpha, a.alpha, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(b.residual_mm, a.residual_mm, rtol=0, atol=1e-6)
+        assert abs(a.objective - b.objective) <= OBJ_REL * max(a.objective, OBJ_FLOOR)
+    tip = goals[0][-3:]
+    a, b = ik_np.solve_tip(tip, round_steps=True), ik_c.solve_tip(tip, round_steps=True)
+    assert np.array_equal(a.alpha, b.alpha) and b.rounded
+    np.testing.assert_array_equal(a.residual_mm, b.residual_mm)
+    w = np.linspace(0.5, 2.0, goals.shape[1])
+    ra, rb = ik_np.solve_batch(goals, w), ik_c.solve_batch(goals, w)
+    np.testing.assert_allclose(rb.alpha, ra.alpha, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(rb.status, ra.status)
+    assert rb[3].region == ra[3].region
+    with pytest.raises(IKError, match="unknown backend"):
+        IKBundle.load(path, backend="fortran")
+
+
+def test_backend_c_without_a_compiler_says_so_in_one_line(bundles, monkeypatch, tmp_path):
+    """With no C compiler, backend='c' raises one CSolverError naming the fix."""
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("SOFTIK_CACHE_DIR", str(tmp_path / "cache"))
+    with pytest.raises(CSolverError, match="no C compiler found") as info:
+        IKBundle.load(bundles["p3_tree"], backend="c")
+    assert "\n" not in str(info.value)
+
+
+def test_concurrent_builds_share_one_cached_library(bundles, monkeypatch, tmp_path):
+    """Four threads building the same solver into an empty cache all get the same loadable library."""
+    monkeypatch.setenv("SOFTIK_CACHE_DIR", str(tmp_path / "cache"))
+    src = c_solver_source(bundles["p3_grid"])
+    paths, errors = [], []
+
+    def build():
+        try:
+            paths.append(build_library(src))
+        except Exception as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=build) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and len(set(paths)) == 1
+    assert sorted(p.name for p in (tmp_path / "cache").iterdir()) == [paths[0].name]
+    mtime = paths[0].stat().st_mtime_ns
+    assert build_library(src) == paths[0] and paths[0].stat().st_mtime_ns == mtime
+    CSolver(paths[0], src.n_motors, src.n_shape)
+
+
+def _export_c(params_file, model, bundle, folder) -> int:
+    from pipeline.cli import run
+
+    argv = ["--params", str(params_file), "export", "--model", str(model), "--out", str(bundle)]
+    return run([*argv, "--c", str(folder)])
+
+
+def test_export_cli_writes_the_c_solver_once_and_never_over_foreign_files(
+    bundles, params_file, tmp_path, capsys
+):
+    """`softik export --c DIR` writes softik_ik.h/.c, then finds them up to date, and refuses a foreign file."""
+    model = bundles["finger_tree46"].with_name("finger_tree46.model.npz")
+    folder = tmp_path / "sketch"
+    assert _export_c(params_file, model, tmp_path / "b.npz", folder) == 0
+    assert "wrote" in capsys.readouterr().out
+    header, source = (folder / HEADER).read_text(), (folder / SOURCE).read_text()
+    assert header == c_solver_source(tmp_path / "b.npz").header
+    assert "#define SOFTIK_R 46" in header and "#define SOFTIK_P 2" in header
+    assert _export_c(params_file, model, tmp_path / "b.npz", folder) == 0
+    assert "is up to date" in capsys.readouterr().out.splitlines()[-1]
+    (folder / HEADER).write_text("/* my own header */\n")
+    assert _export_c(params_file, model, tmp_path / "b.npz", folder) == 1
+    err = capsys.readouterr().err.strip()
+    assert "was not written by softik export" in err and len(err.splitlines()) == 1
+    assert (folder / HEADER).read_text() == "/* my own header */\n"
+    assert (folder / SOURCE).read_text() == source
+    assert sorted(p.name for p in folder.iterdir()) == sorted([HEADER, SOURCE])
