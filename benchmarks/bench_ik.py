@@ -17,7 +17,10 @@ in one run:
 * objective against an exact reference (scipy BVLS in every region) — target ≤ 1e-9 relative;
 * batched throughput of ``solve_batch`` (median of three runs) — target ≥ 200,000 goals/s;
 * load time and bundle size;
-* for a third-order tree model: how often the selector tree's region is the best region.
+* for a third-order tree model: how often the selector tree's region is the best region;
+* the compiled C solver beside numpy on the finger data's 46-region tree
+  (``benchmarks/_c_solver.py``): ctypes call, ``backend="c"``, a C loop with its operation
+  count, batch throughput — target: the ctypes call ≥ 10× faster than numpy's single goal.
 
 Goals are the model's own predictions at random motor positions plus 1 mm noise per
 coordinate. Usage: ``python benchmarks/bench_ik.py [--quick]``.
@@ -629,6 +632,9 @@ def main() -> None:
         bench_tree_pick(finger)
         bench_before_after(finger)
         bench_higher_order(finger)
+        from _c_solver import bench_c_solver  # benchmarks/_c_solver.py: the compiled solver
+
+        bench_c_solver(finger, _row, QUICK)
     bench_motors()
 
 

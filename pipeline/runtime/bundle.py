@@ -172,11 +172,11 @@ class IKBundle:
         if self._c is None:
             alpha, region, resid, obj, converged = self._solver.solve_one(g, w)
         else:
-            a, o, r, res, code = self._c.solve_batch(g[None], None if w is None else w[None])
+            a, o, r, res, code = self._c.solve_one(g, w)
             if not round_steps:
-                status = IKStatus.OPTIMAL if code[0] == 0 else IKStatus.OUTSIDE_WORKSPACE
-                return IKResult(a[0], float(o[0]), int(r[0]), res[0], status)
-            alpha, converged = a[0], True
+                status = IKStatus.OPTIMAL if code == 0 else IKStatus.OUTSIDE_WORKSPACE
+                return IKResult(a, o, r, res, status)  # IKResult copies a and res
+            alpha, converged = a.copy(), True
         if round_steps:
             alpha, region, resid, obj = self._rounded(alpha, g, w)
         if w is None:  # every marker counts: per-marker sums by one product, no reductions

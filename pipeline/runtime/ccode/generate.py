@@ -110,6 +110,22 @@ def _partition_tables(model: LocalPolyModel) -> str:
     )
 
 
+def _unit_tables(J: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Tables of the unit-weight lower bounds (see ``softik_unit_bounds_`` in the template).
+
+    Returns:
+        Rows Q_rᵀ then c_r, shape (R, P + 1, N); Q_rᵀc_r then |c_r|², shape (R, P + 1); and
+        whether every J_r has full column rank (else the bounds are left out).
+    """
+    r, n, p = J.shape
+    q, tri = np.linalg.qr(J)  # (R, N, P), (R, P, P)
+    diag = np.abs(np.diagonal(tri, axis1=1, axis2=2))  # (R, P)
+    full_rank = bool(n >= p and np.all(diag > 1e-10 * diag.max(axis=1, keepdims=True)))
+    rows = np.concatenate([np.swapaxes(q, 1, 2), c[:, None, :]], axis=1)  # (R, P + 1, N)
+    d = np.concatenate([np.einsum("rnp,rn->rp", q, c), (c * c).sum(axis=1)[:, None]], axis=1)
+    return rows, d, full_rank
+
+
 def _check_exportable(model: LocalPolyModel, path: object) -> None:
     p = model.partition.n_motors
     if model.order != 1:
@@ -153,6 +169,7 @@ def c_solver_source(bundle: str | os.PathLike[str]) -> CSource:
     lo, hi = model.partition.boxes[..., 0], model.partition.boxes[..., 1]
     r, n, p = J.shape
     markers = [int(m) for m in model.marker_ids]
+    unit_q, unit_d, full_rank = _unit_tables(J, c)
     fields = {
         "BUNDLE_NAME": path.name,
         "BUNDLE_SHA256": sha256_file(path),
@@ -172,6 +189,9 @@ def c_solver_source(bundle: str | os.PathLike[str]) -> CSource:
         "LO": _array(lo),
         "HI": _array(hi),
         "PARTITION_TABLES": _partition_tables(model),
+        "UNIT_RANK": "1" if full_rank else "0",
+        "UNIT_Q": _array(unit_q),
+        "UNIT_D": _array(unit_d),
     }
     header = _fill((_TEMPLATES / f"{HEADER}.in").read_text(encoding="utf-8"), fields)
     source = _fill((_TEMPLATES / f"{SOURCE}.in").read_text(encoding="utf-8"), fields)

@@ -29,6 +29,7 @@ import shlex
 import shutil
 import subprocess
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +156,39 @@ class CSolver:
         self.n_motors, self.n_shape = int(n_motors), int(n_shape)
         self.n_markers = self.n_shape // 3
         self.dtype = np.float32 if real == "float" else np.float64
+        self._local = threading.local()
+
+    def solve_one(
+        self, goal: np.ndarray, weights: np.ndarray | None = None
+    ) -> tuple[np.ndarray, float, int, np.ndarray, int]:
+        """Solve one goal into this thread's preallocated arrays (the latency path).
+
+        Args:
+            goal: Goal shape [m], shape (N,), float64 (the library's real type).
+            weights: Weights, shape (N,), or None for all ones.
+
+        Returns:
+            alpha (P,) [steps], objective [m²], region, residual per marker (M,) [mm] and the
+            C return code. alpha and the residuals are views of the thread's buffers,
+            overwritten by its next call: copy them to keep them.
+        """
+        buf = getattr(self._local, "buf", None)
+        if buf is None:
+            arrays = (
+                np.empty(self.n_motors, dtype=self.dtype),
+                np.empty(1, dtype=self.dtype),
+                np.empty(1, dtype=np.intc),
+                np.empty(self.n_markers, dtype=self.dtype),
+                np.empty(1, dtype=np.intc),
+            )
+            buf = self._local.buf = (arrays, [a.ctypes.data for a in arrays])
+        (alpha, obj, region, res, code), ptrs = buf
+        g = np.ascontiguousarray(goal, dtype=self.dtype)
+        w = None if weights is None else np.ascontiguousarray(weights, dtype=self.dtype)
+        if g.shape != (self.n_shape,) or (w is not None and w.shape != g.shape):
+            raise CSolverError(f"goal and weights must have shape ({self.n_shape},)")
+        self.batch(1, g.ctypes.data, _ptr(w), *ptrs)
+        return alpha, float(obj[0]), int(region[0]), res, int(code[0])
 
     @classmethod
     def for_source(cls, src: CSource, real: str = "double") -> CSolver:
