@@ -28,3 +28,20 @@ $(FW_BUILD)/softik_board_sim: $(FW_SIM_SRC)
 
 firmware-test: firmware firmware-sim $(STAMP) ## Run the host driver against the sketch in simavr
 	$(PY) -m pytest -q tests/test_firmware_sim.py
+
+# The C IK solver on the Uno (docs/runtime.md, "On a microcontroller"): the finger data's
+# 46-region tree (make finger's model), exported with --c beside a copy of the example sketch.
+IK_BUILD := build/ik_example
+IK_SKETCH := firmware/ik_example/ik_example.ino
+
+.PHONY: firmware-ik
+
+firmware-ik: $(IK_BUILD)/ik_example.elf ## Compile the IK example sketch with the finger bundle's C solver for the Uno (avr-size)
+	avr-size $<
+
+$(IK_BUILD)/ik_example.elf $(IK_BUILD)/ik_example.hex &: $(IK_SKETCH) models/finger.model.npz firmware/tools/avr-sketch.sh $(STAMP)
+	@firmware/tools/avr-toolchain.sh
+	@mkdir -p $(IK_BUILD)
+	cp $(IK_SKETCH) $(IK_BUILD)/
+	$(SOFTIK) export --model models/finger.model.npz --out $(IK_BUILD)/finger46.npz --c $(IK_BUILD)
+	firmware/tools/avr-sketch.sh $(IK_BUILD)/ik_example.ino $(IK_BUILD)
