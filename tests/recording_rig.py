@@ -116,6 +116,7 @@ def tiny_rig(
         time_scale=params["serial"]["virtual"]["time_scale"],
         boot_delay=0.5,
         faults=faults,
+        cube_firmware=config.cube_firmware,
     )
     vb.start()
     board = open_board(config, vb.path)

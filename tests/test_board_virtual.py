@@ -6,7 +6,6 @@ import os
 
 import numpy as np
 import pytest
-import serial
 
 from pipeline.errors import BoardTimeoutError, MotorLimitError, SerialError
 from pipeline.rig.board import BoardConfig, Faults, VirtualBoard, open_board
@@ -18,17 +17,31 @@ def _config(**kw) -> BoardConfig:
     base = dict(
         min_steps=LIMITS[0],
         max_steps=LIMITS[1],
-        max_speed=800,
-        acceleration=4000,
         timeout=0.08,  # generous for a loaded machine; dropped replies cost one timeout each
         retries=8,
     )
+    if kw.get("protocol", "softik") == "softik":
+        base.update(max_speed=800, acceleration=4000)
+    else:
+        base.update(boot_wait=0.02)  # the firmware fixes speed and acceleration
     base.update(kw)
     return BoardConfig(**base)
 
 
-def _board(faults: Faults | None = None, protocol: str = "softik") -> VirtualBoard:
-    return VirtualBoard(2, protocol=protocol, time_scale=100.0, boot_delay=0.5, faults=faults)
+def _board(
+    faults: Faults | None = None, protocol: str = "softik", n: int = 2, cube_firmware: str = "2M"
+) -> VirtualBoard:
+    speed, accel = (800, 4000) if protocol == "softik" else (300, 150)
+    return VirtualBoard(
+        n,
+        protocol=protocol,
+        max_speed=speed,
+        acceleration=accel,
+        time_scale=100.0,
+        boot_delay=0.5,
+        faults=faults,
+        cube_firmware=cube_firmware,
+    )
 
 
 @pytest.mark.parametrize("protocol", ["softik", "learning-cube"])
@@ -132,47 +145,28 @@ def test_missing_port_is_a_serial_error():
         open_board(_config(), "/dev/does-not-exist")
 
 
-def _lines(port: serial.Serial, n: int) -> list[bytes]:
-    return [port.read_until(b"\n") for _ in range(n)]
-
-
-def test_learning_cube_protocol_lines_including_the_error_line():
-    """The JSON protocol: Connected!, Received! and the sanity line, 1 on arrival, 0 for an unparsable line."""
-    with _board(protocol="learning-cube") as vb, serial.Serial(vb.path, 9600, timeout=2) as port:
-        port.write(b"5")
-        assert port.read_until(b"\n") == b"Connected!\r\n"
-        port.write(b'{"num_boards": 2}\n')
-        assert _lines(port, 2) == [b"Received!\r\n", b"2\r\n"]
-        port.write(b'{"position": [300, -20]}\n')
-        assert port.read_until(b"\n") == b"1\r\n"
-        assert vb.physical_positions().tolist() == [300, -20]
-        port.write(b'{"position": [1, 2\n')  # truncated JSON
-        assert port.read_until(b"\n") == b"0\r\n"
-        port.write(b'{"position": [1, 2, 3]}\n')  # wrong count
-        assert port.read_until(b"\n") == b"0\r\n"
-        port.write(b'{"num_boards": 7}\n')  # more boards than motors: configuration failed
-        assert _lines(port, 2) == [b"Received!\r\n", b"0\r\n"]
-        assert vb.firmware.moves == 1
-
-
 def test_learning_cube_driver_resends_after_a_zero_and_reports_failed_configuration():
     """The cube driver re-sends a move the board could not parse, and turns sanity line 0 into an error."""
-    with _board(Faults(corrupt_command=1.0, seed=1), protocol="learning-cube") as vb:
-        vb.faults.faults = Faults()  # let the handshake through, then damage the first move
-        board = open_board(_config(protocol="learning-cube"), vb.path)
-        vb.faults.faults = Faults(corrupt_command=1.0, seed=1)
-        vb.faults.commands = 0
-        with pytest.raises(SerialError):
-            board.move_to(np.array([10, 20]))  # every copy damaged: refused, never executed
-        vb.faults.faults = Faults()
-        board.move_to(np.array([10, 20]))
-        assert board.wait_settled().tolist() == [10, 20] and vb.firmware.moves == 1
-        board.close()
     with _board(protocol="learning-cube") as vb:
+        board = open_board(_config(protocol="learning-cube"), vb.path)
+        command, seen = vb.faults.command, []
+
+        def damage_the_first(data: bytes) -> tuple[bytes, str]:
+            seen.append(data)
+            out, action = command(data)
+            return (b"X" + out[1:] if len(seen) == 1 else out), action  # '{' lost
+
+        vb.faults.command = damage_the_first
+        board.move_to(np.array([10, 20]))  # 'X"position"...': five failed parses, five 0s
+        assert board.retried == 1 and vb.firmware.moves == 1
+        assert vb.physical_positions().tolist() == [10, 20]
+        board.close()
+    with _board(protocol="learning-cube", cube_firmware="3M") as vb:  # 3M with 2 drivers present
         with pytest.raises(SerialError, match="configuring 3 motor boards failed"):
-            open_board(
-                _config(protocol="learning-cube", min_steps=[0, 0, 0], max_steps=[9, 9, 9]), vb.path
+            config = _config(
+                protocol="learning-cube", cube_firmware="3M", min_steps=[0] * 3, max_steps=[9] * 3
             )
+            open_board(config, vb.path)
 
 
 def test_baud_follows_the_protocol_unless_given():
@@ -180,5 +174,5 @@ def test_baud_follows_the_protocol_unless_given():
     assert _config().baud == 115200
     assert _config(protocol="learning-cube").baud == 9600
     assert _config(protocol="learning-cube", baud=57600).baud == 57600
-    table = {"max_speed": 800, "acceleration": 4000, "protocol": "learning-cube"}
+    table = {"protocol": "learning-cube"}
     assert BoardConfig.from_params(table, *LIMITS).baud == 9600

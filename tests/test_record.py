@@ -217,13 +217,17 @@ def test_dead_board_times_out_and_keeps_the_partial_recording(params, reference,
 
 
 def test_learning_cube_protocol_records_the_same_samples(params, reference, tmp_path):
-    """Driving the board with the learning-cube JSON protocol gives the same frames and events."""
-    p = {**params, "serial": {**params["serial"], "protocol": "learning-cube", "baud": 9600}}
+    """The learning-cube firmware records the same samples, at its own 300 steps/s and 150 steps/s²."""
+    serial = {k: v for k, v in params["serial"].items() if k not in ("max_speed", "acceleration")}
+    p = {**params, "serial": {**serial, "protocol": "learning-cube", "boot_wait": 0.02}}
     out = tmp_path / "cube.mcap"
     record(p, out, rig_factory=tiny_rig)
-    assert read_metadata(out)["rig"]["board"]["protocol"] == "learning-cube"
-    strip = [(t, s, ts, d) for t, s, ts, d in _messages(out)]
-    assert strip == _messages(reference[0])
+    board = read_metadata(out)["rig"]["board"]
+    assert board["protocol"] == "learning-cube" and board["cube_firmware"] == "2M"
+    assert read_metadata(out)["rig"]["motors"]["max_speed"] == [300, 300]
+    assert _starts(out) == _starts(reference[0])  # same samples, positions and frames
+    last = [max(m[2] for m in _messages(f)) for f in (out, reference[0])]  # log times [ns]
+    assert last[0] > last[1]  # the moves take longer at the firmware's speed
 
 
 def test_leaving_the_baud_out_is_the_protocols_baud(params, reference, tmp_path):

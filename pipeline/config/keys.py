@@ -233,8 +233,11 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "ready_timeout": _k(float, "s", 3.0, **_POS),
         "move_timeout": _k(float, "s", 60.0, **_POS),
         "poll_interval": _k(float, "s", 0.002, **_POS),
-        "max_speed": _k(float, "steps/s", REQUIRED, per_motor_or_one=True, **_POS),
-        "acceleration": _k(float, "steps/s^2", REQUIRED, per_motor_or_one=True, **_POS),
+        # None: the learning-cube firmware's fixed 300 and 150; softik needs both given
+        "max_speed": _k(float, "steps/s", None, per_motor_or_one=True, **_POS),
+        "acceleration": _k(float, "steps/s^2", None, per_motor_or_one=True, **_POS),
+        "cube_firmware": _k(str, "", "2M", choices=("2M", "3M", "3M_path")),
+        "boot_wait": _k(float, "s", 2.0, **_POS),
     },
     "serial.virtual": {
         "time_scale": _k(float, "", 200.0, **_POS),

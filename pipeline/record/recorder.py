@@ -216,6 +216,7 @@ def record(
         "ready_timeout",
         "move_timeout",
         "poll_interval",
+        "boot_wait",
         "virtual",
     ):
         content_params.get("serial", {}).pop(

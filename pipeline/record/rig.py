@@ -75,6 +75,8 @@ class Rig:
             "backend": c.backend,
             "firmware": list(info.firmware) if info else None,
         }
+        if c.protocol == "learning-cube":
+            board["cube_firmware"] = c.cube_firmware
         if c.backend == "port":
             board["port"] = c.port
         cams = []
@@ -172,6 +174,7 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
             time_scale=float(v.get("time_scale", 100.0)),
             boot_delay=float(v.get("boot_delay", 0.5)),
             faults=faults,
+            cube_firmware=config.cube_firmware,
         )
         virtual_board.start()
     try:

@@ -1,15 +1,14 @@
-"""The motor-board firmware, emulated: both protocols as state machines on a simulated clock.
+"""The motor-board firmware, emulated: motion shared by both protocols, and the softik protocol.
 
 :class:`VirtualBoard` feeds these machines the bytes that arrive on its pseudo-terminal and
-writes back what they emit. Motion follows :mod:`pipeline.rig.board.motion`. Positions are kept
-twice, as on real hardware: the firmware's step counter (what it reports) and where the motor
+writes back what they emit (the learning-cube sketches are in :mod:`._cube_firmware`). Motion
+follows :mod:`pipeline.rig.board.motion`. Positions are kept twice, as on real hardware: the firmware's step counter (what it reports) and where the motor
 physically is (what drives the simulated finger); a reset zeroes the counter but leaves the
 motor where it stood, until the host restores the counter with ``configure``.
 """
 
 from __future__ import annotations
 
-import json
 import threading
 
 import numpy as np
@@ -18,7 +17,7 @@ from pipeline.rig.board import protocol as P
 from pipeline.rig.board._cobs import cobs_decode
 from pipeline.rig.board.motion import move_duration, positions_at
 
-__all__ = ["Firmware", "SoftikFirmware", "CubeFirmware", "FIRMWARE_VERSION"]
+__all__ = ["Firmware", "SoftikFirmware", "FIRMWARE_VERSION"]
 
 FIRMWARE_VERSION = (1, 0)
 BEACON_PERIOD = 0.25  # READY is repeated this often until the host's first valid frame [s]
@@ -211,57 +210,3 @@ class SoftikFirmware(Firmware):
             self.start_move(target, now)
             return ack
         return nack(P.ErrorCode.UNKNOWN_COMMAND)
-
-
-class CubeFirmware(Firmware):
-    """The original learning-cube firmware: ``5`` handshake, then one JSON object per line."""
-
-    def __init__(
-        self, n_motors: int, speed: np.ndarray, accel: np.ndarray, boot_delay: float
-    ) -> None:
-        super().__init__(n_motors, speed, accel, boot_delay)
-        self._line = bytearray()
-        self._boards = 0
-
-    def _on_reset(self, now: float) -> None:
-        self._line.clear()
-        self._boards = 0
-
-    def _receive(self, data: bytes, now: float) -> None:
-        for byte in data:
-            if byte in b"\r\n":
-                line, self._line = bytes(self._line).strip(), bytearray()
-                if line:
-                    self._handle(line, now)
-            else:
-                self._line.append(byte)
-                if self._line == b"5":  # the handshake is a bare character, no newline
-                    self._line.clear()
-                    self._emit(b"Connected!\r\n", now)
-
-    def _handle(self, line: bytes, now: float) -> None:
-        try:
-            msg = json.loads(line)
-        except (ValueError, UnicodeDecodeError):
-            msg = None
-        if isinstance(msg, dict) and isinstance(msg.get("num_boards"), int):
-            n = msg["num_boards"]
-            self._boards = n if 1 <= n <= self.n else 0
-            self._emit(b"Received!\r\n", now)
-            self._emit(f"{self._boards}\r\n".encode(), now)
-            return
-        pos = msg.get("position") if isinstance(msg, dict) else None
-        if not (
-            isinstance(pos, list)
-            and self._boards
-            and len(pos) == self._boards
-            and all(isinstance(v, int | float) and float(v).is_integer() for v in pos)
-        ):
-            self._emit(b"0\r\n", now)
-            return
-        target = self.counter(now).copy()
-        target[: self._boards] = np.asarray(pos, dtype=np.int64)
-        self.start_move(target, now)
-        self._emit(
-            b"1\r\n", now + move_duration(self._start, self._target, self._speed, self._accel)
-        )

@@ -24,12 +24,21 @@ class Link:
 
     def __init__(self, path: str, baud: int) -> None:
         self.path = path
+        self.baud = baud
+        self._port = self._open()
+
+    def _open(self) -> serial.Serial:
         try:
-            self._port = serial.Serial(path, baud, timeout=0.0, write_timeout=2.0)
+            return serial.Serial(self.path, self.baud, timeout=0.0, write_timeout=2.0)
         except (serial.SerialException, OSError, ValueError) as e:
             raise SerialError(
-                f"cannot open serial port {path!r}: {e}; check [serial] port and that the board is plugged in"
+                f"cannot open serial port {self.path!r}: {e}; check [serial] port and that the board is plugged in"
             ) from e
+
+    def reopen(self) -> None:
+        """Close and open the port again (an Arduino resets when its port is opened)."""
+        self._port.close()
+        self._port = self._open()
 
     def write(self, data: bytes) -> None:
         """Send ``data`` (whole)."""

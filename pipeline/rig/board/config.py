@@ -14,12 +14,13 @@ import numpy as np
 from pipeline.config import check_keys
 from pipeline.config.keys import choices, default, keys_of, tables_of
 from pipeline.errors import ConfigError
+from pipeline.rig.board._cube_firmware import CUBE_ACCEL, CUBE_BAUD, CUBE_SPEED, CUBE_VARIANTS
 
 __all__ = ["BoardConfig", "PROTOCOLS", "PROTOCOL_BAUD", "BACKENDS", "SERIAL_KEYS", "SERIAL_TABLES"]
 
 PROTOCOLS = choices("serial", "protocol")
 
-PROTOCOL_BAUD = {"softik": 115200, "learning-cube": 9600}
+PROTOCOL_BAUD = {"softik": 115200, "learning-cube": CUBE_BAUD}
 """Each protocol's firmware line speed [bit/s]: the baud when ``[serial]`` gives none."""
 BACKENDS = choices("serial", "backend")
 SERIAL_TABLES: dict[str, tuple[str, ...]] = {
@@ -49,9 +50,16 @@ class BoardConfig:
     Attributes:
         min_steps: Lower motor limits [steps], shape (P,).
         max_steps: Upper motor limits [steps], shape (P,).
-        max_speed: Cruise speed per motor [steps/s], shape (P,).
-        acceleration: Acceleration per motor [steps/s²], shape (P,).
-        protocol: ``"softik"`` (binary, COBS + CRC-16) or ``"learning-cube"`` (JSON lines).
+        max_speed: Cruise speed per motor [steps/s], shape (P,). Required for softik; the
+            learning-cube firmware fixes it at 300 (None takes that, any other value is refused).
+        acceleration: Acceleration per motor [steps/s²], shape (P,). Required for softik; the
+            learning-cube firmware fixes it at 150 (as ``max_speed``).
+        protocol: ``"softik"`` (binary, COBS + CRC-16) or ``"learning-cube"`` (JSON objects).
+        cube_firmware: Which original learning-cube sketch the board runs: ``"2M"`` (NUM_BOARDS
+            from the configuration, at most 2 motors), ``"3M"`` or ``"3M_path"`` (3 motors;
+            only ``3M_path`` takes paths). Ignored by softik.
+        boot_wait: Pause after opening the port before the learning-cube handshake, while the
+            board resets [s] (the original host's 2 s).
         backend: ``"virtual"`` (emulated board on a pseudo-terminal) or ``"port"`` (``port``).
         port: Device path of a real board, such as ``/dev/ttyACM0``.
         baud: Line speed [bit/s]; None takes the protocol's (:data:`PROTOCOL_BAUD`: 115200 for
@@ -65,9 +73,11 @@ class BoardConfig:
 
     min_steps: np.ndarray
     max_steps: np.ndarray
-    max_speed: np.ndarray
-    acceleration: np.ndarray
+    max_speed: np.ndarray | None = default("serial", "max_speed")
+    acceleration: np.ndarray | None = default("serial", "acceleration")
     protocol: str = default("serial", "protocol")
+    cube_firmware: str = default("serial", "cube_firmware")
+    boot_wait: float = default("serial", "boot_wait")
     backend: str = default("serial", "backend")
     port: str = default("serial", "port")
     baud: int | None = default("serial", "baud")
@@ -80,6 +90,11 @@ class BoardConfig:
 
     def __post_init__(self) -> None:
         n = np.asarray(self.min_steps).size
+        if self.protocol == "learning-cube":
+            self._cube_motion(n)
+        missing = [k for k in ("max_speed", "acceleration") if getattr(self, k) is None]
+        if missing:
+            raise ConfigError(f"[serial] is missing {missing} [steps/s, steps/s²]")
         for name in ("min_steps", "max_steps", "max_speed", "acceleration"):
             object.__setattr__(self, name, _ints(name, getattr(self, name), n))
         if (
@@ -104,7 +119,7 @@ class BoardConfig:
             raise ConfigError(
                 f"[serial] backend must be one of {list(BACKENDS)}, got {self.backend!r}"
             )
-        for name in ("timeout", "ready_timeout", "move_timeout", "poll_interval"):
+        for name in ("timeout", "ready_timeout", "move_timeout", "poll_interval", "boot_wait"):
             if not getattr(self, name) > 0:
                 raise ConfigError(
                     f"[serial] {name} must be positive [s], got {getattr(self, name)}"
@@ -112,6 +127,33 @@ class BoardConfig:
         if self.retries < 0 or self.baud <= 0:
             raise ConfigError(
                 f"[serial] retries must be >= 0 and baud positive, got {self.retries}, {self.baud}"
+            )
+
+    def _cube_motion(self, n: int) -> None:
+        """The learning-cube firmware's fixed motion, and the motors its variant drives."""
+        if self.cube_firmware not in CUBE_VARIANTS:
+            raise ConfigError(
+                f"[serial] cube_firmware must be one of {list(CUBE_VARIANTS)}, got {self.cube_firmware!r}"
+            )
+        for name, fixed, unit in (
+            ("max_speed", CUBE_SPEED, "steps/s"),
+            ("acceleration", CUBE_ACCEL, "steps/s²"),
+        ):
+            value = getattr(self, name)
+            if value is None:
+                object.__setattr__(self, name, fixed)
+            elif np.any(np.asarray(value) != fixed):
+                raise ConfigError(
+                    f"[serial] {name} {np.asarray(value).tolist()} is not the learning-cube firmware's {fixed} {unit} "
+                    f"(fixed in its sketch, the host cannot change it); leave {name} out or set it to {fixed}"
+                )
+        most = 2 if self.cube_firmware == "2M" else 3
+        least = 1 if self.cube_firmware == "2M" else 3
+        if not least <= n <= most:
+            need = "1 or 2" if self.cube_firmware == "2M" else "3"
+            raise ConfigError(
+                f"[serial] cube_firmware {self.cube_firmware!r} drives {need} motors, the rig has {n}; "
+                "use '2M' for one or two motors and '3M' or '3M_path' for three"
             )
 
     @property
@@ -134,9 +176,6 @@ class BoardConfig:
                 raise ConfigError(f"[serial] {name} must be a table, got {sub!r}")
             check_keys(sub, SERIAL_TABLES[name], f"serial.{name}")
         kwargs = {k: v for k, v in table.items() if k in SERIAL_KEYS}
-        missing = sorted({"max_speed", "acceleration"} - set(kwargs))
-        if missing:
-            raise ConfigError(f"[serial] is missing {missing} [steps/s, steps/s²]")
         return cls(
             min_steps=np.asarray(min_steps), max_steps=np.asarray(max_steps), extra=extra, **kwargs
         )

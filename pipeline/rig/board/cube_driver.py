@@ -1,16 +1,14 @@
-"""Host driver for boards running the original learning-cube firmware (JSON lines, 9600 baud).
+"""Host driver for boards running the original learning-cube firmware (ArduinoJson at 9600 baud).
 
-The exchange, as that firmware implements it:
-
-1. host ``5``, board ``Connected!\\r\\n`` (the host repeats ``5`` until the board, which resets
-   when the port opens, has booted);
-2. host ``{"num_boards": N}\\n``, board ``Received!\\r\\n`` then a sanity line, ``0\\r\\n`` when
-   the motor configuration failed;
-3. host ``{"position": [p1, ..., pN]}\\n``, board ``1\\r\\n`` once every motor has arrived, or
-   ``0\\r\\n`` when it could not parse the line.
-
-The protocol has no sequence numbers and no checksum, so a move is re-sent only after a ``0``
-(the board executed nothing); a missing ``1`` is a :class:`BoardTimeoutError`, never a resend.
+It speaks as the original host (``MotorControl`` in ``erleben/pySoRo``) does, and no further:
+after opening the port it waits ``boot_wait`` (the board resets on open), sends the byte ``5``
+once and reads ``Connected!``; if that does not come it re-opens the port, which resets the
+board, rather than sending a second ``5`` (which the sketch would parse as its configuration).
+It writes each JSON object with no line end (a byte after the closing brace would start the
+sketch's next parse, which fails with a spurious ``0`` when the next command comes late), and
+drains stale input before each command. The firmware fixes speed and acceleration (300 steps/s,
+150 steps/s²), so a move's reply is awaited for the move's length at those speeds
+(:func:`reply_timeout`). Variants and bytes: ``docs/serial-protocol.md``.
 """
 
 from __future__ import annotations
@@ -20,20 +18,32 @@ import time
 
 import numpy as np
 
-from pipeline.errors import BoardTimeoutError, ProtocolError, SerialError
+from pipeline.errors import BoardTimeoutError, ConfigError, ProtocolError, SerialError
+from pipeline.rig.board._arduinojson import TIMEOUT as STREAM_TIMEOUT
 from pipeline.rig.board._link import Link
 from pipeline.rig.board.config import BoardConfig
+from pipeline.rig.board.motion import move_duration
 from pipeline.rig.board.protocol import BoardHello
 
-__all__ = ["CubeBoard", "HANDSHAKE", "CONNECTED", "RECEIVED"]
+__all__ = ["CubeBoard", "HANDSHAKE", "CONNECTED", "RECEIVED", "reply_timeout"]
 
 HANDSHAKE = b"5"
 CONNECTED = "Connected!"
 RECEIVED = "Received!"
 
 
+def reply_timeout(config: BoardConfig, moves: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """How long to wait for the ``1`` after ``moves`` (start, target) pairs [s].
+
+    The moves' length at the firmware's speed and acceleration, a quarter more for the L6470's
+    rounding of both, and the reply timeout plus one stream timeout for parsing and the line.
+    """
+    busy = sum(move_duration(a, b, config.max_speed, config.acceleration) for a, b in moves)
+    return 1.25 * busy + config.timeout + STREAM_TIMEOUT
+
+
 class CubeBoard:
-    """A motor board speaking the learning-cube JSON protocol over ``link``."""
+    """A motor board running a learning-cube sketch (``[serial] cube_firmware``) over ``link``."""
 
     def __init__(self, config: BoardConfig, link: Link) -> None:
         self.config = config
@@ -59,41 +69,57 @@ class CubeBoard:
                 return None
             self._buf += data
 
+    def _send(self, payload: bytes) -> None:
+        """Drain stale input, then write ``payload`` as it is (no line end)."""
+        self.link.discard_input()
+        self._buf.clear()
+        self.link.write(payload)
+
     def connect(self) -> BoardHello:
-        """Handshake and configure ``P`` boards.
+        """Handshake, send ``num_boards``, and check the sanity line.
 
         Raises:
-            BoardTimeoutError: No ``Connected!`` within ``ready_timeout``.
-            SerialError: The board answered ``0``: its motor configuration failed.
+            BoardTimeoutError: No ``Connected!`` after two opens of the port.
+            ProtocolError: An answer that is not the one the firmware gives.
+            SerialError: The sanity line is ``0``: a driver's configuration failed.
         """
-        deadline = time.monotonic() + self.config.ready_timeout
-        while True:
-            if time.monotonic() > deadline:
-                raise BoardTimeoutError(
-                    f"learning-cube board on {self.link.path} did not answer the '5' handshake within "
-                    f"{self.config.ready_timeout} s; check the port, the baud rate (9600) and the firmware"
-                )
-            self.link.write(HANDSHAKE)
-            line = self._line(min(deadline, time.monotonic() + self.config.timeout))
+        c = self.config
+        for attempt in range(2):
+            if attempt:
+                self.link.reopen()  # resets the board; a second '5' would be read as the config
+                self.resets += 1
+            time.sleep(c.boot_wait)
+            self._send(HANDSHAKE)
+            line = self._line(time.monotonic() + c.ready_timeout)
             if line == CONNECTED:
                 break
-        n = self.config.n_motors
-        self.link.write(json.dumps({"num_boards": n}).encode() + b"\n")
-        deadline = time.monotonic() + self.config.ready_timeout
+            if line is not None:
+                raise ProtocolError(
+                    f"learning-cube board on {self.link.path} answered {line!r} to the handshake b'5', expected {CONNECTED!r}"
+                )
+        else:
+            raise BoardTimeoutError(
+                f"learning-cube board on {self.link.path} did not answer the handshake b'5' within {c.ready_timeout} s, "
+                f"twice (the port was re-opened once); check the port, the baud rate ({c.baud}) and the firmware"
+            )
+        config = json.dumps({"num_boards": c.n_motors}).encode()
+        self._send(config)
+        deadline = time.monotonic() + c.ready_timeout
         if (line := self._line(deadline)) != RECEIVED:
             raise ProtocolError(
-                f"learning-cube board answered {line!r} to num_boards, expected {RECEIVED!r}"
+                f"learning-cube board answered {line!r} to {config.decode()!r}, expected {RECEIVED!r}"
             )
         sanity = self._line(deadline)
-        if sanity is None:
-            raise BoardTimeoutError(
-                f"learning-cube board on {self.link.path} sent no sanity line after {RECEIVED!r}"
-            )
         if sanity == "0":
             raise SerialError(
-                f"learning-cube board reports that configuring {n} motor boards failed (sanity line 0); check the drivers' wiring and power"
+                f"learning-cube board reports that configuring {c.n_motors} motor boards failed (sanity line 0); "
+                "check the drivers' wiring and power"
             )
-        self.info = BoardHello((0, 0), n)
+        if sanity != "1":
+            raise ProtocolError(
+                f"learning-cube board sent {sanity!r} after {RECEIVED!r}, expected the sanity line '1' or '0'"
+            )
+        self.info = BoardHello((0, 0), c.n_motors)
         return self.info
 
     def move_to(self, alpha: np.ndarray) -> None:
@@ -104,30 +130,56 @@ class CubeBoard:
 
         Raises:
             MotorLimitError: A position is outside the limits (nothing was sent).
-            BoardTimeoutError: No ``1`` within ``move_timeout``.
+            BoardTimeoutError: No answer within the move's time (:func:`reply_timeout`).
             ProtocolError: The board kept answering ``0`` (could not parse), or something else.
         """
         steps = self.config.check_limits(alpha)
-        line_out = json.dumps({"position": [int(v) for v in steps]}).encode() + b"\n"
+        self._command({"position": [int(v) for v in steps]}, [steps])
+
+    def move_path(self, waypoints: np.ndarray) -> None:
+        """Visit waypoints in turn, stopping at each, in one command (``3M_path`` only).
+
+        Args:
+            waypoints: Motor positions [steps], shape (K, P).
+
+        Raises:
+            ConfigError: The board's firmware is not ``3M_path`` (nothing was sent).
+            MotorLimitError: A waypoint is outside the limits (nothing was sent).
+        """
+        variant = self.config.cube_firmware
+        if variant != "3M_path":
+            raise ConfigError(
+                f'move_path needs the learning-cube firmware 3M_path ([serial] cube_firmware = "3M_path"); '
+                f"{variant} has no path command and would drive every motor to 0"
+            )
+        steps = [self.config.check_limits(w) for w in np.atleast_2d(waypoints)]
+        self._command({"path": [[int(v) for v in s] for s in steps]}, steps)
+
+    def _command(self, message: dict, targets: list[np.ndarray]) -> None:
+        """Send a move and wait for its ``1``; re-send after a ``0`` (nothing was executed)."""
+        wire = json.dumps(message).encode()
+        starts = [self._positions, *targets[:-1]]
+        wait = reply_timeout(self.config, list(zip(starts, targets, strict=True)))
         for attempt in range(self.config.retries + 1):
             if attempt:
                 self.retried += 1
-            self.link.write(line_out)
-            line = self._line(time.monotonic() + self.config.move_timeout)
+            self._send(wire)
+            line = self._line(time.monotonic() + wait)
             if line == "1":
-                self._positions = steps
+                self._positions = targets[-1]
                 return
             if line is None:
                 raise BoardTimeoutError(
-                    f"learning-cube board on {self.link.path} did not report arrival within {self.config.move_timeout} s; "
-                    "check the board and raise [serial] move_timeout for long moves"
+                    f"learning-cube board on {self.link.path} sent no answer to {wire.decode()!r} within {wait:.1f} s "
+                    f"(the move takes {(wait - self.config.timeout - STREAM_TIMEOUT) / 1.25:.1f} s at 300 steps/s, 150 steps/s²); "
+                    "check the board's power and the cable"
                 )
             if line != "0":
                 raise ProtocolError(
-                    f"learning-cube board answered {line!r} to a position, expected '1' or '0'"
+                    f"learning-cube board answered {line!r} to {wire.decode()!r}, expected '1' (arrived) or '0' (could not parse)"
                 )
         raise ProtocolError(
-            f"learning-cube board could not parse {line_out!r} ({self.config.retries + 1} attempts)"
+            f"learning-cube board answered '0' (could not parse) to {wire.decode()!r}, {self.config.retries + 1} times"
         )
 
     def wait_settled(self) -> np.ndarray:

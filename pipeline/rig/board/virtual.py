@@ -26,7 +26,8 @@ import tty
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.rig.board._firmware import CubeFirmware, Firmware, SoftikFirmware
+from pipeline.rig.board._cube_firmware import CUBE_VARIANTS, CubeFirmware
+from pipeline.rig.board._firmware import Firmware, SoftikFirmware
 from pipeline.rig.board.faults import FaultInjector, Faults
 
 __all__ = ["VirtualBoard"]
@@ -43,6 +44,8 @@ class VirtualBoard:
         time_scale: Simulated seconds per real second (1 = real time).
         boot_delay: Simulated time from reset to ready [s].
         faults: Faults to inject on the line.
+        cube_firmware: Which learning-cube sketch runs (``"2M"``, ``"3M"``, ``"3M_path"``;
+            :mod:`._cube_firmware`), for ``protocol="learning-cube"``.
     """
 
     def __init__(
@@ -54,6 +57,7 @@ class VirtualBoard:
         time_scale: float = 1.0,
         boot_delay: float = 0.5,
         faults: Faults | None = None,
+        cube_firmware: str = "2M",
     ) -> None:
         if not time_scale > 0 or n_motors < 1:
             raise ConfigError(
@@ -61,12 +65,19 @@ class VirtualBoard:
             )
         speed = np.broadcast_to(np.asarray(max_speed, float), (n_motors,))
         accel = np.broadcast_to(np.asarray(acceleration, float), (n_motors,))
-        kinds: dict[str, type[Firmware]] = {"softik": SoftikFirmware, "learning-cube": CubeFirmware}
-        if protocol not in kinds:
+        if protocol not in ("softik", "learning-cube"):
             raise ConfigError(
-                f"virtual board protocol must be one of {sorted(kinds)}, got {protocol!r}"
+                f"virtual board protocol must be 'softik' or 'learning-cube', got {protocol!r}"
             )
-        self.firmware: Firmware = kinds[protocol](n_motors, speed, accel, boot_delay)
+        if cube_firmware not in CUBE_VARIANTS:
+            raise ConfigError(
+                f"virtual board cube_firmware must be one of {list(CUBE_VARIANTS)}, got {cube_firmware!r}"
+            )
+        self.firmware: Firmware = (
+            SoftikFirmware(n_motors, speed, accel, boot_delay)
+            if protocol == "softik"
+            else CubeFirmware(n_motors, speed, accel, boot_delay, cube_firmware)
+        )
         self.faults = FaultInjector(faults or Faults())
         self.time_scale = float(time_scale)
         self._master, self._slave = os.openpty()
