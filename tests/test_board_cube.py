@@ -108,6 +108,16 @@ def _connected(variant: str) -> Iterator[tuple[VirtualBoard, serial.Serial]]:
         yield vb, port
 
 
+def test_the_original_host_in_real_time_against_a_default_virtual_board():
+    """MotorControl, its 2 s sleep included, against VirtualBoard(2, protocol="learning-cube")."""
+    with VirtualBoard(2, protocol="learning-cube") as vb:
+        host = OriginalHost(vb.path, 2, boot_sleep=2.0)
+        host.setup()
+        assert host.send({"position": [10, 20]}) == "1\r\n"  # 0.73 s at 150 steps/s²
+        assert vb.physical_positions().tolist() == [10, 20]
+        host.close()
+
+
 def test_a_trailing_newline_and_a_late_command_give_the_spurious_zero():
     """The byte after the brace starts a parse that times out: a late command is answered 0, then 1."""
     with _connected("2M") as (vb, port):

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from pipeline.rig.board import protocol as P
 from pipeline.rig.board._cobs import CobsError, cobs_decode, cobs_encode
 from pipeline.rig.board._crc import CRC16_INIT, CRC16_POLY, crc16
+from pipeline.rig.board._firmware import SOFTIK_ACCEL, SOFTIK_SPEED
 from pipeline.rig.board.motion import move_duration, positions_at
 
 SKETCH = Path(__file__).resolve().parent.parent / "firmware" / "softik_board" / "softik_board.ino"
@@ -118,6 +119,7 @@ def test_firmware_constants_match_the_python_protocol():
     assert (
         "crc ^= (uint16_t)data[i] << 8" in SKETCH.read_text()
     )  # MSB-first, unreflected, like crc_hqx
+    assert (d["DEFAULT_SPEED"], d["DEFAULT_ACCEL"]) == (SOFTIK_SPEED, SOFTIK_ACCEL)
 
 
 def test_trapezoid_reaches_target_in_the_analytic_time():

@@ -17,10 +17,12 @@ from pipeline.rig.board import protocol as P
 from pipeline.rig.board._cobs import cobs_decode
 from pipeline.rig.board.motion import move_duration, positions_at
 
-__all__ = ["Firmware", "SoftikFirmware", "FIRMWARE_VERSION"]
+__all__ = ["Firmware", "SoftikFirmware", "FIRMWARE_VERSION", "SOFTIK_SPEED", "SOFTIK_ACCEL"]
 
 FIRMWARE_VERSION = (1, 0)
 BEACON_PERIOD = 0.25  # READY is repeated this often until the host's first valid frame [s]
+SOFTIK_SPEED = 800  # the sketch's power-on cruise speed, DEFAULT_SPEED [steps/s]
+SOFTIK_ACCEL = 4000  # and acceleration, DEFAULT_ACCEL [steps/s²]
 
 
 class Firmware:

@@ -26,8 +26,8 @@ import tty
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.rig.board._cube_firmware import CUBE_VARIANTS, CubeFirmware
-from pipeline.rig.board._firmware import Firmware, SoftikFirmware
+from pipeline.rig.board._cube_firmware import CUBE_ACCEL, CUBE_SPEED, CUBE_VARIANTS, CubeFirmware
+from pipeline.rig.board._firmware import SOFTIK_ACCEL, SOFTIK_SPEED, Firmware, SoftikFirmware
 from pipeline.rig.board.faults import FaultInjector, Faults
 
 __all__ = ["VirtualBoard"]
@@ -39,8 +39,10 @@ class VirtualBoard:
     Args:
         n_motors: Motors on the board.
         protocol: ``"softik"`` or ``"learning-cube"``.
-        max_speed: Power-on cruise speed [steps/s], shape (P,) or scalar.
-        acceleration: Power-on acceleration [steps/s²], shape (P,) or scalar.
+        max_speed: Power-on cruise speed [steps/s], shape (P,) or scalar; None: the
+            firmware's (800 for the softik sketch, 300 for the learning-cube sketches).
+        acceleration: Power-on acceleration [steps/s²], shape (P,) or scalar; None: the
+            firmware's (4000 softik, 150 learning-cube).
         time_scale: Simulated seconds per real second (1 = real time).
         boot_delay: Simulated time from reset to ready [s].
         faults: Faults to inject on the line.
@@ -52,8 +54,8 @@ class VirtualBoard:
         self,
         n_motors: int,
         protocol: str = "softik",
-        max_speed: object = 800,
-        acceleration: object = 4000,
+        max_speed: object = None,
+        acceleration: object = None,
         time_scale: float = 1.0,
         boot_delay: float = 0.5,
         faults: Faults | None = None,
@@ -63,6 +65,11 @@ class VirtualBoard:
             raise ConfigError(
                 f"virtual board needs time_scale > 0 and n_motors >= 1, got {time_scale}, {n_motors}"
             )
+        cube = protocol == "learning-cube"
+        if max_speed is None:
+            max_speed = CUBE_SPEED if cube else SOFTIK_SPEED
+        if acceleration is None:
+            acceleration = CUBE_ACCEL if cube else SOFTIK_ACCEL
         speed = np.broadcast_to(np.asarray(max_speed, float), (n_motors,))
         accel = np.broadcast_to(np.asarray(acceleration, float), (n_motors,))
         if protocol not in ("softik", "learning-cube"):
