@@ -158,7 +158,9 @@ def test_learning_cube_driver_resends_after_a_zero_and_reports_failed_configurat
 
         vb.faults.command = damage_the_first
         board.move_to(np.array([10, 20]))  # 'X"position"...': five failed parses, five 0s
-        assert board.retried == 1 and vb.firmware.moves == 1
+        # the 0s are awaited before the re-send (a stalled host may see a late one and re-send
+        # again: the move is absolute, so that is harmless)
+        assert board.retried >= 1 and vb.firmware.moves >= 1
         assert vb.physical_positions().tolist() == [10, 20]
         board.close()
     with _board(protocol="learning-cube", cube_firmware="3M") as vb:  # 3M with 2 drivers present

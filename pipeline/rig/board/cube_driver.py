@@ -178,9 +178,16 @@ class CubeBoard:
                 raise ProtocolError(
                     f"learning-cube board answered {line!r} to {wire.decode()!r}, expected '1' (arrived) or '0' (could not parse)"
                 )
+            self._quiet()  # a damaged command fails in pieces: let every piece's 0 arrive
         raise ProtocolError(
             f"learning-cube board answered '0' (could not parse) to {wire.decode()!r}, {self.config.retries + 1} times"
         )
+
+    def _quiet(self) -> None:
+        """Read and drop input until the line has been silent for ``timeout``."""
+        while self.link.read(time.monotonic() + self.config.timeout):
+            pass
+        self._buf.clear()
 
     def wait_settled(self) -> np.ndarray:
         """The positions reached by the last move [steps], shape (P,) (``move_to`` already waited)."""
