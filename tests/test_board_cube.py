@@ -211,10 +211,9 @@ def test_the_2m_parse_buffer_fills_on_a_long_path():
         host.setup()
         reply = host.send({"path": [[10, 20], [30, 40], [50, 60]]})
         assert reply == "0\r\n"
+        assert [host._reply(), host._reply()] == ["0\r\n"] * 2  # ']' and '}' left over
         time.sleep(20 / TIME_SCALE)
-        rest = host.board_io.read(host.board_io.in_waiting)
-        assert rest == b"0\r\n0\r\n"  # ']' and '}' left over, each a failed parse
-        assert vb.firmware.moves == 0
+        assert host.board_io.in_waiting == 0 and vb.firmware.moves == 0
         host.close()
 
 
