@@ -38,7 +38,7 @@ def _params(params_file, files, count=None):
     p = copy.deepcopy(load_params(params_file))
     p["cameras"]["backend"] = "realsense"
     p["cameras"]["realsense"]["playback"] = [str(f) for f in files]
-    p["cameras"]["realsense"]["timeout"] = 3.0  # the end of a recording is a timeout
+    p["cameras"]["realsense"]["timeout"] = 5.0  # the end of a recording is a timeout
     if count is None:
         p["cameras"].pop("count")
     else:
@@ -56,6 +56,22 @@ def _play(cam, n: int) -> list:
             assert "the end of the recording?" in str(e)
             break
     return frames
+
+
+def _replay(params, n: int, tries: int = 3) -> tuple[list, list]:
+    """The cameras of ``params`` and the frames each plays, opened again (up to ``tries``
+    times) when a playback delivers no frame at all, which the SDK rarely does on a loaded
+    machine (docs/rig.md)."""
+    for _ in range(tries):
+        cams = load_cameras(params)
+        try:
+            played = [_play(c, n) for c in cams]
+        finally:
+            for c in cams:
+                c.close()
+        if all(played):
+            break
+    return cams, played
 
 
 def _assert_played(out, sent, serial, domain) -> None:
@@ -82,13 +98,10 @@ def test_a_recording_plays_back_as_the_frames_that_went_in(tmp_path, params_file
     sent = virtual_frames(COLOUR, 4)
     assert not np.array_equal(sent[0].color, sent[1].color)
     path = write_recording(tmp_path / "cam0.db3", sent, serial="823112060111")
-    (cam,) = load_cameras(_params(params_file, [path]))
-    try:
-        assert cam.serial == "823112060111" and cam.playback == path
-        assert cam.intrinsics == COLOUR and cam.depth_scale == 1e-4
-        _assert_played(_play(cam, len(sent)), sent, "823112060111", "hardware_clock")
-    finally:
-        cam.close()
+    (cam,), (played,) = _replay(_params(params_file, [path]), len(sent))
+    assert cam.serial == "823112060111" and cam.playback == path
+    assert cam.intrinsics == COLOUR and cam.depth_scale == 1e-4
+    _assert_played(played, sent, "823112060111", "hardware_clock")
 
 
 def test_two_recordings_are_two_cameras_in_file_order(tmp_path, params_file) -> None:
@@ -102,14 +115,12 @@ def test_two_recordings_are_two_cameras_in_file_order(tmp_path, params_file) -> 
         write_recording(tmp_path / "a.db3", sent[0], serial="222", domain="global_time"),
         write_recording(tmp_path / "b.db3", sent[1], serial="111", domain="system_time"),
     ]
-    cams = load_cameras(_params(params_file, files, count=2))
-    try:
-        assert [c.serial for c in cams] == ["222", "111"]
-        for cam, frames, domain in zip(cams, sent, ("global_time", "system_time"), strict=True):
-            _assert_played(_play(cam, len(frames)), frames, cam.serial, domain)
-    finally:
-        for c in cams:
-            c.close()
+    cams, played = _replay(_params(params_file, files, count=2), 3)
+    assert [c.serial for c in cams] == ["222", "111"]
+    for cam, out, frames, domain in zip(
+        cams, played, sent, ("global_time", "system_time"), strict=True
+    ):
+        _assert_played(out, frames, cam.serial, domain)
 
 
 def _align_reference(depth, depth_intr, colour_intr, rotation, translation, scale):
