@@ -74,6 +74,35 @@ def test_oracle_is_never_worse_than_the_bundle(loop):
     assert oracle.shape_mm.max() < 0.05  # targets are reachable at whole steps
 
 
+def test_model_based_ik_is_exact_on_the_nominal_robot(rig):
+    """On a robot that is its nominal design, the digital twin reaches reachable targets as the oracle does."""
+    from pipeline.evaluate.model_based import nominal_twin
+
+    nominal = nominal_twin(rig.finger)
+    assert nominal.ground_truth.actual is nominal.spec  # no perturbation left
+    out = run_closed_loop(
+        IKBundle.load(rig.bundle), read_table(rig.table), nominal, EvaluateConfig(targets=4, seed=3)
+    )
+    twin = out.method("model_based")
+    assert twin.tip_mm.max() < 0.05 and twin.simulations > 0
+    assert twin.label == "model-based (IK on the nominal simulator)"
+
+
+def test_model_based_ik_knows_only_the_nominal_model(rig, loop):
+    """The digital twin's commands depend on the goal and the nominal model alone, not on the bundle or the table."""
+    from pipeline.evaluate.model_based import DigitalTwin, nominal_twin
+
+    ids = list(rig.finger.spec.markers.ids)
+    box = (np.array([-1000.0, -1000.0]), np.array([1000.0, 1000.0]))
+    twin = DigitalTwin(nominal_twin(rig.finger), ids, box)
+    np.testing.assert_array_equal(
+        np.stack([twin.solve(g).alpha for g in loop.targets.shapes]),
+        loop.method("model_based").alpha,
+    )
+    real = loop.method("model_based").tip_mm
+    assert np.all(np.isfinite(real)) and real.max() > loop.method("oracle").tip_mm.max()
+
+
 def test_bundle_error_is_within_its_fit_error_bound(loop, rig):
     """A noise-free 16-region first-order fit misses by less than 2 mm per marker in closed loop.
 
@@ -107,7 +136,9 @@ def test_evaluate_cli_writes_the_report_then_is_up_to_date(rig, tmp_path, capsys
     assert "IK by an exact box-constrained QP per region" in text
     assert (out / "closed_loop.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads((out / "closed_loop.json").read_text())
-    assert set(data["methods"]) == {"bundle", "global", "oracle"} and data["targets"]["count"] == 3
+    assert set(data["methods"]) == {"bundle", "global", "model_based", "oracle"}
+    assert data["targets"]["count"] == 3
+    assert "| model-based (IK on the nominal simulator) |" in text
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     capsys.readouterr()
     assert run(argv) == 0

@@ -28,7 +28,7 @@ def evaluate(
     seed: Annotated[int | None, typer.Option("--seed", help="Override [evaluate] seed.")] = None,
     quiet: _common.Quiet = False,
 ) -> None:
-    """Solve held-out targets with the bundle, a global 5th-order model and an oracle; drive the simulator."""
+    """Solve held-out targets with the bundle, a global model, the nominal simulator and an oracle; drive the simulator."""
     from pipeline.evaluate import evaluate as run
 
     result = run(

@@ -337,6 +337,8 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "oracle_step": _k(int, "steps", 8, low=1),
         "oracle_iterations": _k(int, "", 6, low=0),
         "oracle_polish": _k(int, "", 20, low=0),
+        "model_grid": _k(int, "", 9, low=2),
+        "model_starts": _k(int, "", 2, low=1),
     },
     "demo": {},
     "demo.strike": {

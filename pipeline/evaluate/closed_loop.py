@@ -1,6 +1,6 @@
 """Closed loop on the virtual rig: solve IK from a model, drive the simulated robot, measure.
 
-For T held-out reachable targets (:mod:`pipeline.evaluate.targets`), three IK solvers each
+For T held-out reachable targets (:mod:`pipeline.evaluate.targets`), four IK solvers each
 produce a whole-step motor command, which is applied to the *perturbed* simulator; the error
 is between the shape the robot then really takes and the target:
 
@@ -9,6 +9,9 @@ is between the shape the robot then really takes and the target:
 * **global** – one polynomial of order ``global_order`` (5) over the whole motor box, fitted
   with :mod:`pipeline.models` on the same shape table and solved by the runtime's
   higher-order solver (first-order start, projected Levenberg–Marquardt);
+* **model_based** – the digital twin (:mod:`pipeline.evaluate.model_based`): IK on the
+  *nominal* simulator, multi-started from a coarse grid of it, knowing nothing of the
+  instance, the recording or the bundle;
 * **oracle** – IK on the simulator itself (:mod:`pipeline.evaluate.oracle`), warm-started
   from the bundle's answer and from the command of the training sample whose measured shape is
   nearest to the goal (the better of the two is kept; a slack tendon makes the objective flat
@@ -35,6 +38,7 @@ from pipeline._progress import progress_bar
 from pipeline.config import params_hash
 from pipeline.errors import BundleError, NonConvergenceError
 from pipeline.evaluate.config import EvaluateConfig
+from pipeline.evaluate.model_based import DigitalTwin, nominal_twin
 from pipeline.evaluate.oracle import solve_oracle
 from pipeline.evaluate.targets import Targets, check_bundle_matches, draw_targets, shape_vector
 from pipeline.rig.finger import VirtualFinger
@@ -53,8 +57,8 @@ __all__ = [
     "stats",
 ]
 
-METHODS = ("bundle", "global", "oracle")
-STAGE_VERSION = 3  # bump when the evaluation or its report changes, so old reports are redone
+METHODS = ("bundle", "global", "model_based", "oracle")
+STAGE_VERSION = 4  # bump when the evaluation or its report changes, so old reports are redone
 _BOX_PARTITIONS = ("grid", "tree")
 
 
@@ -95,12 +99,13 @@ class MethodErrors:
     """One solver's closed-loop errors over the targets.
 
     Attributes:
-        name: ``bundle``, ``global`` or ``oracle``.
+        name: One of :data:`METHODS`.
         label: What the method is, for tables.
         alpha: Commands it sent [steps], shape (T, P); NaN rows where it failed.
         shape_mm: Mean marker distance per target [mm], shape (T,); NaN where the simulator failed.
         tip_mm: Tip marker distance per target [mm], shape (T,).
-        simulations: Simulator solves the method itself needed (the oracle's search), total.
+        simulations: Simulator solves the method itself needed (the oracle's or the digital
+            twin's search), total.
     """
 
     name: str
@@ -199,6 +204,7 @@ def run_closed_loop(
     config: EvaluateConfig,
     fit_params: dict[str, Any] | None = None,
     *,
+    nominal: VirtualFinger | None = None,
     name: str = "bundle",
     quiet: bool = True,
 ) -> ClosedLoop:
@@ -210,6 +216,7 @@ def run_closed_loop(
         finger: The perturbed simulator.
         config: Number of targets, seed, global order, oracle settings.
         fit_params: The ``[fit]`` table (ridge) for the global model.
+        nominal: The digital twin's simulator; default the nominal design of ``finger``.
         name: The bundle's name, for messages.
         quiet: No progress bar.
 
@@ -236,6 +243,16 @@ def run_closed_loop(
         targets = draw_targets(
             finger, ids, t, config.seed, box, table.alpha, bar.task("targets", t)
         )
+        twin = DigitalTwin(
+            nominal if nominal is not None else nominal_twin(finger),
+            ids,
+            box,
+            grid=config.model_grid,
+            starts=config.model_starts,
+            step=config.oracle_step,
+            iterations=config.oracle_iterations,
+            polish=config.oracle_polish,
+        )
         step = bar.task("closed loop", t)
         cols: dict[str, list[Any]] = {m: [] for m in METHODS}
         sims = 0
@@ -258,12 +275,14 @@ def run_closed_loop(
             ]
             oracle = min(runs, key=lambda r: r.objective)
             sims += sum(r.simulations for r in runs)
-            for m, a in zip(METHODS, (a_bundle, a_global, oracle.alpha), strict=True):
+            a_twin = twin.solve(goal).alpha
+            for m, a in zip(METHODS, (a_bundle, a_global, a_twin, oracle.alpha), strict=True):
                 cols[m].append((a, *_apply(finger, a, targets, i, ids)))
             step()
     labels = {
         "bundle": f"bundle: {model_label(bundle.manifest)}",
         "global": f"global order {config.global_order} (1 region)",
+        "model_based": "model-based (IK on the nominal simulator)",
         "oracle": "oracle (IK on the simulator)",
     }
     methods = tuple(
@@ -273,7 +292,7 @@ def run_closed_loop(
             np.array([c[0] for c in cols[m]]),
             np.array([c[1] for c in cols[m]]),
             np.array([c[2] for c in cols[m]]),
-            sims if m == "oracle" else 0,
+            {"oracle": sims, "model_based": twin.simulations}.get(m, 0),
         )
         for m in METHODS
     )

@@ -28,6 +28,10 @@ class EvaluateConfig:
         oracle_step: Finite-difference step of the oracle's Jacobian [steps], >= 1.
         oracle_iterations: Gauss-Newton iterations of the oracle before its integer polish.
         oracle_polish: Rounds of the oracle's ±1-step neighbour search at most.
+        model_grid: Levels per motor of the nominal-simulator grid the model-based (digital
+            twin) IK starts from.
+        model_starts: Nearest grid points the model-based IK searches from; it then runs the
+            oracle's search with the oracle's settings, on the nominal simulator.
     """
 
     targets: int = default("evaluate", "targets")
@@ -36,6 +40,8 @@ class EvaluateConfig:
     oracle_step: int = default("evaluate", "oracle_step")
     oracle_iterations: int = default("evaluate", "oracle_iterations")
     oracle_polish: int = default("evaluate", "oracle_polish")
+    model_grid: int = default("evaluate", "model_grid")
+    model_starts: int = default("evaluate", "model_starts")
 
     def __post_init__(self) -> None:
         if self.targets < 1:
@@ -46,6 +52,12 @@ class EvaluateConfig:
             raise ConfigError(
                 "[evaluate] oracle_step must be >= 1 and oracle_iterations, oracle_polish >= 0; "
                 f"got {self.oracle_step}, {self.oracle_iterations}, {self.oracle_polish}"
+            )
+
+        if self.model_grid < 2 or self.model_starts < 1:
+            raise ConfigError(
+                "[evaluate] model_grid must be >= 2 and model_starts >= 1; "
+                f"got {self.model_grid}, {self.model_starts}"
             )
 
     def to_json(self) -> dict[str, Any]:

@@ -1,7 +1,8 @@
-"""The closed-loop report: a markdown table, a histogram PNG and the numbers as JSON.
+"""The closed-loop report: a markdown table, a cumulative-distribution PNG and the numbers as JSON.
 
 ``closed_loop.md`` holds one row per method (mean, median, 95th percentile and maximum of the
-shape and tip errors [mm]) and links ``closed_loop.png`` (histograms of both errors);
+shape and tip errors [mm]) and links ``closed_loop.png`` (the cumulative distribution of both
+errors per method: the fraction of targets reached within a given error);
 ``closed_loop.json`` holds the same statistics, the per-target errors and the provenance that
 decides whether the report is up to date. When the folder holds validate's ``report.md``, a
 section linking the closed-loop report is appended to it once (never rewriting the rest).
@@ -22,6 +23,7 @@ from pipeline.evaluate.closed_loop import ClosedLoop
 
 __all__ = [
     "LINK_MARKER",
+    "cdf_axes",
     "closed_loop_json",
     "closed_loop_markdown",
     "closed_loop_png",
@@ -83,21 +85,55 @@ def closed_loop_markdown(data: dict[str, Any], describe: str) -> str:
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     lines += [_row(m["label"], m) for m in data["methods"].values()]
-    sims = oracle["simulations"] / max(1, data["targets"]["count"])
+    count = max(1, data["targets"]["count"])
+    sims = oracle["simulations"] / count
     lines += [
         "",
         f"The oracle searches the simulator itself ({sims:.1f} simulations per target), warm-started "
         "from the bundle's answer and from the nearest training sample: it is the accuracy limit of "
         "the robot at whole motor steps.",
+    ]
+    twin = data["methods"].get("model_based")
+    if twin is not None:
+        lines += [
+            "",
+            "The model-based row is a digital twin's controller: the same search on the *nominal* "
+            "simulator (the design, without this instance's perturbation), started from a coarse "
+            f"grid of it ({twin['simulations'] / count:.1f} nominal simulations per target, grid "
+            "included), never from the bundle or the recording; its command is applied to the "
+            "real instance like the others, so its error is the reality gap.",
+        ]
+    lines += [
         "",
-        "![closed-loop error histograms](closed_loop.png)",
+        "![closed-loop error distributions](closed_loop.png)",
         "",
     ]
     return "\n".join(lines)
 
 
+def cdf_axes(ax: Any, curves: dict[str, np.ndarray], xlabel: str) -> None:
+    """Draw one empirical cumulative distribution per labelled array of errors [mm] on ``ax``.
+
+    The x axis ends at the largest 99th percentile of the curves, so one method's outliers do
+    not squash the others; NaNs (failed solves) count as never reached.
+    """
+    tops = [np.percentile(v[np.isfinite(v)], 99) for v in curves.values() if np.isfinite(v).any()]
+    top = max(max(tops, default=1.0), 1e-3)
+    for label, v in curves.items():
+        x = np.sort(v[np.isfinite(v)])
+        y = np.arange(1, x.size + 1) / max(1, v.size)
+        ax.step(np.concatenate([[0.0], x]), np.concatenate([[0.0], y]), where="post",
+                linewidth=1.6, label=label)  # fmt: skip
+    ax.set_xlim(0.0, 1.05 * top)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("fraction of targets within")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+
+
 def closed_loop_png(data: dict[str, Any]) -> bytes:
-    """Histograms of the shape and tip errors of every method, as PNG bytes."""
+    """Cumulative distributions of the shape and tip errors of every method, as PNG bytes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -108,16 +144,8 @@ def closed_loop_png(data: dict[str, Any]) -> bytes:
     for ax, key, title in zip(
         axes, ("shape_mm", "tip_mm"), ("shape error (mean over markers)", "tip error"), strict=True
     ):
-        values = {m: np.asarray(per[m][key], dtype=float) for m in per}
-        finite = np.concatenate([v[np.isfinite(v)] for v in values.values()])
-        top = float(np.percentile(finite, 99.5)) if finite.size else 1.0
-        bins = np.linspace(0.0, max(top, 1e-3), 41)
-        for m, v in values.items():
-            ax.hist(np.clip(v[np.isfinite(v)], 0, bins[-1]), bins=bins, histtype="step", linewidth=1.6,
-                    label=data["methods"][m]["label"])  # fmt: skip
-        ax.set_xlabel(f"{title} [mm]")
-        ax.set_ylabel("targets")
-        ax.legend(fontsize=8)
+        curves = {data["methods"][m]["label"]: np.asarray(per[m][key], dtype=float) for m in per}
+        cdf_axes(ax, curves, f"{title} [mm]")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
     plt.close(fig)
@@ -149,7 +177,8 @@ def link_from_report(out_dir: Path, global_order: int = 5) -> bool:
         return False
     section = (
         f"\n{LINK_MARKER}\n## Closed loop on the virtual rig\n\n"
-        f"IK from the exported bundle, a global order-{global_order} model and an oracle, applied "
+        f"IK from the exported bundle, a global order-{global_order} model, the nominal simulator "
+        "(model-based) and an oracle, applied "
         "to the simulated robot: [closed_loop.md](closed_loop.md).\n\n"
         "![closed-loop errors](closed_loop.png)\n"
     )

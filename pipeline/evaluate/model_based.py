@@ -1,0 +1,101 @@
+"""Model-based IK: the digital twin's answer, solved on the nominal simulator.
+
+A lab without a learning cube would control its finger from a model of the design: the
+simulator of the *nominal* spec (no ``[rig.instance]`` perturbation, and home taken as the
+tendons' taut points). :class:`DigitalTwin` is that controller. Its search knows only the
+nominal model:
+
+1. a coarse grid of ``grid`` levels per motor over the motor box, solved once on the nominal
+   simulator, gives the ``starts`` commands whose nominal shapes are nearest to the goal;
+2. from each, the oracle's search (:func:`pipeline.evaluate.oracle.solve_oracle`: Gauss–Newton
+   with Broyden updates, then a ±1-step polish) runs on the *nominal* simulator; the command
+   with the lowest nominal objective is kept.
+
+It never sees the bundle's answer, the recorded data or the real instance; the closed loop
+then applies its command to the real (perturbed) robot, so its error there is the reality gap
+of a digital twin. On the nominal robot itself it is as good as the oracle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from pipeline.errors import NonConvergenceError
+from pipeline.evaluate.oracle import OracleResult, solve_oracle
+from pipeline.evaluate.targets import shape_vector
+from pipeline.rig.finger import VirtualFinger
+
+__all__ = ["DigitalTwin", "nominal_twin"]
+
+
+def nominal_twin(finger: VirtualFinger) -> VirtualFinger:
+    """The nominal design of ``finger`` (its ground truth's ``nominal`` spec), same solver settings."""
+    return VirtualFinger(finger.ground_truth.nominal, finger.solver)
+
+
+class DigitalTwin:
+    """IK on the nominal simulator, multi-started from a coarse grid of it.
+
+    Args:
+        nominal: The nominal simulator.
+        marker_ids: Marker ids of the goals' shape vectors, in order.
+        box: Motor range to search [steps], (lower (P,), upper (P,)), clipped to the motor limits.
+        grid: Levels per motor of the start grid (>= 2).
+        starts: Nearest grid points the search starts from (>= 1).
+        step: Finite-difference step of the search [steps].
+        iterations: Gauss–Newton iterations per start.
+        polish: Rounds of the ±1-step neighbour search per start.
+    """
+
+    def __init__(
+        self,
+        nominal: VirtualFinger,
+        marker_ids: Sequence[int],
+        box: tuple[np.ndarray, np.ndarray],
+        *,
+        grid: int = 9,
+        starts: int = 2,
+        step: int = 8,
+        iterations: int = 6,
+        polish: int = 20,
+    ) -> None:
+        self.finger, self.ids = nominal, [int(i) for i in marker_ids]
+        lo = np.maximum(np.array(nominal.motors.min_steps, float), np.ceil(box[0]))
+        hi = np.minimum(np.array(nominal.motors.max_steps, float), np.floor(box[1]))
+        self.box = (lo, hi)
+        self.starts, self.step, self.iterations, self.polish = starts, step, iterations, polish
+        axes = [np.unique(np.rint(np.linspace(a, b, grid))) for a, b in zip(lo, hi, strict=True)]
+        mesh = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], axis=1)
+        alpha, shapes = [], []
+        for a in mesh:
+            try:
+                shapes.append(shape_vector(nominal.solve(a), self.ids))
+            except NonConvergenceError:
+                continue
+            alpha.append(a)
+        self.grid_alpha = np.array(alpha)  # (G, P) [steps]
+        self.grid_shapes = np.array(shapes)  # (G, 3M) [m]
+        self.simulations = len(alpha)
+
+    def solve(self, goal: np.ndarray) -> OracleResult:
+        """The nominal model's whole-step command for ``goal`` [m], shape (3M,)."""
+        d = np.sum((self.grid_shapes - np.asarray(goal, float)) ** 2, axis=1)  # (G,)
+        runs = [
+            solve_oracle(
+                self.finger,
+                self.ids,
+                goal,
+                self.grid_alpha[k],
+                step=self.step,
+                iterations=self.iterations,
+                polish=self.polish,
+                box=self.box,
+            )
+            for k in np.argsort(d, kind="stable")[: self.starts]
+        ]
+        best = min(runs, key=lambda r: r.objective)
+        sims = sum(r.simulations for r in runs)
+        self.simulations += sims
+        return OracleResult(best.alpha, best.objective, sims)
