@@ -18,6 +18,7 @@ from recording_rig import tiny_params, tiny_rig
 from pipeline.config import load_params
 from pipeline.errors import BoardTimeoutError, MotorLimitError, RecordingError
 from pipeline.record import record
+from pipeline.record.plan import build_plan
 from pipeline.recording import decode_image, message_counts, read_metadata
 from pipeline.recording.layout import color_topic, depth_topic, info_topic
 from pipeline.rig.board import Faults
@@ -156,22 +157,29 @@ sys.path.insert(0, {tests!r})
 from recording_rig import tiny_params, tiny_rig
 from pipeline.config import load_params
 from pipeline.record import record
+from pipeline.record.plan import build_plan
 import pipeline.record.segments as seg
 write = seg.Parts.write
 def slow_write(self, *a, **k):
     write(self, *a, **k)
     time.sleep(0.15)  # widen the window so the kill lands mid-run
 seg.Parts.write = slow_write
-record(tiny_params(load_params({params!r})), {out!r}, rig_factory=tiny_rig)
+p = tiny_params(load_params({params!r}))
+p["record"].update({plan!r})
+record(p, {out!r}, rig_factory=tiny_rig)
 """
 
+SOBOL = {"plan": "sobol", "budget": 9, "random": 2}
+"""A Sobol plan as long as the tiny grid plan (9 + 2 samples)."""
 
-def test_sigkill_mid_run_then_resume_equals_an_uninterrupted_recording(
-    params_file, reference, tmp_path
-):
-    """A recorder killed with SIGKILL keeps its finished samples; re-running resumes and ends identical."""
-    out = tmp_path / "killed.mcap"
-    script = _KILL_SCRIPT.format(tests=str(TESTS), params=str(params_file), out=str(out))
+
+def _kill_and_resume(params_file: Path, out: Path, plan: dict) -> tuple:
+    """Record in a subprocess, SIGKILL it after 4 finished samples, then record again in-process.
+
+    Returns:
+        (samples kept by the kill, the resumed run's RecordResult).
+    """
+    script = _KILL_SCRIPT.format(tests=str(TESTS), params=str(params_file), out=str(out), plan=plan)
     env = {**os.environ, "PYTHONPATH": str(TESTS.parent)}
     proc = subprocess.Popen([sys.executable, "-c", script], env=env)
     parts = out.with_name(out.name + ".parts")
@@ -186,12 +194,38 @@ def test_sigkill_mid_run_then_resume_equals_an_uninterrupted_recording(
     proc.wait()
     kept = len(list(parts.glob("sample-*.mcap")))
     assert 4 <= kept < 11 and not out.exists()
+    p = tiny_params(load_params(params_file))
+    p["record"].update(plan)
+    return kept, record(p, out, rig_factory=tiny_rig)
+
+
+def test_sigkill_mid_run_then_resume_equals_an_uninterrupted_recording(
+    params_file, reference, tmp_path
+):
+    """A recorder killed with SIGKILL keeps its finished samples; re-running resumes and ends identical."""
+    out = tmp_path / "killed.mcap"
     torn_merge = tmp_path / ".killed.mcap.x1y2.tmp"  # what a kill during the merge leaves behind
     torn_merge.write_bytes(b"MCAP half")
-    r = record(tiny_params(load_params(params_file)), out, rig_factory=tiny_rig)
+    kept, r = _kill_and_resume(params_file, out, {})
     assert r.resumed == kept and r.recorded == 11 - kept
     assert out.read_bytes() == reference[0].read_bytes()
-    assert not parts.exists() and not torn_merge.exists()
+    assert not out.with_name(out.name + ".parts").exists() and not torn_merge.exists()
+
+
+def test_sobol_recording_killed_mid_run_resumes_to_the_uninterrupted_file(
+    params, params_file, tmp_path
+):
+    """A Sobol plan's recorder killed with SIGKILL resumes and ends byte-identical to an unkilled run."""
+    p = {**params, "record": {**params["record"], **SOBOL}}
+    whole = record(p, tmp_path / "whole.mcap", rig_factory=tiny_rig)
+    starts = _starts(whole.out)
+    want = build_plan(np.array([-1000] * 2), np.array([1000] * 2), 3, 2, 0, "sobol", 9)
+    assert [s["alpha"] for s in starts] == want.alpha.tolist()
+    assert read_metadata(whole.out)["plan"]["kind"] == "sobol"
+    out = tmp_path / "killed.mcap"
+    kept, r = _kill_and_resume(params_file, out, SOBOL)
+    assert r.resumed == kept and r.recorded == 11 - kept
+    assert out.read_bytes() == whole.out.read_bytes()
 
 
 def test_out_of_limit_plan_is_refused_before_any_motion(params, tmp_path):

@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +16,7 @@ from mcap.reader import make_reader
 
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.record.plan import build_plan
 from pipeline.recording import decode_image, message_counts, read_metadata
 
 
@@ -108,3 +115,44 @@ def test_cli_refuses_an_out_of_limit_sweep_with_one_line(small_params, tmp_path,
         len(err) == 1 and err[0].startswith("error: plan sample") and "outside its limits" in err[0]
     )
     assert not (tmp_path / "x.mcap").exists() and not (tmp_path / "x.mcap.parts").exists()
+
+
+def test_cli_sobol_recording_resumes_after_a_kill(small_params, tmp_path, capsys):
+    """`softik record --quiet` with plan = "sobol", SIGKILLed mid-run, resumes and visits the plan once."""
+    text = small_params.read_text()
+    assert "\nplan_seed = 0\n" in text
+    sobol = tmp_path / "sobol.toml"
+    sobol.write_text(
+        text.replace("\nplan_seed = 0\n", '\nplan_seed = 0\nplan = "sobol"\nbudget = 6\n', 1)
+    )
+    out = tmp_path / "sobol.mcap"
+    argv = ["--params", str(sobol), "record", "--out", str(out), "--random", "1"]
+    argv += ["--cameras", "1", "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline.cli", *argv], env=env)
+    parts = out.with_name(out.name + ".parts")
+    deadline = time.monotonic() + 120
+    while not list(parts.glob("sample-*.mcap")) and time.monotonic() < deadline:
+        if proc.poll() is not None:
+            break
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    kept = len(list(parts.glob("sample-*.mcap")))
+    assert 1 <= kept < 7 and not out.exists()
+    capsys.readouterr()
+    assert run(argv) == 0
+    assert f"recorded {7 - kept} samples, {kept} resumed" in capsys.readouterr().out
+    with open(out, "rb") as fh:
+        starts = [
+            json.loads(m.data)
+            for _, ch, m in make_reader(fh).iter_messages(topics=["/softik/sample"])
+            if json.loads(m.data)["event"] == "start"
+        ]
+    meta = read_metadata(out)
+    board = load_params(sobol)["rig"]["motors"]
+    want = build_plan(
+        np.array(board["min_steps"]), np.array(board["max_steps"]), 19, 1, 0, "sobol", 6
+    )
+    assert [s["alpha"] for s in starts] == want.alpha.tolist()
+    assert meta["plan"]["kind"] == "sobol" and meta["plan"]["sha256"] == want.sha256()

@@ -247,6 +247,8 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "grid": _k(int, "levels per motor", 19, low=0),
         "random": _k(int, "samples", 40, low=0),
         "plan_seed": _k(int, "", 0, low=0),
+        "plan": _k(str, "", "grid", choices=("grid", "sobol")),
+        "budget": _k(int, "samples", None, low=1),  # None: absent (plan = "sobol" needs it)
         "frames": _k(int, "per camera", 1, low=1),
         "settle_time": _k(float, "s", 0.2, **_NONNEG),
         "color_format": _k(str, "", "jpeg", choices=COLOR_FORMATS),

@@ -8,6 +8,7 @@ from typing import Any
 from pipeline.config import from_table
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
+from pipeline.record.plan import PLANS
 from pipeline.recording.layout import COLOR_FORMATS, DEPTH_FORMATS
 
 __all__ = ["RecordConfig"]
@@ -18,9 +19,11 @@ class RecordConfig:
     """Plan and storage settings (``[record]`` in ``params.toml``; CLI flags override).
 
     Attributes:
-        grid: Levels per motor of the grid (N^P grid samples).
-        random: Uniform random validation samples after the grid.
-        plan_seed: Seed of the random samples.
+        grid: Levels per motor of the grid (N^P grid samples); ``plan = "grid"`` only.
+        random: Uniform random validation samples after the design samples.
+        plan_seed: Seed of the random samples and of the Sobol scramble.
+        plan: How the design samples are chosen, one of :data:`~pipeline.record.plan.PLANS`.
+        budget: Design samples of a ``plan = "sobol"`` (>= 1); None (absent) for a grid.
         frames: Frames captured per camera per sample.
         settle_time: Wait after the motors arrive, before the first frame [s].
         color_format: ``"jpeg"``, ``"png"`` or ``"raw"`` (RawImage rgb8).
@@ -34,6 +37,8 @@ class RecordConfig:
     grid: int = default("record", "grid")
     random: int = default("record", "random")
     plan_seed: int = default("record", "plan_seed")
+    plan: str = default("record", "plan")
+    budget: int | None = default("record", "budget")
     frames: int = default("record", "frames")
     settle_time: float = default("record", "settle_time")
     color_format: str = default("record", "color_format")
@@ -44,6 +49,18 @@ class RecordConfig:
     sweep_max: tuple[int, ...] = default("record", "sweep_max")
 
     def __post_init__(self) -> None:
+        if self.plan not in PLANS:
+            raise ConfigError(f"[record] plan must be one of {list(PLANS)}, got {self.plan!r}")
+        budget_ok = isinstance(self.budget, int) and not isinstance(self.budget, bool)
+        if self.plan == "sobol" and not (budget_ok and self.budget >= 1):
+            raise ConfigError(
+                f'[record] budget must be a whole number >= 1 with plan = "sobol", got {self.budget!r}'
+            )
+        if self.plan == "grid" and self.budget is not None:
+            raise ConfigError(
+                f'[record] budget is used by plan = "sobol" only (a grid has grid^P samples); '
+                f'remove budget = {self.budget!r} or set plan = "sobol"'
+            )
         if self.grid < 0 or self.random < 0 or self.grid + self.random == 0:
             raise ConfigError(
                 f"[record] grid and random must be >= 0 and not both 0, got {self.grid}, {self.random}"
@@ -74,8 +91,14 @@ class RecordConfig:
         return from_table(cls, table, "record", **overrides)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready fields."""
+        """JSON-ready fields; a grid plan leaves ``plan`` and ``budget`` out.
+
+        So a grid recording's manifest and metadata are those written before Sobol plans
+        existed: its bytes, and the resume of its unfinished segments, are unchanged.
+        """
+        grid = self.plan == "grid"
         return {
             f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
             for f in fields(self)
+            if not (grid and f.name in ("plan", "budget"))
         }

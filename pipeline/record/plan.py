@@ -1,9 +1,16 @@
 """The sampling plan: which motor positions a recording visits, in which order, and when.
 
-A plan is a full grid of ``grid`` levels per motor across the sweep range (whole steps, ends
+Two plans (``[record] plan``, :data:`PLANS`) choose the design samples (split ``"grid"``):
+
+- ``"grid"``: a full grid of ``grid`` levels per motor across the sweep range (whole steps, ends
 included), visited in serpentine (boustrophedon) order so that consecutive samples differ by
-one level of one motor, followed by ``random`` validation samples drawn uniformly from the same
-range with a seeded generator and marked ``split = "random"``.
+one level of one motor;
+- ``"sobol"``: the first ``budget`` points of a scrambled Sobol sequence
+  (:class:`scipy.stats.qmc.Sobol`, seeded by the plan seed) over the same range, each mapped to
+  a whole step, visited in the sequence's order.
+
+Both are followed by ``random`` validation samples drawn uniformly from the same range with a
+seeded generator (the same ones for either plan) and marked ``split = "random"``.
 
 :func:`schedule` turns a plan into simulation-clock times from the trapezoidal motion model,
 so a virtual recording's timestamps depend on the plan alone: a resumed recording stamps
@@ -13,16 +20,30 @@ sample k exactly as an uninterrupted one does.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import qmc
 
+from pipeline.config.keys import choices
 from pipeline.errors import ConfigError, MotorLimitError
 from pipeline.rig.board.motion import move_duration
 
-__all__ = ["Plan", "build_plan", "serpentine", "Schedule", "schedule", "SPLITS"]
+__all__ = [
+    "PLANS",
+    "Plan",
+    "build_plan",
+    "serpentine",
+    "sobol_points",
+    "Schedule",
+    "schedule",
+    "SPLITS",
+]
 
 SPLITS = ("grid", "random")
+PLANS: tuple[str, ...] = choices("record", "plan")
+"""The plan kinds ``[record] plan`` accepts (declared in :mod:`pipeline.config.keys`)."""
 
 
 @dataclass(frozen=True)
@@ -32,9 +53,11 @@ class Plan:
     Attributes:
         alpha: Motor positions [steps], int64, shape (S, P).
         split: ``"grid"`` or ``"random"`` per sample, length S.
-        grid: Levels per motor of the grid part.
+        grid: Levels per motor of the grid part (0 for a Sobol plan).
         random: Number of random samples (the last ones).
-        seed: Seed of the random part.
+        seed: Seed of the random part (and of the Sobol scramble).
+        kind: How the design samples were chosen, one of :data:`PLANS`.
+        budget: Design samples of a Sobol plan; None for a grid.
     """
 
     alpha: np.ndarray
@@ -42,6 +65,8 @@ class Plan:
     grid: int
     random: int
     seed: int
+    kind: str = "grid"
+    budget: int | None = None
 
     def __post_init__(self) -> None:
         a = np.asarray(self.alpha, dtype=np.int64)
@@ -51,6 +76,8 @@ class Plan:
             )
         if any(s not in SPLITS for s in self.split):
             raise ValueError(f"Plan.split entries must be in {SPLITS}")
+        if self.kind not in PLANS:
+            raise ValueError(f"Plan.kind must be one of {PLANS}, got {self.kind!r}")
         a.setflags(write=False)
         object.__setattr__(self, "alpha", a)
         object.__setattr__(self, "split", tuple(self.split))
@@ -106,20 +133,57 @@ def serpentine(levels: list[np.ndarray]) -> np.ndarray:
     return np.concatenate(rows)
 
 
+def sobol_points(lo: np.ndarray, hi: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """The first ``n`` points of a scrambled Sobol sequence over the box, in whole steps.
+
+    The unit-cube point u maps to ``lo + floor(u * (hi - lo + 1))``, so each whole step of a
+    motor's range gets an equal share of [0, 1). ``n`` need not be a power of two: scipy then
+    warns that the balance properties need one; this is taken knowingly (the budget is what the
+    user pays for in recording time, so it is never exceeded), and the warning is silenced here.
+    A prefix of a Sobol sequence still fills the box more evenly than uniform random points.
+
+    Args:
+        lo: Lowest position per motor [steps], shape (P,).
+        hi: Highest position per motor [steps], shape (P,).
+        n: Number of points (>= 1).
+        seed: Seed of the scramble.
+
+    Returns:
+        Positions [steps], int64, shape (n, P), in the sequence's order.
+    """
+    sampler = qmc.Sobol(d=lo.size, scramble=True, rng=np.random.default_rng([seed, 0x50B0]))
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message="The balance properties of Sobol", category=UserWarning
+        )
+        u = sampler.random(n)
+    span = (hi - lo + 1).astype(np.float64)
+    return np.minimum(lo + np.floor(u * span).astype(np.int64), hi)
+
+
 def build_plan(
-    sweep_min: np.ndarray, sweep_max: np.ndarray, grid: int, random: int, seed: int
+    sweep_min: np.ndarray,
+    sweep_max: np.ndarray,
+    grid: int,
+    random: int,
+    seed: int,
+    kind: str = "grid",
+    budget: int | None = None,
 ) -> Plan:
-    """The grid-plus-random plan over ``[sweep_min, sweep_max]``.
+    """The design-plus-random plan over ``[sweep_min, sweep_max]``.
 
     Args:
         sweep_min: Lowest position per motor [steps], shape (P,).
         sweep_max: Highest position per motor [steps], shape (P,).
-        grid: Levels per motor (>= 2, or 1 for the midpoint only; 0 for no grid).
-        random: Uniform random samples appended after the grid.
-        seed: Seed of the random samples.
+        grid: Levels per motor (>= 2, or 1 for the midpoint only; 0 for no grid); grid plans.
+        random: Uniform random samples appended after the design samples.
+        seed: Seed of the random samples and of the Sobol scramble.
+        kind: ``"grid"`` or ``"sobol"`` (:data:`PLANS`).
+        budget: Sobol points (>= 1); Sobol plans only.
 
     Raises:
-        ConfigError: No samples, or a sweep range with min > max.
+        ConfigError: No samples, an unknown kind, a Sobol plan without a budget >= 1, or a
+            sweep range with min > max.
     """
     lo = np.asarray(sweep_min, dtype=np.int64)
     hi = np.asarray(sweep_max, dtype=np.int64)
@@ -127,11 +191,21 @@ def build_plan(
         raise ConfigError(
             f"sweep range must be min <= max per motor, got {lo.tolist()} .. {hi.tolist()}"
         )
-    if grid < 0 or random < 0 or grid + random == 0:
+    if kind not in PLANS:
+        raise ConfigError(f"[record] plan must be one of {list(PLANS)}, got {kind!r}")
+    parts, split = [], []
+    if kind == "sobol":
+        if budget is None or budget < 1 or random < 0:
+            raise ConfigError(
+                f"a sobol plan needs [record] budget >= 1 and random >= 0; got {budget}, {random}"
+            )
+        parts.append(sobol_points(lo, hi, budget, seed))
+        split += ["grid"] * budget
+        grid = 0
+    elif grid < 0 or random < 0 or grid + random == 0:
         raise ConfigError(
             f"a plan needs --grid >= 0 and --random >= 0, not both 0; got {grid}, {random}"
         )
-    parts, split = [], []
     if grid:
         if grid == 1:
             levels = [np.array([(a + b) // 2]) for a, b in zip(lo, hi, strict=True)]
@@ -147,7 +221,15 @@ def build_plan(
         rng = np.random.default_rng([seed, 0x5A3D])  # own stream: independent of the rig's seeds
         parts.append(rng.integers(lo, hi + 1, size=(random, lo.size), dtype=np.int64))
         split += ["random"] * random
-    return Plan(np.concatenate(parts), tuple(split), grid, random, seed)
+    return Plan(
+        np.concatenate(parts),
+        tuple(split),
+        grid,
+        random,
+        seed,
+        kind,
+        budget if kind == "sobol" else None,
+    )
 
 
 @dataclass(frozen=True)

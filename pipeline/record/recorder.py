@@ -204,7 +204,7 @@ def record(
     board = board_config(eff)
     lo = np.array(cfg.sweep_min) if cfg.sweep_min else board.min_steps
     hi = np.array(cfg.sweep_max) if cfg.sweep_max else board.max_steps
-    plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed)
+    plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed, cfg.plan, cfg.budget)
     plan.check_limits(board.min_steps, board.max_steps)
     n_cams = int(camera_table(eff).get("count", default("cameras", "count")))
     content_params = copy.deepcopy(eff)
@@ -235,6 +235,7 @@ def record(
             "plan_seed": plan.seed,
             "motors": plan.motors,
             "sha256": plan.sha256(),
+            **({"kind": plan.kind, "budget": plan.budget} if plan.kind != "grid" else {}),
         },
     }
     manifest["spec_sha256"] = params_hash(manifest)
