@@ -2,7 +2,9 @@
 # Stage targets are real files, so an up-to-date `make all` does nothing.
 
 .DEFAULT_GOAL := help
-.DELETE_ON_ERROR:
+# Every stage writes its outputs atomically (a failed or interrupted run leaves the previous
+# complete ones in place), so make must never delete them: no .DELETE_ON_ERROR, and every
+# stage output is precious (not deleted on Ctrl-C either).
 SHELL := /bin/bash
 
 PYTHON ?= python3
@@ -11,6 +13,11 @@ PY := $(VENV)/bin/python
 SOFTIK := $(VENV)/bin/softik
 STAMP := $(VENV)/.installed
 RAW := data/raw/default.mcap
+
+OUTPUTS := $(RAW) data/shapes/default.parquet models/default.model.npz reports/default/report.md \
+	models/selected.json models/ik_bundle.npz reports/default/closed_loop.md data/shapes/finger.parquet \
+	models/finger.model.npz reports/finger/report.md models/finger.selected.json models/finger_bundle.npz
+.PRECIOUS: $(OUTPUTS)
 
 .PHONY: help all test bench lint clean clean-venv finger validate
 

@@ -4,7 +4,8 @@ A study (cross-validation folds, extraction chunks) is a list of independent tas
 picklable value handed to a pure, top-level function. :func:`map_tasks` runs them on
 ``workers`` processes and returns the results in task order, so the output never depends on
 scheduling. One worker (or one task) runs inline, without a pool. Each worker limits BLAS to
-one thread, so W workers use W cores. Given a :class:`~pipeline.cluster.ClusterConfig`, the
+one thread, so W workers use W cores, and dies with its parent (Linux ``PR_SET_PDEATHSIG``), so
+a killed stage leaves no orphaned workers behind. Given a :class:`~pipeline.cluster.ClusterConfig`, the
 same tasks run on a Dask cluster instead (:mod:`pipeline.cluster`), with the same results.
 Tasks run inline also limit BLAS to one thread, so one worker gives the same bits as two.
 """
@@ -12,7 +13,10 @@ Tasks run inline also limit BLAS to one thread, so one worker gives the same bit
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
+import signal
+import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -46,6 +50,28 @@ def _single_threaded_blas() -> Any:
     except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
         return contextlib.nullcontext()
     return threadpool_limits(1)
+
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with_parent(parent: int) -> None:
+    """Ask Linux to SIGKILL this worker when its parent dies (no-op elsewhere)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):  # pragma: no cover - a libc without prctl
+        return
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _init_worker(parent: int) -> None:
+    """Worker initializer: die with the ``parent`` process, limit BLAS to one thread."""
+    _die_with_parent(parent)
+    _single_threaded_blas()
 
 
 def map_tasks(
@@ -84,12 +110,14 @@ def map_tasks(
         return out
     results: list[Any] = [None] * len(tasks)
     with ProcessPoolExecutor(
-        max_workers=min(n, len(tasks)), initializer=_single_threaded_blas
+        max_workers=min(n, len(tasks)), initializer=_init_worker, initargs=(os.getpid(),)
     ) as pool:
         futures = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
         errors: dict[int, BaseException] = {}
         for done, future in enumerate(as_completed(futures), start=1):
             i = futures[future]
+            if future.cancelled():  # cancelled after an earlier failure: not an error of its own
+                continue
             exc = future.exception()
             if exc is not None:
                 errors[i] = exc

@@ -29,6 +29,7 @@ __all__ = [
     "BundleError",
     "CSolverError",
     "ClusterError",
+    "OutputError",
 ]
 
 
@@ -112,3 +113,8 @@ class CSolverError(SoftIKError):
 
 class ClusterError(SoftIKError):
     """The Dask cluster could not be reached or a task failed on a worker."""
+
+
+class OutputError(SoftIKError):
+    """An output was not written: it would replace a file the stage does not own, another run
+    is writing it, or the disk refused (full, read-only, a folder in the way)."""

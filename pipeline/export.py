@@ -28,6 +28,7 @@ from typing import Any
 from pipeline._io import sha256_file
 from pipeline.config import check_keys, keys_of, params_hash
 from pipeline.errors import BundleError, ConfigError
+from pipeline.outputs import claim
 from pipeline.runtime._npz import read_npz, write_npz
 from pipeline.runtime.bundle import (
     BUNDLE_SCHEMA,
@@ -181,7 +182,19 @@ def export_bundle(
     tolerance = float(export_params.get("reach_tolerance_mm", DEFAULT_TOLERANCE_MM))
     if not tolerance > 0:
         raise ConfigError(f"[export] reach_tolerance_mm must be > 0; got {tolerance}")
-    model_path, source_prov, validation = _model_source(source, out, dict(fit_params or {}))
+    with claim(out, "export"):
+        return _export(source, out, export_params, dict(fit_params or {}), tolerance)
+
+
+def _export(
+    source: Path,
+    out: Path,
+    export_params: dict[str, Any],
+    fit_params: dict[str, Any],
+    tolerance: float,
+) -> ExportResult:
+    """:func:`export_bundle` while holding ``out``."""
+    model_path, source_prov, validation = _model_source(source, out, fit_params)
     model, model_manifest = LocalPolyModel.load(model_path)
     arrays, fields = model.to_arrays()
     provenance = {

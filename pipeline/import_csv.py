@@ -20,6 +20,7 @@ import numpy as np
 
 from pipeline._io import sha256_file
 from pipeline.errors import TableError
+from pipeline.outputs import claim
 from pipeline.table import ShapeTable, make_table, read_metadata, read_table, write_table
 
 __all__ = ["UNITS", "ImportResult", "read_csv_matrix", "load_csv_table", "import_csv"]
@@ -194,6 +195,18 @@ def import_csv(
             differ, or the shapes do not have 3 columns per marker.
     """
     out = Path(out)
+    with claim(out, "import-csv"):
+        return _import(alpha_csv, shapes_csv, out, frame, units)
+
+
+def _import(
+    alpha_csv: str | os.PathLike[str],
+    shapes_csv: str | os.PathLike[str],
+    out: Path,
+    frame: str,
+    units: str,
+) -> ImportResult:
+    """:func:`import_csv` while holding ``out``."""
     table = None
     if Path(alpha_csv).is_file() and Path(shapes_csv).is_file():
         wanted = _combined(sha256_file(alpha_csv), sha256_file(shapes_csv))

@@ -19,7 +19,6 @@ from pipeline.evaluate import (
     shape_vector,
     solve_oracle,
 )
-from pipeline.evaluate.report import LINK_MARKER
 from pipeline.evaluate.truth_table import truth_table
 from pipeline.export import export_bundle
 from pipeline.models.artifact import config_from_params, fit_file
@@ -123,7 +122,7 @@ def test_bundle_error_is_within_its_fit_error_bound(loop, rig):
 
 
 def test_evaluate_cli_writes_the_report_then_is_up_to_date(rig, tmp_path, capsys):
-    """softik evaluate writes md, png and json, links validate's report once, then does nothing."""
+    """softik evaluate writes md, png and json, never touches validate's report.md, then does nothing."""
     out = tmp_path / "reports" / "default"
     out.mkdir(parents=True)
     (out / "report.md").write_text("# Validation\n\nfigures\n")
@@ -144,9 +143,7 @@ def test_evaluate_cli_writes_the_report_then_is_up_to_date(rig, tmp_path, capsys
     assert run(argv) == 0
     assert "is up to date" in capsys.readouterr().out
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
-    assert (out / "report.md").read_text().count(LINK_MARKER) == 1
-    assert (out / "report.md").read_text().startswith("# Validation\n\nfigures\n")
-    assert "a global order-5 model" in (out / "report.md").read_text()  # [evaluate] global_order
+    assert (out / "report.md").read_text() == "# Validation\n\nfigures\n"
 
 
 def test_bundle_label_says_what_the_bundle_holds_and_how_it_is_solved():

@@ -34,8 +34,12 @@ def validate(
         str | None, typer.Option("--partition", help="Partitions, like grid,kmeans,tree.")
     ] = None,
     selected: Annotated[
-        Path, typer.Option("--selected", help="Where to write the chosen configuration.")
-    ] = Path("models/selected.json"),
+        Path | None,
+        typer.Option(
+            "--selected",
+            help="Where to write the chosen configuration (default models/NAME.selected.json for NAME.parquet; models/selected.json for default.parquet).",
+        ),
+    ] = None,
     select_orders: Annotated[
         str | None,
         typer.Option(
@@ -92,7 +96,7 @@ def validate(
     typer.echo(
         f"{result.rows} (configuration, fold) scores in {result.seconds:.1f} s "
         f"{f'on {result.workers} workers' if cluster is None else f'on the Dask cluster at {cluster.address}'}"
-        f" ({result.skipped} skipped); wrote {out}/cv.csv, fig5.png, report.md and {selected}"
+        f" ({result.skipped} skipped); wrote {out}/cv.csv, fig5.png, report.md and {result.selected}"
     )
     orders = ", ".join(map(str, s.select_orders))
     typer.echo(

@@ -4,9 +4,9 @@
 shape and tip errors [mm]) and links ``closed_loop.png`` (the cumulative distribution of both
 errors per method: the fraction of targets reached within a given error);
 ``closed_loop.json`` holds the same statistics, the per-target errors and the provenance that
-decides whether the report is up to date. When the folder holds validate's ``report.md``, a
-section linking the closed-loop report is appended to it once (never rewriting the rest).
-Every file is written atomically; the PNG carries no timestamp or version metadata, so the
+decides whether the report is up to date. The three are written as one set owned by evaluate
+(:func:`pipeline.outputs.write_set`); validate's ``report.md`` in the same folder links
+``closed_loop.md``, and evaluate never writes into it. The PNG carries no timestamp or version metadata, so the
 same evaluation gives the same bytes.
 """
 
@@ -18,20 +18,19 @@ from typing import Any
 
 import numpy as np
 
-from pipeline._io import atomic_write_bytes, atomic_write_text, canonical_json
+from pipeline._io import canonical_json
 from pipeline.evaluate.closed_loop import ClosedLoop
+from pipeline.outputs import write_set
 
 __all__ = [
-    "LINK_MARKER",
     "cdf_axes",
     "closed_loop_json",
     "closed_loop_markdown",
     "closed_loop_png",
-    "link_from_report",
+    "report_paths",
     "write_report",
 ]
 
-LINK_MARKER = "<!-- softik evaluate: closed loop -->"
 _STATS = ("mean", "median", "p95", "max")
 
 
@@ -152,35 +151,18 @@ def closed_loop_png(data: dict[str, Any]) -> bytes:
     return buf.getvalue()
 
 
+def report_paths(out_dir: Path) -> list[Path]:
+    """The files of the closed-loop report in ``out_dir``."""
+    return [out_dir / "closed_loop.png", out_dir / "closed_loop.md", out_dir / "closed_loop.json"]
+
+
 def write_report(out_dir: Path, data: dict[str, Any], describe: str) -> list[Path]:
-    """Write ``closed_loop.{json,md,png}`` into ``out_dir``; returns the paths."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = [out_dir / "closed_loop.png", out_dir / "closed_loop.md", out_dir / "closed_loop.json"]
-    atomic_write_bytes(paths[0], closed_loop_png(data))
-    atomic_write_text(paths[1], closed_loop_markdown(data, describe))
-    atomic_write_text(paths[2], canonical_json(data) + "\n")  # last: it marks the report complete
+    """Write ``closed_loop.{png,md,json}`` into ``out_dir`` as one set; returns the paths."""
+    paths = report_paths(out_dir)
+    files = {
+        paths[0]: closed_loop_png(data),
+        paths[1]: closed_loop_markdown(data, describe).encode("utf-8"),
+        paths[2]: (canonical_json(data) + "\n").encode("utf-8"),
+    }
+    write_set("evaluate", out_dir, files, data["provenance"])
     return paths
-
-
-def link_from_report(out_dir: Path, global_order: int = 5) -> bool:
-    """Append a section linking ``closed_loop.md`` to ``out_dir/report.md`` once; True if appended.
-
-    Args:
-        out_dir: The report folder.
-        global_order: Order of the global model the closed loop compared with.
-    """
-    report = out_dir / "report.md"
-    if not report.is_file():
-        return False
-    text = report.read_text(encoding="utf-8")
-    if LINK_MARKER in text:
-        return False
-    section = (
-        f"\n{LINK_MARKER}\n## Closed loop on the virtual rig\n\n"
-        f"IK from the exported bundle, a global order-{global_order} model, the nominal simulator "
-        "(model-based) and an oracle, applied "
-        "to the simulated robot: [closed_loop.md](closed_loop.md).\n\n"
-        "![closed-loop errors](closed_loop.png)\n"
-    )
-    atomic_write_text(report, text.rstrip("\n") + "\n" + section)
-    return True

@@ -4,7 +4,8 @@ Reads the bundle (``models/ik_bundle.npz``), the shape table it was exported fro
 ``data/shapes/<the table named in the bundle's provenance>``, and it must be that very table:
 its sha256 is checked against the bundle's), the ``[rig.*]`` tables (the perturbed robot),
 ``[fit]`` (for the global model) and ``[evaluate]``. Writes ``closed_loop.{md,png,json}`` into
-the report folder and links them from validate's ``report.md`` there. When neither the bundle,
+the report folder as one set (validate's ``report.md`` there links them; evaluate never writes
+into it). When neither the bundle,
 the table nor those params changed, it does nothing and says so.
 """
 
@@ -24,7 +25,8 @@ from pipeline.evaluate.closed_loop import (
     run_closed_loop,
 )
 from pipeline.evaluate.config import evaluate_config
-from pipeline.evaluate.report import closed_loop_json, link_from_report, write_report
+from pipeline.evaluate.report import closed_loop_json, report_paths, write_report
+from pipeline.outputs import set_is_current
 
 __all__ = ["EvaluateResult", "evaluate", "table_of"]
 
@@ -124,8 +126,9 @@ def evaluate(
     provenance = inputs_provenance(bundle_path, table_path, config, rig, fit_params)
     report = out_dir / "closed_loop.md"
     current = _current(out_dir / "closed_loop.json", provenance)
-    if current is not None and report.is_file() and (out_dir / "closed_loop.png").is_file():
-        link_from_report(out_dir, config.global_order)
+    if current is not None and set_is_current(
+        "evaluate", out_dir, report_paths(out_dir), provenance
+    ):
         return EvaluateResult(report, True, current["methods"], config.targets)
     finger = load_finger(params)
     table = read_table(table_path)
@@ -140,5 +143,4 @@ def evaluate(
         f"{finger.ground_truth.seed}, target seed {config.seed}."
     )
     write_report(out_dir, data, describe)
-    link_from_report(out_dir, config.global_order)
     return EvaluateResult(report, False, data["methods"], config.targets)

@@ -35,9 +35,10 @@ from pipeline.extract.tasks import (
     markers_task,
     register_task,
 )
+from pipeline.outputs import claim
 from pipeline.recording import source
 from pipeline.recording.index import RecordingIndex, index_recording
-from pipeline.table import make_table, read_metadata, write_table
+from pipeline.table import make_table, read_metadata, read_table, write_table
 
 __all__ = ["ExtractSummary", "run_extract"]
 
@@ -75,16 +76,20 @@ class ExtractSummary:
 
 
 def _is_current(out: Path, sha: Future[str], phash: str) -> bool:
-    """Whether ``out`` records these params and this recording (whose hash is waited for only
-    when the params match, so a fresh run hashes the recording while it extracts)."""
+    """Whether ``out`` is a readable table of these params and this recording (whose hash is
+    waited for only when the params match, so a fresh run hashes the recording while it
+    extracts). The rows are read too: a table with a damaged data page is not current."""
     if not out.is_file():
         return False
     try:
         meta = read_metadata(out)
+        src, prm = meta.get("source") or {}, meta.get("params") or {}
+        if prm.get("hash") != phash or src.get("sha256") != sha.result():
+            return False
+        read_table(out)
     except TableError:
         return False
-    src, prm = meta.get("source") or {}, meta.get("params") or {}
-    return prm.get("hash") == phash and src.get("sha256") == sha.result()
+    return True
 
 
 def _run_batch(task: tuple[Any, ...]) -> list[SampleResult]:
@@ -141,9 +146,27 @@ def run_extract(
         ClusterError: The cluster is unreachable (RecordingError naming the worker when a
             worker cannot read the recording).
     """
+    with claim(out, "extract"):
+        return _extract(
+            recording, Path(out), settings, params, mode, workers, batch, index, progress, cluster
+        )
+
+
+def _extract(
+    recording: str | os.PathLike[str],
+    out: Path,
+    settings: Settings,
+    params: dict[str, Any],
+    mode: str,
+    workers: int,
+    batch: int,
+    index: RecordingIndex | None,
+    progress: Callable[[int, int], None] | None,
+    cluster: ClusterConfig | None,
+) -> ExtractSummary:
+    """:func:`run_extract` while holding ``out``."""
     t0 = time.perf_counter()
     recording = str(recording) if source.is_url(recording) else Path(recording)
-    out = Path(out)
     index = index if index is not None else index_recording(recording, settings.layout)
     # hashlib releases the GIL, so the recording is hashed on a thread beside the extraction
     hasher = ThreadPoolExecutor(1, thread_name_prefix="extract-sha256")

@@ -19,6 +19,7 @@ from pipeline._io import sha256_file
 from pipeline.config import check_keys, keys_of, params_hash
 from pipeline.errors import BundleError
 from pipeline.models.fit import FitConfig, FitData, fit_model
+from pipeline.outputs import claim
 from pipeline.runtime._npz import read_npz
 from pipeline.runtime.model import LocalPolyModel
 from pipeline.table import read_table
@@ -84,7 +85,14 @@ def fit_file(
         FitError: The fit is impossible (see :func:`pipeline.models.fit.fit_model`).
     """
     out = Path(out)
-    fit_params = dict(fit_params or {})
+    with claim(out, "fit"):
+        return _fit(table_path, out, config, dict(fit_params or {}))
+
+
+def _fit(
+    table_path: str | os.PathLike[str], out: Path, config: FitConfig, fit_params: dict[str, Any]
+) -> FitResult:
+    """:func:`fit_file` while holding ``out``."""
     provenance = fit_provenance(
         sha256_file(table_path) if Path(table_path).is_file() else "", config, fit_params
     )

@@ -25,10 +25,11 @@ import numpy as np
 from pipeline._io import atomic_write_text, canonical_json
 from pipeline._progress import progress_bar
 from pipeline.config import default, params_hash, section
-from pipeline.errors import RecordingError, SoftIKError
+from pipeline.errors import OutputError, RecordingError, SoftIKError
+from pipeline.outputs import claim, os_error_line
 from pipeline.record.config import RecordConfig
 from pipeline.record.plan import Plan, Schedule, build_plan, schedule
-from pipeline.record.rig import Rig, board_config, open_rig, refuse_playback
+from pipeline.record.rig import Rig, board_config, check_rig_config, open_rig, refuse_playback
 from pipeline.record.segments import Parts, merge
 from pipeline.recording import layout
 from pipeline.recording.images import encode_color, encode_depth
@@ -36,9 +37,11 @@ from pipeline.recording.messages import calibration, json_message
 from pipeline.recording.metadata import metadata_record, read_spec_hash
 from pipeline.recording.writer import Message
 from pipeline.rig.board import Faults
-from pipeline.rig.camera_setup import camera_table
+from pipeline.rig.camera_setup import camera_count
 
 __all__ = ["record", "RecordResult", "effective_params", "PARAM_TABLES"]
+
+_MERGE_SPACE = "the merge needs about twice the recording's size in free space"
 
 PARAM_TABLES = ("rig", "cameras", "serial", "record")  # what a recording depends on, and records
 
@@ -201,12 +204,12 @@ def record(
     eff = effective_params(params, cameras)
     refuse_playback(eff)
     cfg = RecordConfig.from_table(section(eff, "record"), grid=grid, random=random)
-    board = board_config(eff)
+    board = check_rig_config(eff)
     lo = np.array(cfg.sweep_min) if cfg.sweep_min else board.min_steps
     hi = np.array(cfg.sweep_max) if cfg.sweep_max else board.max_steps
     plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed, cfg.plan, cfg.budget)
     plan.check_limits(board.min_steps, board.max_steps)
-    n_cams = int(camera_table(eff).get("count", default("cameras", "count")))
+    n_cams = camera_count(eff)
     content_params = copy.deepcopy(eff)
     content_params.setdefault("serial", {})["baud"] = board.baud  # the protocol's when not given
     for volatile in (
@@ -239,7 +242,6 @@ def record(
         },
     }
     manifest["spec_sha256"] = params_hash(manifest)
-    parts = Parts(out)
 
     def result(recorded: int, resumed: int, up_to_date: bool, retried: int = 0) -> RecordResult:
         return RecordResult(
@@ -253,6 +255,27 @@ def record(
             retried,
         )
 
+    with claim(out, "record", needs=_MERGE_SPACE):
+        return _record(
+            out, plan, manifest, cfg, eff, seed, force, quiet, faults, rig_factory, result
+        )
+
+
+def _record(
+    out: Path,
+    plan: Plan,
+    manifest: dict[str, Any],
+    cfg: RecordConfig,
+    eff: dict[str, Any],
+    seed: int | None,
+    force: bool,
+    quiet: bool,
+    faults: Faults | None,
+    rig_factory: Callable[..., Rig],
+    result: Callable[..., RecordResult],
+) -> RecordResult:
+    """:func:`record` while holding ``out``."""
+    parts = Parts(out)
     if out.exists() and not force:
         if read_spec_hash(out) == manifest["spec_sha256"]:
             if parts.exists():
@@ -263,8 +286,8 @@ def record(
             "raw recordings are immutable: "
             "choose another --out, or pass --force to replace it"
         )
-    if force:
-        parts.remove()
+    if force and parts.manifest() != json.loads(canonical_json(manifest)):
+        parts.remove()  # an unfinished recording of these parameters resumes, even with --force
     done = parts.open(manifest)
     todo = [k for k in range(len(plan)) if k not in done]
     channels = manifest_channels(manifest)
@@ -297,14 +320,19 @@ def record(
                 cfg.chunk_size,
                 lambda k: merged(),
             )
-        except SoftIKError as e:
+        except (SoftIKError, OSError, KeyboardInterrupt) as e:
             kept = len(list(parts.folder.glob("sample-*.mcap")))
             parts.close()
             if isinstance(e, RecordingError):
                 raise
-            raise type(e)(
-                f"{e} [{kept} of {len(plan)} samples are kept in {parts.folder}; run the same command again to resume]"
-            ) from e
+            hint = f"{kept} of {len(plan)} samples are kept in {parts.folder}; run the same command again to resume"
+            if isinstance(e, KeyboardInterrupt):
+                raise KeyboardInterrupt(hint) from e
+            if isinstance(e, OSError):
+                raise OutputError(
+                    f"{os_error_line(out, e, out.exists(), _MERGE_SPACE)} [{hint}]"
+                ) from e
+            raise type(e)(f"{e} [{hint}]") from e
     parts.remove()
     return result(len(todo), len(done), False, retried)
 

@@ -21,7 +21,7 @@ from pipeline.recording import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
 from pipeline.rig.tables import rig_table
 
-__all__ = ["Rig", "open_rig", "board_config", "refuse_playback"]
+__all__ = ["Rig", "open_rig", "board_config", "check_rig_config", "refuse_playback"]
 
 
 class Rig:
@@ -141,6 +141,28 @@ def refuse_playback(params: dict[str, Any]) -> None:
         )
 
 
+def check_rig_config(params: dict[str, Any]) -> BoardConfig:
+    """Check the rig's configuration without connecting anything; returns the board's.
+
+    Record calls this before it creates anything on disk, so a bad setting never leaves a
+    parts folder behind.
+
+    Raises:
+        ConfigError: A bad ``[serial]`` or ``[cameras]`` setting, or backends that do not match.
+    """
+    from pipeline.rig.camera_setup import camera_count, camera_table
+
+    config = board_config(params)
+    camera_count(params)
+    cam_backend = camera_table(params).get("backend", "virtual")
+    if (config.backend == "virtual") != (cam_backend == "virtual"):
+        raise ConfigError(
+            f"[serial] backend {config.backend!r} and [cameras] backend {cam_backend!r} do not match: "
+            "the virtual cameras see the virtual board's finger, real cameras a real robot; make both virtual or both real"
+        )
+    return config
+
+
 def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | None = None) -> Rig:
     """Connect the configured rig (virtual by default).
 
@@ -152,17 +174,11 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
     Raises:
         SerialError, CameraError, ConfigError: The board or a camera cannot be set up.
     """
-    from pipeline.rig.camera_setup import camera_table, load_cameras, show_finger
+    from pipeline.rig.camera_setup import load_cameras, show_finger
     from pipeline.rig.finger import load_finger
 
     refuse_playback(params)
-    cam_backend = camera_table(params).get("backend", "virtual")
-    config = board_config(params)
-    if (config.backend == "virtual") != (cam_backend == "virtual"):
-        raise ConfigError(
-            f"[serial] backend {config.backend!r} and [cameras] backend {cam_backend!r} do not match: "
-            "the virtual cameras see the virtual board's finger, real cameras a real robot; make both virtual or both real"
-        )
+    config = check_rig_config(params)
     virtual_board = None
     if config.backend == "virtual":
         v = config.extra.get("virtual", {})

@@ -35,6 +35,7 @@ __all__ = [
     "CAMERA_TABLES",
     "REALSENSE_RESOLUTIONS",
     "REALSENSE_FPS",
+    "camera_count",
     "camera_table",
     "check_stream",
     "load_reference_markers",
@@ -272,6 +273,22 @@ def _virtual_cameras(
     return cameras
 
 
+def camera_count(params: dict[str, Any], count: int | None = None) -> int:
+    """The number of cameras: ``count``, else ``[cameras] count`` (default 2).
+
+    Raises:
+        ConfigError: Not an integer from 1 to MAX_CAMERAS.
+    """
+    n = (
+        count
+        if count is not None
+        else camera_table(params).get("count", default("cameras", "count"))
+    )
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_CAMERAS:
+        raise ConfigError(f"[cameras] count must be an integer from 1 to {MAX_CAMERAS}, got {n!r}")
+    return n
+
+
 def load_cameras(
     params: dict[str, Any],
     seed: int | None = None,
@@ -292,10 +309,8 @@ def load_cameras(
         CameraError: A RealSense camera could not be opened.
     """
     cam = camera_table(params)
-    given = count if count is not None else cam.get("count")
-    n = int(given if given is not None else default("cameras", "count"))
-    if not 1 <= n <= MAX_CAMERAS:
-        raise ConfigError(f"[cameras] count must be 1 to {MAX_CAMERAS}, got {n}")
+    given = count if count is not None else cam.get("count")  # realsense: None = every camera
+    n = camera_count(params, count)
     backend = str(_get(cam, "backend"))
     if backend == "virtual":
         return _virtual_cameras(

@@ -12,16 +12,14 @@ study, which plotted the same comparison.
 from __future__ import annotations
 
 import io
-import os
 
-from pipeline._io import atomic_write_bytes
 from pipeline.validate.summary import Summary
 
-__all__ = ["write_fig5"]
+__all__ = ["fig5_png"]
 
 
-def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> None:
-    """Draw the figure for ``summary`` and write it atomically as a PNG (deterministic bytes)."""
+def fig5_png(summary: Summary, title: str) -> bytes:
+    """The figure for ``summary`` as PNG bytes (deterministic)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -99,4 +97,4 @@ def write_fig5(path: str | os.PathLike[str], summary: Summary, title: str) -> No
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()

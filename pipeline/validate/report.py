@@ -6,8 +6,8 @@ peer's name as ``partition``, ``order``, ``target`` and the IK columns empty and
 by cross-validation for ``softik export``: partition, order, regions (and grid shape), the full
 fit configuration, the input table's path and sha256, the metric and the orders the selection
 was allowed, and the best configuration over every order. It holds no wall-clock timings, so
-the same study writes the same bytes; ``report.md`` sets the selection's IK query time beside
-the best-over-every-order configuration's. Every file is written atomically.
+the same study writes the same bytes; ``report.md`` links evaluate's ``closed_loop.md`` and sets the selection's IK query time beside
+the best-over-every-order configuration's. The run writes the four as one set (:func:`pipeline.outputs.write_set`).
 """
 
 from __future__ import annotations
@@ -15,17 +15,15 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 from typing import Any
 
 import numpy as np
 
-from pipeline._io import atomic_write_text
 from pipeline.export import SELECTION_SCHEMA, SELECTION_SCHEMA_VERSION
 from pipeline.validate.study import CV_COLUMNS, StudyResult
 from pipeline.validate.summary import TIMING_METRICS, Summary
 
-__all__ = ["write_cv_csv", "write_selected", "write_report"]
+__all__ = ["cv_csv_text", "report_text", "selected_text"]
 
 
 def _fmt(value: Any) -> str:
@@ -36,14 +34,14 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def write_cv_csv(path: str | os.PathLike[str], result: StudyResult) -> None:
-    """The tidy per-fold table."""
+def cv_csv_text(result: StudyResult) -> str:
+    """``cv.csv``: the tidy per-fold table."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(CV_COLUMNS)
     for row in result.rows + result.peers:
         writer.writerow([_fmt(row[c]) for c in CV_COLUMNS])
-    atomic_write_text(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def selected_config(summary: Summary, fit: dict[str, Any]) -> dict[str, Any]:
@@ -60,14 +58,13 @@ def selected_config(summary: Summary, fit: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def write_selected(
-    path: str | os.PathLike[str],
+def selected_text(
     summary: Summary,
     fit: dict[str, Any],
     table: str,
     table_sha256: str,
     provenance: dict[str, Any],
-) -> None:
+) -> str:
     """``selected.json``: what export should fit on the whole table."""
     best = summary.best
     doc = {
@@ -98,7 +95,7 @@ def write_selected(
         },
         "provenance": provenance,
     }
-    atomic_write_text(path, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    return json.dumps(doc, indent=2, sort_keys=True) + "\n"
 
 
 def _accuracy(metrics: dict[str, float]) -> dict[str, float]:
@@ -213,8 +210,7 @@ def _line(c: dict[str, Any]) -> str:
     )
 
 
-def write_report(
-    path: str | os.PathLike[str],
+def report_text(
     summary: Summary,
     result: StudyResult,
     *,
@@ -222,7 +218,7 @@ def write_report(
     table_sha256: str,
     folds: int,
     selected_path: str,
-) -> None:
+) -> str:
     """``report.md``: the selection, the crossover, k-means versus the selection, the table."""
     best, glob = summary.best, summary.best_global
     lines = [
@@ -327,4 +323,11 @@ def write_report(
             if key not in seen:
                 seen.add(key)
                 lines.append(f"- {_name({**s, 'grid_shape': ''})}: {s['reason']}")
-    atomic_write_text(path, "\n".join(lines) + "\n")
+    lines += [
+        "",
+        "## Closed loop",
+        "",
+        "`softik evaluate` writes its closed-loop report of a bundle exported from this selection "
+        "beside this one: [closed_loop.md](closed_loop.md).",
+    ]
+    return "\n".join(lines) + "\n"

@@ -2,14 +2,17 @@
 
 Reads the shape table, runs the study (:mod:`pipeline.validate.study`) and writes
 ``OUT/cv.csv``, ``OUT/fig5.png``, ``OUT/report.md`` and the selection (default
-``models/selected.json``). The selection records the study's provenance (table sha256, the
-study and fit configuration, the selection's metric and allowed orders, and their hash); when
-it matches and every output exists, the study is up to date and nothing runs.
+``models/NAME.selected.json`` for the table ``NAME.parquet``, ``models/selected.json`` for
+``default.parquet``: the selection follows the table, so validating another table never
+replaces the default pipeline's) as one set
+(:func:`pipeline.outputs.write_set`, manifest ``OUT/.softik-validate.json``). The manifest
+records the study's provenance (table sha256, the study and fit configuration, the selection's
+metric and allowed orders, and their hash) and every file's sha256; when both match, the study
+is up to date and nothing runs. A set torn by a kill never matches.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -19,16 +22,17 @@ from typing import TYPE_CHECKING, Any
 from pipeline._io import sha256_file
 from pipeline.config import params_hash
 from pipeline.models import FitData
+from pipeline.outputs import set_is_current, write_set
 from pipeline.table import read_table
-from pipeline.validate.figure import write_fig5
-from pipeline.validate.report import write_cv_csv, write_report, write_selected
+from pipeline.validate.figure import fig5_png
+from pipeline.validate.report import cv_csv_text, report_text, selected_text
 from pipeline.validate.study import StudyConfig, run_study
 from pipeline.validate.summary import Selection, Summary, summarise
 
 if TYPE_CHECKING:
     from pipeline.cluster import ClusterConfig
 
-__all__ = ["ValidateResult", "validate_file"]
+__all__ = ["ValidateResult", "default_selected", "validate_file"]
 
 OUTPUTS = ("cv.csv", "fig5.png", "report.md")
 
@@ -68,14 +72,15 @@ def _provenance(
     return {"table_sha256": table_sha256, "study": study, "study_sha256": params_hash(study)}
 
 
-def _is_up_to_date(out_dir: Path, selected: Path, provenance: dict[str, Any]) -> bool:
-    if not selected.is_file() or not all((out_dir / name).is_file() for name in OUTPUTS):
-        return False
-    try:
-        doc = json.loads(selected.read_text())
-    except (OSError, ValueError):
-        return False
-    return doc.get("provenance") == json.loads(json.dumps(provenance))
+def default_selected(table_path: str | os.PathLike[str]) -> Path:
+    """The selection validate writes for ``data/shapes/NAME.parquet``: ``models/NAME.selected.json``,
+    except ``models/selected.json`` (what export reads by default) for the default table."""
+    stem = Path(table_path).stem
+    return Path("models") / ("selected.json" if stem == "default" else f"{stem}.selected.json")
+
+
+def _outputs(out_dir: Path, selected: Path) -> list[Path]:
+    return [*(out_dir / name for name in OUTPUTS), selected]
 
 
 def validate_file(
@@ -83,7 +88,7 @@ def validate_file(
     out_dir: str | os.PathLike[str],
     config: StudyConfig,
     *,
-    selected: str | os.PathLike[str] = "models/selected.json",
+    selected: str | os.PathLike[str] | None = None,
     selection: Selection | None = None,
     workers: int = 0,
     progress: Callable[[int, int], Any] | None = None,
@@ -103,24 +108,20 @@ def validate_file(
             the study runs), or no configuration of an allowed order could be scored on
             every fold.
     """
-    out_dir, selected = Path(out_dir), Path(selected)
+    out_dir = Path(out_dir)
+    selected = Path(selected) if selected is not None else default_selected(table_path)
     selection = selection if selection is not None else Selection()
     allowed = selection.allowed(config.orders)
     table_sha = sha256_file(table_path) if Path(table_path).is_file() else ""
     provenance = _provenance(table_sha, config, selection.select_by, allowed)
-    if table_sha and _is_up_to_date(out_dir, selected, provenance):
+    paths = _outputs(out_dir, selected)
+    if table_sha and set_is_current("validate", out_dir, paths, provenance):
         return ValidateResult(True, out_dir, selected, None, 0.0, 0, 0, 0)
     data = FitData.from_table(read_table(table_path))
     result = run_study(data, config, workers, progress, cluster)
     summary = summarise(result.rows, config.folds, selection, result.peers)
-    write_cv_csv(out_dir / "cv.csv", result)
-    write_fig5(
-        out_dir / "fig5.png",
-        summary,
-        f"{Path(table_path).name}: {config.folds}-fold cross-validation",
-    )
-    write_report(
-        out_dir / "report.md",
+    title = f"{Path(table_path).name}: {config.folds}-fold cross-validation"
+    report = report_text(
         summary,
         result,
         table=str(table_path),
@@ -128,7 +129,14 @@ def validate_file(
         folds=config.folds,
         selected_path=str(selected),
     )
-    write_selected(selected, summary, config.fit.to_json(), str(table_path), table_sha, provenance)
+    fit = config.fit.to_json()
+    files = {
+        out_dir / "cv.csv": cv_csv_text(result).encode("utf-8"),
+        out_dir / "fig5.png": fig5_png(summary, title),
+        out_dir / "report.md": report.encode("utf-8"),
+        selected: selected_text(summary, fit, str(table_path), table_sha, provenance).encode(),
+    }
+    write_set("validate", out_dir, files, provenance)
     return ValidateResult(
         False,
         out_dir,
