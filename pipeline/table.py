@@ -10,7 +10,8 @@ s0, motor limits, calibration, params and the sha256 of the source). The layout 
 Parquet, so pandas, polars and duckdb read it as is; ``data/README.md`` documents it.
 
 Writes are atomic and deterministic: fixed row-group size, no timestamps, canonical JSON, so
-the same table always gives the same bytes.
+the same table always gives the same bytes. Every data page carries a CRC (Parquet's page
+checksum), checked on reading, so a damaged page is a TableError rather than wrong numbers.
 """
 
 from __future__ import annotations
@@ -262,7 +263,9 @@ def write_table(path: str | os.PathLike[str], table: ShapeTable) -> None:
     meta = {METADATA_KEY: canonical_json(table.metadata).encode("utf-8")}
     arrow = pa.Table.from_arrays(cols, names=_column_names(p, ids)).replace_schema_metadata(meta)
     with atomic_path(path) as tmp:
-        pq.write_table(arrow, tmp, row_group_size=_ROW_GROUP, compression="zstd")
+        pq.write_table(
+            arrow, tmp, row_group_size=_ROW_GROUP, compression="zstd", write_page_checksum=True
+        )
 
 
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -311,7 +314,7 @@ def read_table(path: str | os.PathLike[str]) -> ShapeTable:
         raise TableError(f"{path}: metadata lists no marker ids; re-create the table")
     p = len(meta.get("motor_limits") or [])
     try:
-        arrow = pq.read_table(path)
+        arrow = pq.read_table(path, page_checksum_verification=True)
     except (OSError, ValueError) as e:
         raise TableError(f"{path}: unreadable Parquet data ({e}); re-create the table") from e
     have = set(arrow.column_names)

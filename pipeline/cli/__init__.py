@@ -8,10 +8,12 @@ modules import their heavy dependencies inside the command, so ``softik --help``
 
 from __future__ import annotations
 
+import functools
 import importlib
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -70,9 +72,40 @@ def _root(
     _common.set_params_path(params)
 
 
+class _Interrupted(Exception):
+    """Ctrl-C inside a command; the message says what was kept (Typer would swallow it)."""
+
+
+def _interruptible(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn``, with Ctrl-C turned into :class:`_Interrupted` carrying the stage's message."""
+    if getattr(fn, "__softik_interruptible__", False):
+        return fn
+
+    @functools.wraps(fn)
+    def command(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except KeyboardInterrupt as e:
+            raise _Interrupted(str(e)) from e
+
+    command.__softik_interruptible__ = True  # type: ignore[attr-defined]
+    return command
+
+
+def _wrap_commands(typer_app: typer.Typer) -> None:
+    for info in typer_app.registered_commands:
+        if info.callback is not None:
+            info.callback = _interruptible(info.callback)
+    for group in typer_app.registered_groups:
+        if group.typer_instance is not None:
+            _wrap_commands(group.typer_instance)
+
+
 def _register() -> None:
     """Attach every command module to the app (each adds its commands or sub-app)."""
     from pipeline.cli import commands  # noqa: F401  (registers on import)
+
+    _wrap_commands(app)
 
 
 def run(argv: list[str] | None = None) -> int:
@@ -86,9 +119,20 @@ def run(argv: list[str] | None = None) -> int:
     except _USAGE_ERRORS as e:
         e.show()
         return 2
-    except (typer.Abort, KeyboardInterrupt):
-        print("interrupted", file=sys.stderr)
+    except (typer.Abort, KeyboardInterrupt, _Interrupted) as e:
+        kept = str(e) or (
+            "every output is either the complete new one or the one before; run the same command again"
+        )
+        print(f"interrupted: {kept}", file=sys.stderr)
         return 130
+    except OSError as e:  # one that no stage mapped to its own error
+        where = f" ({e.filename})" if e.filename else ""
+        print(
+            f"error: {e.strerror or e}{where}; outputs are written atomically, so each is the "
+            "complete new one or the one before; fix the cause and run again",
+            file=sys.stderr,
+        )
+        return 1
     return rv if isinstance(rv, int) else 0
 
 

@@ -15,7 +15,9 @@ import hashlib
 import io
 import json
 import os
+import struct
 import zipfile
+import zlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -27,6 +29,22 @@ from pipeline.errors import BundleError
 __all__ = ["write_npz", "read_npz", "MANIFEST_MEMBER"]
 
 MANIFEST_MEMBER = "__manifest__.json"
+# What zipfile raises on a damaged archive besides BadZipFile: a flipped flag bit says
+# "encrypted" (RuntimeError) or names an unknown compression (NotImplementedError), a flipped
+# data bit breaks the deflate stream (zlib.error), a flipped size or offset runs off the end.
+_DAMAGE = (
+    zipfile.BadZipFile,
+    zlib.error,
+    RuntimeError,
+    NotImplementedError,
+    OSError,
+    EOFError,
+    ValueError,
+    OverflowError,
+    struct.error,
+    KeyError,
+    UnicodeDecodeError,
+)
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
@@ -92,7 +110,9 @@ def read_npz(
         zf = zipfile.ZipFile(path, "r")
     except FileNotFoundError as e:
         raise BundleError(f"{path}: no such file; run the stage that writes it first") from e
-    except (zipfile.BadZipFile, OSError) as e:
+    except IsADirectoryError as e:
+        raise BundleError(f"{path} is a folder; name an .npz file") from e
+    except _DAMAGE as e:
         raise BundleError(
             f"{path}: not a valid .npz (truncated or corrupted zip: {e}); re-create it"
         ) from e
@@ -104,9 +124,9 @@ def read_npz(
             )
         try:
             manifest = json.loads(zf.read(MANIFEST_MEMBER).decode("utf-8"))
-        except (zipfile.BadZipFile, OSError, ValueError, UnicodeDecodeError) as e:
+        except _DAMAGE as e:
             raise BundleError(f"{path}: unreadable manifest ({e}); re-create the file") from e
-        listed = manifest.get("arrays")
+        listed = manifest.get("arrays") if isinstance(manifest, dict) else None
         if not isinstance(listed, dict):
             raise BundleError(f"{path}: manifest lists no arrays; re-create the file")
         extra = sorted(n for n in names - {MANIFEST_MEMBER} if n[:-4] not in listed)
@@ -117,13 +137,15 @@ def read_npz(
         arrays: dict[str, np.ndarray] = {}
         for name, meta in listed.items():
             member = f"{name}.npy"
+            if not isinstance(meta, dict):
+                raise BundleError(f"{path}: manifest entry of {name!r} is malformed; re-create the file")
             if member not in names:
                 raise BundleError(
                     f"{path}: array {name!r} listed in the manifest is missing; re-create the file"
                 )
             try:
                 data = zf.read(member)
-            except (zipfile.BadZipFile, OSError, EOFError) as e:
+            except _DAMAGE as e:
                 raise BundleError(
                     f"{path}: array {name!r} is unreadable ({e}); re-create the file"
                 ) from e
