@@ -138,7 +138,9 @@ def read_npz(
         for name, meta in listed.items():
             member = f"{name}.npy"
             if not isinstance(meta, dict):
-                raise BundleError(f"{path}: manifest entry of {name!r} is malformed; re-create the file")
+                raise BundleError(
+                    f"{path}: manifest entry of {name!r} is malformed; re-create the file"
+                )
             if member not in names:
                 raise BundleError(
                     f"{path}: array {name!r} listed in the manifest is missing; re-create the file"
