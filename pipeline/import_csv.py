@@ -4,7 +4,8 @@ The layout published with the original learning-cube work (``erleben/pySoRo``): 
 comma-separated files without a header, with the same number of rows, one sample a row.
 ``shapes``: 3·M columns, ``x, y, z`` of each marker in turn. ``alpha``: P columns of motor
 positions in steps, or an index column (0..S-1 or 1..S) followed by the P columns. Every value
-must be a finite number; the first problem is reported with its file, line and column. Markers
+must be a finite number, and one a learning cube can produce (a coordinate within ±10 m, a
+motor position within ±2³¹ steps); the first problem is reported with its file, line and column. Markers
 get the ids 0..M-1 and every position counts as one observation; the split is ``grid``.
 """
 
@@ -21,7 +22,15 @@ import numpy as np
 from pipeline._io import sha256_file
 from pipeline.errors import TableError
 from pipeline.outputs import claim
-from pipeline.table import ShapeTable, make_table, read_metadata, read_table, write_table
+from pipeline.table import (
+    MAX_POSITION_M,
+    MAX_STEPS,
+    ShapeTable,
+    make_table,
+    read_metadata,
+    read_table,
+    write_table,
+)
 
 __all__ = ["UNITS", "ImportResult", "read_csv_matrix", "load_csv_table", "import_csv"]
 
@@ -49,10 +58,17 @@ class ImportResult:
     index_column: bool
 
 
-def read_csv_matrix(path: str | os.PathLike[str]) -> np.ndarray:
+def read_csv_matrix(
+    path: str | os.PathLike[str], bound: float = np.inf, unit: str = ""
+) -> np.ndarray:
     """Read a header-less numeric CSV file into a float64 matrix, shape (rows, columns).
 
     Trailing blank lines are ignored.
+
+    Args:
+        path: The CSV file.
+        bound: Largest magnitude a cell may have, in the file's ``unit``.
+        unit: The unit of the cells, for the message (``steps``, ``mm``, ...).
 
     Raises:
         TableError: The file is missing or empty, a line has another number of columns than
@@ -85,6 +101,11 @@ def read_csv_matrix(path: str | os.PathLike[str]) -> np.ndarray:
             if not np.isfinite(value):
                 raise TableError(
                     f"{path} line {i + 1} column {j + 1}: {cell.strip()!r} is not finite; every value must be a number"
+                )
+            if abs(value) > bound:
+                raise TableError(
+                    f"{path} line {i + 1} column {j + 1}: {cell.strip()} is beyond ±{bound:.10g} {unit}, "
+                    "which no learning cube produces; check the file's units and columns"
                 )
             out[i, j] = value
     return out
@@ -122,8 +143,8 @@ def load_csv_table(
         raise TableError(f"unknown units {units!r}; use one of {sorted(UNITS)}")
     if frame not in ("camera", "cube"):
         raise TableError(f"unknown frame {frame!r}; use camera or cube")
-    alpha, indexed = _split_index(read_csv_matrix(alpha_csv))
-    shapes = read_csv_matrix(shapes_csv) * UNITS[units]
+    alpha, indexed = _split_index(read_csv_matrix(alpha_csv, MAX_STEPS, "steps"))
+    shapes = read_csv_matrix(shapes_csv, MAX_POSITION_M / UNITS[units], units) * UNITS[units]
     if alpha.shape[0] != shapes.shape[0]:
         raise TableError(
             f"{alpha_csv} has {alpha.shape[0]} rows but {shapes_csv} has {shapes.shape[0]}; "

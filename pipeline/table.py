@@ -28,6 +28,8 @@ from pipeline._io import atomic_path, canonical_json
 from pipeline.errors import TableError
 
 __all__ = [
+    "MAX_POSITION_M",
+    "MAX_STEPS",
     "SCHEMA_VERSION",
     "SPLITS",
     "ShapeTable",
@@ -38,6 +40,10 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = 1
+MAX_POSITION_M = 10.0
+"""Largest marker coordinate [m] softik accepts (a learning cube is well under a metre)."""
+MAX_STEPS = 2.0**31
+"""Largest motor position magnitude [steps] softik accepts (a 32-bit step counter)."""
 SPLITS = ("grid", "random")
 METADATA_KEY = b"softik"
 _ROW_GROUP = 65536

@@ -10,6 +10,7 @@ import numpy as np
 from model_problems import data_for, grid_alpha, polynomial_shapes
 
 from pipeline.models import FitConfig, fit_model
+from pipeline.recording.layout import MAGIC
 from pipeline.table import make_table, write_table
 
 
@@ -36,7 +37,7 @@ def small_model(path: Path) -> Path:
 
 def fake_recording(path: Path) -> bytes:
     """Bytes that start like an MCAP file, written read-only at ``path`` (as record leaves them)."""
-    data = b"\x89MCAP0\r\n" + os.urandom(2000)
+    data = MAGIC + os.urandom(2000)
     path.write_bytes(data)
     path.chmod(0o444)
     return data

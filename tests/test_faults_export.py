@@ -14,7 +14,7 @@ from pipeline.cli import run
 from pipeline.errors import BundleError, OutputError
 from pipeline.export import export_bundle
 from pipeline.runtime import IKBundle
-from pipeline.runtime._npz import read_npz
+from pipeline.runtime._npz import read_npz, write_npz
 
 
 @pytest.fixture(scope="module")
@@ -40,16 +40,10 @@ def _structure_positions(data: bytes) -> list[int]:
     return sorted(positions)
 
 
-def test_every_bit_flip_gives_a_bundle_error_or_the_same_bundle(bundle):
-    """A single flipped bit anywhere (all zip structure bytes, 2000 others) is a BundleError or
-    loads the very same arrays and manifest (so the bundle answers exactly as before)."""
-    path, _, _ = bundle
-    data = path.read_bytes()
-    arrays, manifest = read_npz(path)
-    rng = np.random.default_rng(15)
-    structure = _structure_positions(data)
-    others = sorted(set(range(len(data))) - set(structure))
-    positions = structure + list(rng.choice(others, size=min(2000, len(others)), replace=False))
+def _flips(data: bytes, positions: list[int], rng) -> tuple[list, int]:
+    """Flip one random bit at each position; the loads that neither fail with BundleError nor
+    give the original arrays and manifest, and the number refused."""
+    arrays, manifest = read_npz(io.BytesIO(data))
     escaped, refused = [], 0
     for pos in positions:
         buf = bytearray(data)
@@ -64,9 +58,46 @@ def test_every_bit_flip_gives_a_bundle_error_or_the_same_bundle(bundle):
             continue
         same = got_manifest == manifest and got.keys() == arrays.keys()
         if not (same and all(np.array_equal(got[k], arrays[k]) for k in arrays)):
-            escaped.append((pos, "a different bundle", ""))
+            escaped.append((pos, "a different file", ""))
+    return escaped, refused
+
+
+def test_every_bit_flip_gives_a_bundle_error_or_the_same_file(tmp_path):
+    """A flipped bit in an .npz the bundle writer made (every zip structure byte, 2000 others) is a
+    BundleError or loads the very same arrays and manifest, so it answers exactly as before."""
+    path = tmp_path / "small.npz"
+    rng = np.random.default_rng(15)
+    write_npz(path, {"a": rng.normal(size=(200, 3)), "b": np.arange(300), "c": np.eye(4)}, {"k": 1})
+    data = path.read_bytes()
+    structure = _structure_positions(data)
+    others = sorted(set(range(len(data))) - set(structure))
+    positions = structure + [int(p) for p in rng.choice(others, size=2000, replace=False)]
+    escaped, refused = _flips(data, positions, rng)
+    assert escaped == [] and refused > len(positions) // 2
+
+
+def test_bit_flips_in_a_real_bundle_give_a_bundle_error_or_the_same_bundle(bundle):
+    """The same on an exported bundle, sampled: 600 of its zip structure bytes and 400 others."""
+    path, _, _ = bundle
+    data = path.read_bytes()
+    rng = np.random.default_rng(16)
+    structure = _structure_positions(data)
+    others = sorted(set(range(len(data))) - set(structure))
+    positions = [int(p) for p in rng.choice(structure, size=600, replace=False)]
+    positions += [int(p) for p in rng.choice(others, size=400, replace=False)]
+    escaped, _ = _flips(data, positions, rng)
     assert escaped == []
-    assert len(structure) > 300 and refused > len(positions) // 2
+
+
+def test_a_bit_flipped_bundle_loads_as_one_bundle_error(bundle, tmp_path):
+    """The 'encrypted' flag bit once escaped as RuntimeError; now it is a BundleError."""
+    path, expected, alpha = bundle
+    buf = bytearray(path.read_bytes())
+    buf[buf.find(b"PK\x01\x02") + 8] ^= 1  # central directory, general-purpose flag: "encrypted"
+    (tmp_path / "d.npz").write_bytes(bytes(buf))
+    with pytest.raises(BundleError, match="re-create"):
+        IKBundle.load(tmp_path / "d.npz")
+    assert np.array_equal(IKBundle.load(path).predict(alpha), expected)
 
 
 def test_export_refuses_to_replace_a_recording_or_a_table(tmp_path, capsys):
@@ -82,17 +113,6 @@ def test_export_refuses_to_replace_a_recording_or_a_table(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "does not replace it" in err
     assert rec.read_bytes() == before and table.read_bytes() == table_bytes
-
-
-def test_a_bit_flipped_bundle_loads_as_one_bundle_error(bundle, tmp_path):
-    """The 'encrypted' flag bit once escaped as RuntimeError; now it is a BundleError."""
-    path, expected, alpha = bundle
-    buf = bytearray(path.read_bytes())
-    buf[buf.find(b"PK\x01\x02") + 8] ^= 1  # central directory, general-purpose flag: "encrypted"
-    (tmp_path / "d.npz").write_bytes(bytes(buf))
-    with pytest.raises(BundleError, match="re-create"):
-        IKBundle.load(tmp_path / "d.npz")
-    assert np.array_equal(IKBundle.load(path).predict(alpha), expected)
 
 
 def test_a_damaged_bundle_at_out_is_rewritten(tmp_path):

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import os
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
 import time
 
+import numpy as np
 import pytest
 from test_extract_stage import recording  # noqa: F401  (the small synthetic recording)
 
@@ -103,3 +105,37 @@ def _alive(pid: int) -> bool:
             return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
     except FileNotFoundError:
         return False
+
+
+def _chunk_index_offset_fields(data: bytes) -> list[int]:
+    """Byte positions of every chunk index's ``chunk_start_offset`` in the summary section."""
+    _, _, start, _, _ = struct.unpack("<BQQQI", data[-8 - 29 : -8])
+    pos, found = start, []
+    while pos < len(data) - 8 - 29:
+        opcode, length = struct.unpack("<BQ", data[pos : pos + 9])
+        if opcode == 0x08:  # Chunk Index: message_start_time, message_end_time, chunk_start_offset
+            found.append(pos + 9 + 16)
+        pos += 9 + length
+    return found
+
+
+@pytest.mark.parametrize("crc", ["kept", "zeroed"])
+def test_a_damaged_summary_falls_back_to_the_data_section(recording, tmp_path, crc):  # noqa: F811
+    """One flipped bit in a chunk index's offset: the same shapes as from the intact file, and a
+    warning; caught by the summary CRC, or (CRC zeroed, "not available") by the chunk itself."""
+    path, _, settings, *_ = recording
+    good = tmp_path / "good.parquet"
+    run_extract(path, good, settings, {"k": 1}, workers=1)
+    data = bytearray(path.read_bytes())
+    fields = _chunk_index_offset_fields(bytes(data))
+    assert fields
+    data[fields[0]] ^= 0x04
+    if crc == "zeroed":
+        data[-8 - 4 : -8] = b"\0\0\0\0"
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    out = tmp_path / "t.parquet"
+    summary = run_extract(damaged, out, settings, {"k": 1}, workers=1)
+    assert any("summary section is damaged" in w for w in summary.warnings)
+    a, b = read_table(out), read_table(good)
+    assert np.array_equal(a.shapes, b.shapes, equal_nan=True) and np.array_equal(a.alpha, b.alpha)

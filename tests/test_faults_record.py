@@ -55,7 +55,7 @@ def test_force_resumes_an_unfinished_recording_of_the_same_params(params, tmp_pa
 @pytest.mark.parametrize("cameras", [0, 9])
 def test_a_bad_camera_count_is_refused_before_anything_is_created(params, tmp_path, cameras):
     """--cameras 9 or count = 0 is a ConfigError, with no parts folder left to block the fix."""
-    with pytest.raises(ConfigError, match=r"\[cameras\] count must be an integer from 1 to 4"):
+    with pytest.raises(ConfigError, match=r"\[cameras\] count must be 1 to 4"):
         record(params, tmp_path / "c.mcap", cameras=cameras, rig_factory=tiny_rig)
     assert list(tmp_path.iterdir()) == []
 

@@ -80,6 +80,9 @@ def make_tree(tmp_path, repo_root):
     if shutil.which("make") is None:
         pytest.skip("make is not installed")
     shutil.copy(repo_root / "Makefile", tmp_path / "Makefile")
+    for mk in repo_root.glob("*/*.mk"):  # what the Makefile includes
+        (tmp_path / mk.parent.name).mkdir(exist_ok=True)
+        shutil.copy(mk, tmp_path / mk.parent.name / mk.name)
     oldest_first = ("pyproject.toml", ".venv/.installed", "params.toml", "data/raw/default.mcap",
                     "reports/default/report.md", "models/selected.json", "data/shapes/default.parquet")  # fmt: skip
     past = time.time() - 100

@@ -10,9 +10,33 @@ import typer
 
 from pipeline.cli import _common, app
 
+_GOAL_FORMAT = '{"goal": [x0, y0, z0, x1, ...]} or {"markers": {"ID": [x, y, z]}}'
 
-def _goal_file(path: Path) -> dict:
-    """Read goal.json: {"goal": [N numbers or null]} or {"markers": {id: [x, y, z]}}, optional "weights"."""
+
+def _numbers(values: object, what: str, path: Path, nulls: bool = False) -> list[float]:
+    """``values`` as a list of floats (None kept as NaN when ``nulls``), or a BadGoalError."""
+    from pipeline.errors import BadGoalError
+
+    ok = isinstance(values, list) and all(
+        (v is None and nulls) or (isinstance(v, int | float) and not isinstance(v, bool))
+        for v in values
+    )
+    if not ok:
+        allowed = "numbers or null" if nulls else "numbers"
+        raise BadGoalError(f"{path}: {what} must be a list of {allowed}; got {values!r:.60}")
+    return [float("nan") if v is None else float(v) for v in values]  # type: ignore[arg-type]
+
+
+def _goal_file(path: Path) -> tuple[list[float] | list[list[float]], list[int] | None, object]:
+    """Read and type-check goal.json.
+
+    Returns:
+        The goal (N numbers, NaN for null) or the marker points (K lists of 3), the marker ids
+        (None for a full goal) and the weights (None or N numbers).
+
+    Raises:
+        BadGoalError: The file is missing, not JSON, or not of the documented shape.
+    """
     from pipeline.errors import BadGoalError
 
     try:
@@ -22,10 +46,32 @@ def _goal_file(path: Path) -> dict:
     except (OSError, ValueError) as e:
         raise BadGoalError(f"{path}: not valid JSON ({e})") from e
     if not isinstance(data, dict) or not ("goal" in data or "markers" in data):
+        raise BadGoalError(f"{path}: expected {_GOAL_FORMAT}")
+    weights = data.get("weights")
+    if weights is not None:
+        weights = _numbers(weights, '"weights"', path)
+    if "goal" in data:
+        return _numbers(data["goal"], '"goal"', path, nulls=True), None, weights
+    markers = data["markers"]
+    if not isinstance(markers, dict) or not markers:
         raise BadGoalError(
-            f'{path}: expected {{"goal": [...]}} or {{"markers": {{"ID": [x, y, z]}}}}'
+            f'{path}: "markers" must map marker ids to [x, y, z]; expected {_GOAL_FORMAT}'
         )
-    return data
+    ids, points = [], []
+    for key, point in markers.items():
+        try:
+            ids.append(int(key))
+        except ValueError:
+            raise BadGoalError(
+                f"{path}: marker id {key!r} is not an integer; expected {_GOAL_FORMAT}"
+            ) from None
+        xyz = _numbers(point, f"marker {key}", path)
+        if len(xyz) != 3:
+            raise BadGoalError(
+                f"{path}: marker {key} needs 3 coordinates [x, y, z] in metres; got {len(xyz)}"
+            )
+        points.append(xyz)
+    return points, ids, weights
 
 
 @app.command("solve")
@@ -61,16 +107,8 @@ def solve(
             raise BadGoalError(f"--tip needs 3 numbers X,Y,Z in metres; got {tip!r}")
         result = ik.solve_tip(point, round_steps=round_steps)
     else:
-        data = _goal_file(goal)
-        weights = data.get("weights")
-        if "markers" in data:
-            ids = [int(k) for k in data["markers"]]
-            result = ik.solve(
-                list(data["markers"].values()), weights, markers=ids, round_steps=round_steps
-            )
-        else:
-            g = np.array([np.nan if v is None else v for v in data["goal"]], dtype=float)
-            result = ik.solve(g, weights, round_steps=round_steps)
+        points, ids, weights = _goal_file(goal)
+        result = ik.solve(np.array(points), weights, markers=ids, round_steps=round_steps)
     ids = [int(m) for m in ik.marker_ids]
     if as_json:
         out = {

@@ -6,8 +6,10 @@ metadata record describing the rig (:mod:`.metadata`).
 
 :func:`index_recording` finds every chunk (offset and time range) and every complete sample.
 With an intact summary section its chunk index gives the chunks, and only chunks holding event
-or calibration messages are opened. Without one (a recording cut short) the file is scanned
-record by record up to the last complete record. A chunk that fails its CRC or does not
+or calibration messages are opened. The summary counts as intact when its CRC (the footer's
+``summary_crc``) matches and every chunk index points at a chunk record with the indexed time
+range. Without one (a recording cut short), or with a damaged one (noted as a warning), the
+file is scanned record by record up to the last complete record. A chunk that fails its CRC or does not
 decompress is marked bad. :mod:`.reader` then seeks straight to the chunks a worker needs; the
 recording is a path or an fsspec URL (:mod:`source`), opened by whichever process reads it.
 
@@ -20,11 +22,11 @@ import io
 import json
 import os
 import struct
+import zlib
 from dataclasses import dataclass, field
 from typing import IO, Any
 
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
@@ -169,6 +171,90 @@ def _scan(fh: IO[bytes], size: int) -> tuple[list[ChunkRef], list[Metadata], lis
     return chunks, metas, defs, notes
 
 
+class _NoSummary(Exception):
+    """The recording has no summary section (it was cut short)."""
+
+
+class _DamagedSummary(Exception):
+    """The summary section fails its CRC, or points outside the file or at the wrong record."""
+
+
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary_start, summary_offset_start, crc
+
+
+def _check_summary_crc(fh: IO[bytes], size: int) -> None:
+    """Raise _NoSummary without a summary, _DamagedSummary when its CRC does not match."""
+    if size < 8 + _FOOTER.size + 8:
+        raise _NoSummary
+    fh.seek(size - 8 - _FOOTER.size)
+    opcode, _, start, _, crc = _FOOTER.unpack(fh.read(_FOOTER.size))
+    if opcode != Opcode.FOOTER or start == 0:
+        raise _NoSummary
+    if not 8 <= start < size - 8 - _FOOTER.size:
+        raise _DamagedSummary(f"it starts at byte {start}, outside the file")
+    if crc:
+        fh.seek(start)
+        if zlib.crc32(fh.read(size - 8 - 4 - start)) != crc:
+            raise _DamagedSummary("its CRC does not match")
+
+
+def _check_chunk_index(fh: IO[bytes], size: int, offset: int, start: int, end: int) -> None:
+    """Raise _DamagedSummary unless a chunk of times [start, end] sits at ``offset``."""
+    if not 8 <= offset <= size - 9 - 16:
+        raise _DamagedSummary(f"a chunk index points at byte {offset}, outside the file")
+    fh.seek(offset)
+    opcode, length = struct.unpack("<BQ", fh.read(9))
+    times = struct.unpack("<QQ", fh.read(16))
+    if opcode != Opcode.CHUNK or offset + 9 + length > size or times != (start, end):
+        raise _DamagedSummary(f"a chunk index points at byte {offset}, which holds no such chunk")
+
+
+def _from_summary(
+    fh: IO[bytes], size: int, layout: Layout
+) -> tuple[list[ChunkRef], dict[int, Any], dict[int, Any], list[Metadata], set[int]]:
+    """Chunks, channels, schemas, metadata and the chunks to open, from an intact summary.
+
+    Raises:
+        _NoSummary: The file has none.
+        _DamagedSummary: It fails its CRC, or is inconsistent with the data section.
+    """
+    _check_summary_crc(fh, size)
+    try:
+        fh.seek(0)
+        summary = SeekingReader(fh).get_summary()
+        if summary is None or not summary.chunk_indexes:
+            raise _NoSummary
+        for c in summary.chunk_indexes:
+            _check_chunk_index(
+                fh, size, c.chunk_start_offset, c.message_start_time, c.message_end_time
+            )
+        fh.seek(0)
+        metas = list(SeekingReader(fh).iter_metadata())
+    except (_NoSummary, _DamagedSummary):
+        raise
+    except Exception as e:  # noqa: BLE001 - whatever a damaged summary makes the reader raise
+        raise _DamagedSummary(f"{type(e).__name__}: {e}") from e
+    channels = dict(summary.channels)
+    chunks = sorted(
+        (
+            ChunkRef(c.chunk_start_offset, c.message_start_time, c.message_end_time)
+            for c in summary.chunk_indexes
+        ),
+        key=lambda c: c.offset,
+    )
+    wanted = {
+        c.chunk_start_offset
+        for c in summary.chunk_indexes
+        if any(
+            channels[i].topic == layout.events
+            or (layout.camera_of(channels[i].topic) or ("", ""))[1] == "info"
+            for i in c.message_index_offsets
+            if i in channels
+        )
+    }
+    return chunks, channels, dict(summary.schemas), metas, wanted
+
+
 def index_recording(path: str | os.PathLike[str], layout: Layout | None = None) -> RecordingIndex:
     """Index a recording: chunks, complete samples, cameras, calibrations and metadata.
 
@@ -179,35 +265,17 @@ def index_recording(path: str | os.PathLike[str], layout: Layout | None = None) 
     layout = layout or Layout()
     size = source.size(path)
     with open_recording(path) as fh:
-        summary = None
-        try:
-            fh.seek(0)
-            summary = SeekingReader(fh).get_summary()
-        except (McapError, ValueError, struct.error, EOFError, OSError):
-            summary = None  # no intact summary (cut short): scan the file instead
         notes: list[str] = []
-        if summary is not None and summary.chunk_indexes:
-            chunks = [
-                ChunkRef(c.chunk_start_offset, c.message_start_time, c.message_end_time)
-                for c in summary.chunk_indexes
-            ]
-            chunks.sort(key=lambda c: c.offset)
-            channels = dict(summary.channels)
-            schemas = dict(summary.schemas)
-            fh.seek(0)
-            metas = list(SeekingReader(fh).iter_metadata())
-            wanted_chunks = {
-                c.chunk_start_offset
-                for c in summary.chunk_indexes
-                if any(
-                    channels[i].topic == layout.events
-                    or (layout.camera_of(channels[i].topic) or ("", ""))[1] == "info"
-                    for i in c.message_index_offsets
-                    if i in channels
-                )
-            }
-        else:
-            chunks, metas, defs, notes = _scan(fh, size)
+        try:
+            chunks, channels, schemas, metas, wanted_chunks = _from_summary(fh, size, layout)
+        except _NoSummary:  # cut short: nothing to warn about, the scan finds what is there
+            chunks = []
+        except _DamagedSummary as e:
+            notes.append(f"the summary section is damaged ({e}); the data section was read instead")
+            chunks = []
+        if not chunks:
+            chunks, metas, defs, scan_notes = _scan(fh, size)
+            notes += scan_notes
             schemas = {d.id: d for d in defs if isinstance(d, Schema)}
             channels = {d.id: d for d in defs if isinstance(d, Channel)}
             wanted_chunks = {c.offset for c in chunks}

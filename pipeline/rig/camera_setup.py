@@ -285,7 +285,7 @@ def camera_count(params: dict[str, Any], count: int | None = None) -> int:
         else camera_table(params).get("count", default("cameras", "count"))
     )
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_CAMERAS:
-        raise ConfigError(f"[cameras] count must be an integer from 1 to {MAX_CAMERAS}, got {n!r}")
+        raise ConfigError(f"[cameras] count must be 1 to {MAX_CAMERAS} (a whole number), got {n!r}")
     return n
 
 

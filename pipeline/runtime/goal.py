@@ -5,19 +5,21 @@ NaN entries are left out of the objective, so a partial goal is a full-length ve
 where it says nothing; :func:`expand_goal` builds one from a subset of markers. Weights
 (N,) ≥ 0 scale each coordinate's squared error. Everything a controller could get wrong is a
 :class:`~pipeline.errors.BadGoalError` naming the problem: a wrong length, no finite entry,
-an infinite entry, a negative or non-finite weight, an unknown marker.
+an infinite entry, an entry beyond ±10 m (:data:`pipeline.table.MAX_POSITION_M`: no marker
+of a learning cube gets there, and squaring such entries overflows), a negative or non-finite
+weight, an unknown marker.
 
 numpy and the standard library only.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from pipeline.errors import BadGoalError
+from pipeline.table import MAX_POSITION_M
 
 __all__ = ["check_goal", "check_goals", "expand_goal"]
 
@@ -50,12 +52,13 @@ def check_goal(
         ) from e
     if g.shape != (n,):
         raise BadGoalError(f"goal must have {n} entries (3 per marker), got shape {g.shape}")
-    if weights is None and math.isfinite(g @ g):  # one BLAS call: no NaN, no inf
+    if weights is None and np.abs(g).max(initial=0.0) <= MAX_POSITION_M:  # no NaN, inf, huge
         return g, None
     if np.isinf(g).any():
         raise BadGoalError(
             f"goal has infinite entries at {np.flatnonzero(np.isinf(g)).tolist()}; use NaN to leave a coordinate out"
         )
+    _check_bound(g)
     seen = ~np.isnan(g)
     w = _weights(weights, n)
     w = np.where(seen, w, 0.0)
@@ -83,11 +86,12 @@ def check_goals(
         raise BadGoalError(f"goals must be a (B, {n}) array of numbers") from e
     if g.ndim != 2 or g.shape[1] != n:
         raise BadGoalError(f"goals must have shape (B, {n}), got {g.shape}")
-    if weights is None and math.isfinite(g.sum()):  # one pass: no NaN, no inf
+    if weights is None and np.abs(g).max(initial=0.0) <= MAX_POSITION_M:  # no NaN, inf, huge
         return g, None
     if np.isinf(g).any():
         row = int(np.flatnonzero(np.isinf(g).any(axis=1))[0])
         raise BadGoalError(f"goal {row} has infinite entries; use NaN to leave a coordinate out")
+    _check_bound(g)
     seen = ~np.isnan(g)
     w = np.where(seen, _weights(weights, n), 0.0)
     empty = ~np.any(w > 0, axis=1)
@@ -96,6 +100,18 @@ def check_goals(
             f"goal {int(np.flatnonzero(empty)[0])} has no finite entry with a positive weight"
         )
     return np.where(seen, g, 0.0), w
+
+
+def _check_bound(g: np.ndarray) -> None:
+    """Refuse entries beyond ±MAX_POSITION_M (NaN entries are left out, so they pass)."""
+    with np.errstate(invalid="ignore"):
+        far = np.abs(g) > MAX_POSITION_M
+    if far.any():
+        where = np.argwhere(far)[0].tolist()
+        raise BadGoalError(
+            f"goal entry {where} is {float(g[tuple(where)]):g} m, beyond ±{MAX_POSITION_M:g} m: "
+            "no marker of a learning cube gets there; goals are in metres"
+        )
 
 
 def _weights(weights: object, n: int) -> np.ndarray:
