@@ -101,3 +101,25 @@ def test_an_edited_member_makes_the_set_stale_and_a_foreign_file_is_refused(tmp_
     with pytest.raises(OutputError, match="a file softik did not write"):
         write_set("validate", tmp_path, {tmp_path / "mine.md": b"x"}, {"v": 1})
     assert (tmp_path / "mine.md").read_text() == "my notes"
+
+
+def test_an_unwritable_folder_is_one_line_saying_what_to_do(tmp_path, monkeypatch):
+    """EACCES (a folder the user may not write; root ignores chmod, so it is injected) is one line."""
+    import errno
+
+    out = tmp_path / "t.parquet"
+    small_table(out)
+    before = out.read_bytes()
+
+    def refuse(*a, **k):
+        raise PermissionError(errno.EACCES, "Permission denied", str(tmp_path))
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(
+        OutputError, match="Permission denied; .* was kept as it was; make .* writable"
+    ):
+        with claim(out, "extract"):
+            from pipeline.table import read_table, write_table
+
+            write_table(out, read_table(out))
+    assert out.read_bytes() == before and temporaries(tmp_path) == []
