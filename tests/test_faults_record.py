@@ -11,8 +11,8 @@ import pytest
 from recording_rig import tiny_params, tiny_rig
 
 import pipeline.record.segments as segments
+from pipeline.config import load_params
 from pipeline.errors import BoardTimeoutError, ConfigError, OutputError
-from pipeline.params import load_params
 from pipeline.record import record
 from pipeline.rig.board import Faults
 from pipeline.table import read_metadata
