@@ -15,7 +15,7 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from pipeline.rig.camera import Intrinsics
+from pipeline.cameras.camera import Intrinsics
 
 
 def _schema(writer: Writer, cls) -> int:

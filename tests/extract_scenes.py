@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipeline.rig.camera import Intrinsics
+from pipeline.cameras.camera import Intrinsics
 
 SS = 4  # supersampling factor
 
@@ -149,7 +149,7 @@ def wall_scene() -> tuple[list, np.ndarray, np.ndarray]:
     Returns:
         (references, cube-from-camera rotation (3, 3), camera position in the cube [m] (3,)).
     """
-    from pipeline.rig.state import MarkerPose
+    from pipeline.cameras.marker import MarkerPose
 
     refs = []
     for k, (x, z) in enumerate(
@@ -182,7 +182,7 @@ def to_camera(markers: list, r_cube_cam: np.ndarray, position: np.ndarray) -> li
 
 def finger_markers(alpha: float) -> list:
     """Three 8 mm markers facing the camera (-y), swinging with ``alpha`` [steps]."""
-    from pipeline.rig.state import MarkerPose
+    from pipeline.cameras.marker import MarkerPose
 
     out = []
     for i in range(3):

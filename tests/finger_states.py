@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.rig.state import FingerState, MarkerPose
+from pipeline.cameras.marker import MarkerPose
+from pipeline.rig.state import FingerState
 
 BASE = np.array([0.0, 0.0, 0.30])
 LENGTH = 0.10

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.rig.camera import Intrinsics, RGBDFrame
+from pipeline.cameras.camera import Intrinsics, RGBDFrame
+from pipeline.cameras.realsense import import_pyrealsense2
 from pipeline.rig.noise import NoiseModel
-from pipeline.rig.realsense import import_pyrealsense2
 from pipeline.rig.scene import Scene
 from pipeline.rig.virtual_camera import CameraPose, VirtualCamera, VirtualCameraConfig
 

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline.rig.camera import DISTORTION_MODELS, Intrinsics, RGBDFrame
+from pipeline.cameras.camera import DISTORTION_MODELS, Intrinsics, RGBDFrame
 
 COEFFS = (0.08, -0.15, 0.001, -0.0015, 0.04)
 

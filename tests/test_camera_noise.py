@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from finger_states import arc_state
 
-from pipeline.rig.camera import Intrinsics
+from pipeline.cameras.camera import Intrinsics
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import Scene, aruco_detector
 from pipeline.rig.virtual_camera import CameraPose, VirtualCamera, VirtualCameraConfig

@@ -1,4 +1,4 @@
-"""Simulator ground truth cannot reach extraction: its modules never import the simulator."""
+"""Simulator ground truth cannot reach extraction: it depends on the camera interface only."""
 
 from __future__ import annotations
 
@@ -8,28 +8,22 @@ import sys
 
 from tests.conftest import REPO
 
-TRUTH = [
-    "pipeline.rig.finger",
-    "pipeline.rig.statics",
-    "pipeline.rig.rod",
-    "pipeline.rig._shooting",
-    "pipeline.rig.instance",
-    "pipeline.rig.spec",
-    "pipeline.rig.markers",
-    "pipeline.rig.motors",
-]
 
-
-def test_extract_modules_do_not_import_the_simulator():
-    """Importing every extract module, the extract command and the recording format it reads through loads no simulator module."""
+def test_extract_depends_on_the_camera_interface_not_the_simulator(params_file):
+    """Importing every extract and recording-format module and the extract command, and reading
+    the extraction settings, loads ``pipeline.cameras`` and no module of ``pipeline.rig``."""
     modules = sorted(
-        f"pipeline.extract.{p.stem}"
-        for p in (REPO / "pipeline" / "extract").glob("*.py")
+        f"pipeline.{package}.{p.stem}"
+        for package in ("extract", "recording")
+        for p in (REPO / "pipeline" / package).glob("*.py")
         if p.stem != "__init__"
     )
     code = (
         "import importlib, json, sys\n"
-        f"for m in {modules + ['pipeline.cli.extract', 'pipeline.recording.layout', 'pipeline.recording.images']!r}: importlib.import_module(m)\n"
+        f"for m in {modules + ['pipeline.cli.extract']!r}: importlib.import_module(m)\n"
+        "from pipeline.config import load_params\n"
+        "from pipeline.extract.config import settings_from_params\n"
+        f"settings_from_params(load_params({str(params_file)!r}))\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )
     out = subprocess.run(
@@ -41,5 +35,5 @@ def test_extract_modules_do_not_import_the_simulator():
         env={"PYTHONPATH": str(REPO), "PATH": ""},
     )
     loaded = set(json.loads(out.stdout.strip().splitlines()[-1]))
-    assert "pipeline.extract.stage" in loaded
-    assert sorted(loaded & set(TRUTH)) == []
+    assert {"pipeline.extract.stage", "pipeline.cameras.camera"} <= loaded
+    assert sorted(m for m in loaded if m == "pipeline.rig" or m.startswith("pipeline.rig.")) == []

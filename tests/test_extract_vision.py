@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from extract_scenes import PlaneMarker, default_lens, facing, render, rot, to_camera, wall_scene
 
+from pipeline.cameras.marker import MarkerPose
 from pipeline.extract._edges import refine_quad
 from pipeline.extract.detect import DetectConfig, MarkerDetector
 from pipeline.extract.fusion import FusionConfig, fuse_points
@@ -16,7 +17,6 @@ from pipeline.extract.registration import (
     kabsch,
     register_camera,
 )
-from pipeline.rig.state import MarkerPose
 
 DIST = (0.06, -0.08, 0.0008, -0.0005, 0.02)
 

@@ -16,6 +16,7 @@ from typing import Any
 
 import pytest
 
+from pipeline.cameras.reference_markers import load_reference_markers
 from pipeline.cli import run
 from pipeline.cluster import cluster_from_params
 from pipeline.config import TABLES, check_keys, from_table, load_params
@@ -28,7 +29,7 @@ from pipeline.models.artifact import config_from_params
 from pipeline.models.fit import FitConfig
 from pipeline.record.config import RecordConfig
 from pipeline.record.rig import board_config
-from pipeline.rig.camera_setup import load_cameras, load_noise, load_reference_markers, load_scene
+from pipeline.rig.camera_setup import load_cameras, load_noise, load_scene
 from pipeline.rig.instance import gap_from_params
 from pipeline.rig.spec import solver_from_params, spec_from_params
 from pipeline.validate import validate_config

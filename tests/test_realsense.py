@@ -16,16 +16,16 @@ import numpy as np
 import pytest
 from realsense_files import virtual_frames, write_recording
 
-from pipeline.cli import run
-from pipeline.config import load_params
-from pipeline.errors import CameraError, ConfigError
-from pipeline.rig.camera import Intrinsics
-from pipeline.rig.camera_setup import load_cameras
-from pipeline.rig.realsense import (
+from pipeline.cameras.camera import Intrinsics
+from pipeline.cameras.realsense import (
     import_pyrealsense2,
     intrinsics_from_realsense,
     open_realsense_cameras,
 )
+from pipeline.cli import run
+from pipeline.config import load_params
+from pipeline.errors import CameraError, ConfigError
+from pipeline.rig.camera_setup import load_cameras
 from tests.conftest import REPO
 
 W, H = 64, 48  # rs.align and rs.recorder take any size; small keeps the tests fast
@@ -296,7 +296,7 @@ def test_pyrealsense2_loads_libusb_from_its_wheel_or_says_what_to_install() -> N
     """Without a system libusb, the libusb-package library is loaded; without either, one line says what to install."""
     code = (
         "import sys; sys.modules['libusb_package'] = None\n"
-        "from pipeline.rig.realsense import import_pyrealsense2\n"
+        "from pipeline.cameras.realsense import import_pyrealsense2\n"
         "from pipeline.errors import CameraError\n"
         "try: import_pyrealsense2(); print('loaded')\n"
         "except CameraError as e: print(e)\n"

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from finger_states import arc_state
 
+from pipeline.cameras.camera import Intrinsics
+from pipeline.cameras.marker import MarkerPose
 from pipeline.config import load_params
-from pipeline.rig.camera import Intrinsics
 from pipeline.rig.camera_setup import load_cameras, show_finger
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import CubeGeometry, Scene, aruco_detector
-from pipeline.rig.state import MarkerPose
 from pipeline.rig.virtual_camera import CameraPose, VirtualCamera, VirtualCameraConfig
 
 CURVATURES = (-20.0, 0.0, 12.0)

@@ -11,18 +11,21 @@ docs/params.md describes the declaration and how to add a key.
 from pipeline.config.check import check_values
 from pipeline.config.keys import DECLARATION, REQUIRED, Key, default, keys_of, tables_of
 from pipeline.config.tables import (
+    RIG_TABLES,
     TABLES,
     check_keys,
     find_params_file,
     from_table,
     load_params,
     params_hash,
+    rig_table,
     section,
 )
 
 __all__ = [
     "DECLARATION",
     "REQUIRED",
+    "RIG_TABLES",
     "TABLES",
     "Key",
     "check_keys",
@@ -33,6 +36,7 @@ __all__ = [
     "keys_of",
     "load_params",
     "params_hash",
+    "rig_table",
     "section",
     "tables_of",
 ]

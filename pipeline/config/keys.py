@@ -19,8 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from pipeline.cameras.camera import DISTORTION_MODELS
 from pipeline.recording.layout import COLOR_FORMATS, DEPTH_FORMATS
-from pipeline.rig.camera import DISTORTION_MODELS
 from pipeline.runtime.bundle import DEFAULT_TOLERANCE_MM
 from pipeline.runtime.partition import PARTITIONS
 

@@ -22,13 +22,15 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from pipeline._io import canonical_json
-from pipeline.config.keys import tables_of
+from pipeline.config.keys import keys_of, tables_of
 from pipeline.errors import ConfigError
 
 T = TypeVar("T")
 
 TABLES = tables_of("")
 """The top-level tables of ``params.toml``: the stages (and the rig) that read them."""
+RIG_TABLES: dict[str, tuple[str, ...]] = {name: keys_of(f"rig.{name}") for name in tables_of("rig")}
+"""The keys of each ``[rig.NAME]`` table, by NAME."""
 
 __all__ = [
     "TABLES",
@@ -38,6 +40,8 @@ __all__ = [
     "load_params",
     "section",
     "params_hash",
+    "RIG_TABLES",
+    "rig_table",
 ]
 
 
@@ -158,3 +162,27 @@ def from_table(cls: type[T], table: dict[str, Any], where: str, **overrides: Any
         return cls(**values)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"[{where}]: {e}") from e
+
+
+def rig_table(params: dict[str, Any], name: str) -> dict[str, Any]:
+    """The table ``[rig.NAME]`` of ``params``, once the whole ``[rig]`` description is checked.
+
+    It checks the whole rig description, not only the table asked for, because ``record``
+    stores that description for ``extract``: on a real rig ``record`` reads only
+    ``[rig.motors]``, yet a misspelling anywhere must stop it before it records, not
+    ``extract`` after.
+
+    Args:
+        params: Parsed params.toml (or the parameters a recording stores).
+        name: One of :data:`RIG_TABLES`, e.g. ``"finger"``.
+
+    Raises:
+        ConfigError: The table is missing, ``[rig]`` holds an unknown table or key, or a
+            ``[rig.*]`` table an unknown key.
+    """
+    rig = section(params, "rig")
+    check_keys(rig, (), "rig", tables=RIG_TABLES)
+    for table, keys in RIG_TABLES.items():
+        if table in rig:
+            check_keys(section(params, f"rig.{table}"), keys, f"rig.{table}")
+    return section(params, f"rig.{name}")

@@ -21,8 +21,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from pipeline.cameras.camera import RGBDFrame
 from pipeline.errors import CameraError, ConfigError
-from pipeline.rig.camera import RGBDFrame
 
 __all__ = ["BallLook", "BallDetection", "segment_ball", "detect_ball"]
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from pipeline.cameras.camera import RGBDFrame
 from pipeline.errors import CameraError, ExtractError
-from pipeline.rig.camera import RGBDFrame
 
 __all__ = ["register_cameras"]
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pipeline.rig.camera import Intrinsics
+from pipeline.cameras.camera import Intrinsics
 
 __all__ = ["refine_quad"]
 

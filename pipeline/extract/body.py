@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.cameras.camera import Intrinsics
 from pipeline.extract.registration import CameraRegistration
-from pipeline.rig.camera import Intrinsics
 
 __all__ = ["Body", "image_roi"]
 

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.cameras.camera import Intrinsics
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.extract.body import Body
 from pipeline.extract.registration import CameraRegistration
-from pipeline.rig.camera import Intrinsics
 
 __all__ = ["CenterlineConfig", "axis_points", "fit_centerline", "Centerline"]
 

@@ -13,7 +13,8 @@ import json
 import tomllib
 from typing import Any
 
-from pipeline.config import check_keys, default, from_table, keys_of, section
+from pipeline.cameras.reference_markers import load_reference_markers
+from pipeline.config import check_keys, default, from_table, keys_of, rig_table, section
 from pipeline.config.keys import choices
 from pipeline.errors import ConfigError
 from pipeline.extract.body import Body
@@ -24,7 +25,6 @@ from pipeline.extract.markers3d import Marker3DConfig
 from pipeline.extract.registration import RegistrationConfig
 from pipeline.extract.tasks import Settings
 from pipeline.recording.index import RecordingIndex
-from pipeline.rig.tables import rig_table
 
 __all__ = ["EXTRACT_KEYS", "EXTRACT_TABLES", "MODES", "recorded_params", "settings_from_params"]
 
@@ -66,8 +66,6 @@ def _rig(p: dict[str, Any], stored: bool) -> tuple[dict[int, float], tuple, Body
     A description a recording stores is read as it is: it is immutable, and keys that the
     recording's own version ignored must not make it unreadable now.
     """
-    from pipeline.rig.camera_setup import load_reference_markers
-
     mk = section(p, "rig.markers") if stored else rig_table(p, "markers")
     try:
         sizes = {int(i): float(mk["size"]) for i in mk["ids"]}

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pipeline.cameras.camera import Intrinsics
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.extract._edges import refine_quad
-from pipeline.rig.camera import Intrinsics
 
 __all__ = ["DetectConfig", "Detections", "MarkerDetector"]
 

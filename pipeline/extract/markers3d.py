@@ -26,10 +26,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pipeline.cameras.camera import Intrinsics
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.extract.detect import Detections
-from pipeline.rig.camera import Intrinsics
 
 __all__ = [
     "Marker3DConfig",

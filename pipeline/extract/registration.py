@@ -26,12 +26,12 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
+from pipeline.cameras.camera import Intrinsics
+from pipeline.cameras.marker import MarkerPose
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError, ExtractError
 from pipeline.extract.detect import Detections
 from pipeline.extract.markers3d import Marker3DConfig, fit_marker_plane
-from pipeline.rig.camera import Intrinsics
-from pipeline.rig.state import MarkerPose
 
 _EYE = np.eye(3)
 

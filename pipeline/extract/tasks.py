@@ -13,6 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from pipeline.cameras.marker import MarkerPose
 from pipeline.errors import ExtractError
 from pipeline.extract.body import Body, image_roi
 from pipeline.extract.centerline import CenterlineConfig, axis_points, fit_centerline
@@ -28,7 +29,6 @@ from pipeline.extract.registration import (
 from pipeline.recording.index import RecordingIndex
 from pipeline.recording.layout import Layout
 from pipeline.recording.reader import iter_samples
-from pipeline.rig.state import MarkerPose
 
 __all__ = ["Settings", "SampleResult", "register_task", "markers_task", "centerline_task"]
 

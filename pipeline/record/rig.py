@@ -15,11 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import section
+from pipeline.config import rig_table, section
 from pipeline.errors import ConfigError
 from pipeline.recording import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
-from pipeline.rig.tables import rig_table
 
 __all__ = ["Rig", "open_rig", "board_config", "check_rig_config", "refuse_playback"]
 
@@ -130,8 +129,8 @@ def refuse_playback(params: dict[str, Any]) -> None:
     Raises:
         ConfigError: ``[cameras.realsense] playback`` lists files.
     """
+    from pipeline.cameras.realsense import RealSenseConfig
     from pipeline.rig.camera_setup import camera_table
-    from pipeline.rig.realsense import RealSenseConfig
 
     cam = camera_table(params)
     if cam.get("backend", "virtual") == "realsense" and RealSenseConfig.from_cameras(cam).playback:

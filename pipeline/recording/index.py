@@ -32,13 +32,13 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
+from pipeline.cameras.camera import Intrinsics
 from pipeline.errors import RecordingError
 from pipeline.recording import source
 from pipeline.recording.images import check_image_channel
 from pipeline.recording.layout import MAGIC, Layout
 from pipeline.recording.messages import read_calibration, read_event
 from pipeline.recording.metadata import depth_scales, planned_samples
-from pipeline.rig.camera import Intrinsics
 
 __all__ = [
     "Layout",

@@ -13,10 +13,10 @@ from typing import Any
 
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 
+from pipeline.cameras.camera import DISTORTION_MODELS, Intrinsics
 from pipeline.errors import ExtractError, RecordingError
 from pipeline.recording.images import stamp
 from pipeline.recording.layout import CAMERA_CALIBRATION, frame_id
-from pipeline.rig.camera import DISTORTION_MODELS, Intrinsics
 
 __all__ = ["json_message", "read_event", "calibration", "read_calibration"]
 

@@ -1,8 +1,8 @@
 """The learning cube: the robot (virtual finger), its cameras and its motor board.
 
-Names are loaded on first use (PEP 562), so importing a light module such as
-``pipeline.rig.state`` or ``pipeline.rig.camera`` does not load the simulator: ``extract``
-relies on that to prove that simulator truth never enters its code path.
+The camera interface every camera implements (frames, intrinsics, marker poses, the
+RealSense backend) is not here but in :mod:`pipeline.cameras`, which imports nothing of this
+package: ``extract`` depends on that alone. Names are loaded on first use (PEP 562).
 """
 
 from __future__ import annotations
@@ -11,16 +11,12 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "Camera": "pipeline.rig.camera",
     "CameraPose": "pipeline.rig.virtual_camera",
     "FingerSpec": "pipeline.rig.spec",
     "FingerState": "pipeline.rig.state",
     "GroundTruth": "pipeline.rig.finger",
-    "Intrinsics": "pipeline.rig.camera",
     "MarkerLayout": "pipeline.rig.markers",
-    "MarkerPose": "pipeline.rig.state",
     "MotorSpec": "pipeline.rig.motors",
-    "RGBDFrame": "pipeline.rig.camera",
     "Scene": "pipeline.rig.scene",
     "SolverSettings": "pipeline.rig.spec",
     "VirtualCamera": "pipeline.rig.virtual_camera",
@@ -28,7 +24,6 @@ _EXPORTS = {
     "aruco_detector": "pipeline.rig.scene",
     "load_cameras": "pipeline.rig.camera_setup",
     "load_finger": "pipeline.rig.finger",
-    "load_reference_markers": "pipeline.rig.camera_setup",
     "show_finger": "pipeline.rig.camera_setup",
 }
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipeline.rig.camera import Intrinsics
+from pipeline.cameras.camera import Intrinsics
 
 __all__ = ["Fragments", "rasterise_triangles", "box_inside", "SquareHit", "raycast_square"]
 

@@ -3,8 +3,7 @@
 ``load_cameras(params)`` returns the cameras ``record`` drives: virtual ones (the default)
 sharing one :class:`~pipeline.rig.scene.Scene`, or RealSense devices. Tell virtual cameras
 what the finger looks like with :func:`show_finger` (a no-op for real cameras). The cube's
-reference markers, which ``extract`` needs to register the cameras, come from
-:func:`load_reference_markers`.
+reference markers come from :func:`~pipeline.cameras.reference_markers.load_reference_markers`.
 
 Every configuration is checked here, once, with errors that name the table and the fix:
 resolutions and frame rates must be ones a RealSense D400 offers, and every virtual camera
@@ -19,15 +18,17 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
-
-from pipeline.config import check_keys, default, from_table, keys_of, section, tables_of
+from pipeline.cameras.camera import Camera, Intrinsics
+from pipeline.cameras.reference_markers import (
+    REFERENCE_MARKER_KEYS,
+    load_reference_markers,
+    vector3,
+)
+from pipeline.config import check_keys, default, from_table, keys_of, rig_table, section, tables_of
 from pipeline.errors import ConfigError
-from pipeline.rig.camera import Camera, Intrinsics
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import Appearance, CubeGeometry, Scene
-from pipeline.rig.state import FingerState, MarkerPose
-from pipeline.rig.tables import rig_table
+from pipeline.rig.state import FingerState
 from pipeline.rig.virtual_camera import CameraPose, VirtualCamera, VirtualCameraConfig
 
 __all__ = [
@@ -38,7 +39,6 @@ __all__ = [
     "camera_count",
     "camera_table",
     "check_stream",
-    "load_reference_markers",
     "load_scene",
     "load_noise",
     "load_cameras",
@@ -70,8 +70,6 @@ CAMERA_TABLES: dict[str, tuple[str, ...]] = {
 }
 """The keys (and arrays of tables) of each sub-table ``[cameras.NAME]`` (of each entry of
 ``[[cameras.poses]]``)."""
-REFERENCE_MARKER_KEYS = keys_of("cameras.reference_markers.markers")
-"""The keys of each entry of ``[cameras.reference_markers] markers``."""
 
 
 def _get(cam: dict[str, Any], key: str) -> Any:
@@ -119,65 +117,6 @@ def check_stream(width: int, height: int, fps: float) -> None:
         raise ConfigError(
             f"[cameras] fps = {fps} is not a RealSense frame rate; use one of {list(REALSENSE_FPS)}"
         )
-
-
-def _vec(
-    table: dict[str, Any], key: str, where: str, default: Sequence[float] | None = None
-) -> np.ndarray:
-    value = table.get(key, default)
-    arr = np.asarray(value, dtype=float) if value is not None else None
-    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{where}: {key} must be 3 numbers [x, y, z], got {value!r}")
-    return arr
-
-
-def load_reference_markers(params: dict[str, Any], check: bool = True) -> tuple[MarkerPose, ...]:
-    """The cube's reference markers (cube-frame poses) from ``[cameras.reference_markers]``.
-
-    Args:
-        params: Parsed params.toml, or the parameters a recording stores.
-        check: Refuse unknown keys under ``[cameras]`` (off for a recording's stored copy).
-
-    Raises:
-        ConfigError: Missing table, unknown key, malformed entry or repeated id.
-    """
-    if check:
-        camera_table(params)
-    table = section(params, "cameras.reference_markers")
-    size = float(table.get("size", 0.0))
-    entries = table.get("markers", [])
-    if not size > 0 or not entries:
-        raise ConfigError(
-            "[cameras.reference_markers] needs size > 0 [m] and a non-empty markers list"
-        )
-    out = []
-    for i, e in enumerate(entries):
-        where = f"[cameras.reference_markers] markers[{i}]"
-        try:
-            out.append(
-                MarkerPose(
-                    int(e["id"]),
-                    _vec(e, "center", where),
-                    _vec(e, "normal", where),
-                    _vec(e, "x_axis", where),
-                    size,
-                )
-            )
-        except (KeyError, TypeError) as err:
-            raise ConfigError(f"{where}: needs id, center, normal, x_axis; got {e!r}") from err
-        m = out[-1]
-        if (
-            abs(np.linalg.norm(m.normal) - 1) > 1e-6
-            or abs(np.linalg.norm(m.x_axis) - 1) > 1e-6
-            or abs(m.normal @ m.x_axis) > 1e-6
-        ):
-            raise ConfigError(
-                f"{where}: normal and x_axis must be orthogonal unit vectors, got {m.normal.tolist()}, {m.x_axis.tolist()}"
-            )
-    ids = [m.id for m in out]
-    if len(set(ids)) != len(ids):
-        raise ConfigError(f"[cameras.reference_markers] ids must be distinct, got {ids}")
-    return tuple(sorted(out, key=lambda m: m.id))
 
 
 def load_scene(params: dict[str, Any]) -> Scene:
@@ -245,9 +184,9 @@ def _virtual_cameras(
         where = f"[[cameras.poses]] #{i}"
         try:
             pose = CameraPose.look_at(
-                _vec(p, "position", where),
-                _vec(p, "look_at", where),
-                _vec(p, "up", where, default("cameras.poses", "up")),
+                vector3(p, "position", where),
+                vector3(p, "look_at", where),
+                vector3(p, "up", where, default("cameras.poses", "up")),
             )
             config = VirtualCameraConfig(
                 serial=str(p.get("serial", f"virtual-{i}")),
@@ -317,7 +256,7 @@ def load_cameras(
             params, int(seed if seed is not None else _get(cam, "seed")), n, clock
         )
     if backend == "realsense":
-        from pipeline.rig.realsense import open_realsense_cameras
+        from pipeline.cameras.realsense import open_realsense_cameras
 
         check_stream(int(_get(cam, "width")), int(_get(cam, "height")), _get(cam, "fps"))
         return list(open_realsense_cameras(cam, None if given is None else n))

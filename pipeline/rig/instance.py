@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config import rig_table
 from pipeline.errors import ConfigError
 from pipeline.rig.spec import FingerSpec
-from pipeline.rig.tables import rig_table
 
 __all__ = ["RealityGap", "gap_from_params", "perturb", "rotation_vector"]
 

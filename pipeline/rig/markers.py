@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.cameras.marker import MarkerPose
 from pipeline.errors import ConfigError
-from pipeline.rig.state import MarkerPose
 
 __all__ = ["MarkerLayout", "marker_poses"]
 

@@ -8,7 +8,7 @@ flat ArUco squares printed on them, at cube-frame poses listed in ``params.toml`
 
 The finger is the canal surface of its backbone: rings of radius ``FingerState.radius`` in the
 (d1, d2) plane of the material frame at every station, joined into triangles, closed at both
-ends. Its markers are flat squares at their :class:`~pipeline.rig.state.MarkerPose`, drawn
+ends. Its markers are flat squares at their :class:`~pipeline.cameras.marker.MarkerPose`, drawn
 with their real bitmaps (``cv2.aruco.generateImageMarker``) and a white border one cell wide.
 An optional :class:`Ball` (the ball-striking demo's target) is a matte sphere of one colour,
 triangulated finely enough that its silhouette and depth stay within 0.1 mm of the sphere.
@@ -23,8 +23,9 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from pipeline.cameras.marker import MarkerPose
 from pipeline.config.keys import default
-from pipeline.rig.state import FingerState, MarkerPose
+from pipeline.rig.state import FingerState
 
 __all__ = [
     "CubeGeometry",

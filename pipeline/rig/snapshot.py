@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from pipeline._io import atomic_write_bytes, atomic_write_text
-from pipeline.rig.camera import RGBDFrame
+from pipeline.cameras.camera import RGBDFrame
 
 __all__ = ["colorize_depth", "write_snapshot"]
 

@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config import rig_table
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.rig.markers import MarkerLayout
 from pipeline.rig.motors import MotorSpec
 from pipeline.rig.rod import RodModel, TendonRoute
-from pipeline.rig.tables import rig_table
 
 __all__ = ["FingerSpec", "SolverSettings", "spec_from_params", "solver_from_params", "mount_frame"]
 

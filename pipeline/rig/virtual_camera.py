@@ -20,12 +20,13 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from pipeline.cameras.camera import Intrinsics, RGBDFrame
+from pipeline.cameras.marker import MarkerPose
 from pipeline.rig._raster import box_inside, rasterise_triangles, raycast_square
-from pipeline.rig.camera import Intrinsics, RGBDFrame
 from pipeline.rig.camera_pose import CameraPose
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import Scene, TubeMesh, border_ratio, marker_mipmaps
-from pipeline.rig.state import FingerState, MarkerPose
+from pipeline.rig.state import FingerState
 
 __all__ = ["CameraPose", "VirtualCameraConfig", "VirtualCamera"]
 
@@ -66,7 +67,7 @@ class _Background:
 
 @dataclass
 class VirtualCamera:
-    """A rendered camera in a :class:`Scene`; implements :class:`~pipeline.rig.camera.Camera`.
+    """A rendered camera in a :class:`Scene`; implements :class:`~pipeline.cameras.camera.Camera`.
 
     Attributes:
         config: Pose, intrinsics, serial.

@@ -1,4 +1,4 @@
-"""Intel RealSense D400 cameras behind the :class:`~pipeline.rig.camera.Camera` interface.
+"""Intel RealSense D400 cameras behind the :class:`~pipeline.cameras.camera.Camera` interface.
 
 Uses pyrealsense2 (a dev extra on Linux x86-64, ``pip install 'softik[realsense]'``
 elsewhere), imported only when a RealSense camera is opened, so softik works without it. The
@@ -42,9 +42,9 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.cameras.camera import DISTORTION_MODELS, Intrinsics, RGBDFrame
 from pipeline.config import default, from_table, keys_of
 from pipeline.errors import CameraError, ConfigError
-from pipeline.rig.camera import DISTORTION_MODELS, Intrinsics, RGBDFrame
 
 __all__ = [
     "import_pyrealsense2",
