@@ -1,10 +1,15 @@
-"""Recorded parameters and their hashes are those of the code before pipeline/config existed.
+"""Recorded parameters and their hashes are those the code before a change recorded.
 
-tests/data/provenance_fc50c3a.json was written by main at fc50c3a (before the parameters were
-declared in pipeline/config/keys.py)
-for that commit's params.toml (tests/data/params_fc50c3a.toml): the hash of the parameters
-each stage records, and a tiny recording's metadata and file hash. Unchanged parameters must
-give the same bytes, so recordings, tables, models and bundles made before stay up to date.
+tests/data/provenance_43780f0.json was written by tests/data/write_provenance.py with main's
+code at 43780f0 for tests/data/params_43780f0.toml: the params.toml after the ArUco dictionary
+became one parameter ([rig.markers] dictionary; the copies in [cameras] and [extract.detect]
+removed), which 43780f0's code reads with the same meaning since its defaults for the removed
+copies were that value. It holds the hash of the parameters each stage records, and a tiny
+recording's metadata and file hash. Unchanged parameters must give the same bytes, so
+recordings, tables, models and bundles made before stay up to date. (The previous fixture,
+from fc50c3a for that commit's params.toml, had the same fit, validate and export hashes; its
+extract and record hashes differ only by the removed copies. A params file from before the
+move is refused in one line: tests/test_aruco_dictionary.py.)
 """
 
 from __future__ import annotations
@@ -24,8 +29,8 @@ from pipeline.validate import validate_config
 from pipeline.validate.run import _provenance
 from tests.conftest import REPO
 
-BEFORE = json.loads((REPO / "tests" / "data" / "provenance_fc50c3a.json").read_text())
-PARAMS = REPO / "tests" / "data" / "params_fc50c3a.toml"
+BEFORE = json.loads((REPO / "tests" / "data" / "provenance_43780f0.json").read_text())
+PARAMS = REPO / "tests" / "data" / "params_43780f0.toml"
 
 
 def test_each_stage_records_the_same_params_hash_as_before():

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from pipeline.cameras.aruco import ARUCO_DICTIONARIES
 from pipeline.cameras.camera import DISTORTION_MODELS
 from pipeline.recording.layout import COLOR_FORMATS, DEPTH_FORMATS
 from pipeline.runtime.bundle import DEFAULT_TOLERANCE_MM
@@ -30,6 +31,7 @@ __all__ = [
     "Key",
     "DECLARATION",
     "ARRAYS",
+    "MOVED",
     "choices",
     "default",
     "keys_of",
@@ -151,7 +153,7 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "max_steps": _k(int, "steps", shape=(MOTORS,), low=0),
     },
     "rig.markers": {
-        "dictionary": _k(str),
+        "dictionary": _k(str, "", "DICT_4X4_50", choices=ARUCO_DICTIONARIES),
         "ids": _k(int, "", shape=(None,), low=0),
         "size": _k(float, "m", **_POS),
         "standoff": _k(float, "m", **_NONNEG),
@@ -179,7 +181,6 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "height": _k(int, "px", 480, low=1),
         "fps": _k(int, "Hz", 30, low=1),
         "depth_scale": _k(float, "m", 1e-4, **_POS),
-        "dictionary": _k(str, "", "DICT_4X4_50"),
         "min_reference_markers": _k(int, "", 1, low=0),
         "seed": _k(int, "", 0, low=0),
         **_INTRINSICS,
@@ -264,7 +265,6 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "registration_samples": _k(int, "samples", 3, low=1),
     },
     "extract.detect": {
-        "dictionary": _k(str, "", "DICT_4X4_50"),
         "refine_window": _k(int, "px", 3, low=1),
         "refine_iterations": _k(int, "", 50, low=1),
         "refine_accuracy": _k(float, "px", 0.01, **_POS),
@@ -360,6 +360,14 @@ DECLARATION: dict[str, dict[str, Key]] = {
     },
 }
 """Every table (dotted name) and its keys."""
+
+MOVED: dict[str, dict[str, str]] = {
+    "cameras": {"dictionary": "rig.markers"},
+    "extract.detect": {"dictionary": "rig.markers"},
+}
+"""Keys that moved to another table, by the table they left: a params file that still sets
+one is refused in one line naming the new home (``[cameras] dictionary`` was a second copy of
+the markers' dictionary, and one of the copies was silently ignored)."""
 
 ARRAYS = ("cameras.poses", "cameras.reference_markers.markers")
 """The tables that are arrays of tables: each entry is checked as the table."""

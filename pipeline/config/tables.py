@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from pipeline._io import canonical_json
-from pipeline.config.keys import keys_of, tables_of
+from pipeline.config.keys import MOVED, keys_of, tables_of
 from pipeline.errors import ConfigError
 
 T = TypeVar("T")
@@ -138,6 +138,13 @@ def check_keys(
     name = f"[{where}]" if where else "the top level of params.toml"
     if where.startswith("["):
         name = where
+    moved = sorted(k for k in unknown if k in MOVED.get(where, {}))
+    if moved:
+        home = MOVED[where][moved[0]]
+        raise ConfigError(
+            f"{name} {moved[0]} moved to [{home}] {moved[0]}: delete it from {name} "
+            f"and set it in [{home}] (one parameter for one fact)"
+        )
     unknown_keys = [k for k in unknown if not _is_table(table[k])]
     if unknown_keys:
         raise ConfigError(f"{name} has unknown keys {unknown_keys}; known: {sorted(keys)}")

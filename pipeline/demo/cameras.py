@@ -36,7 +36,7 @@ def register_cameras(frames: Sequence[Sequence[RGBDFrame]], params: dict[str, An
     from pipeline.extract.registration import ReferenceViews, register_camera
 
     _, _, settings, _ = settings_from_params(params)
-    detector = MarkerDetector(settings.detect)
+    detector = MarkerDetector(settings.detect, settings.dictionary)
     ref_ids = frozenset(m.id for m in settings.references)
     poses = []
     for i, views_of_cam in enumerate(frames):

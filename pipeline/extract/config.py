@@ -60,8 +60,9 @@ def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
     return None
 
 
-def _rig(p: dict[str, Any], stored: bool) -> tuple[dict[int, float], tuple, Body | None]:
-    """Marker sizes, reference markers and the robot's body from a rig description.
+def _rig(p: dict[str, Any], stored: bool) -> tuple[dict[int, float], str, tuple, Body | None]:
+    """Marker sizes, their ArUco dictionary, reference markers and the robot's body from a rig
+    description.
 
     A description a recording stores is read as it is: it is immutable, and keys that the
     recording's own version ignored must not make it unreadable now.
@@ -71,7 +72,8 @@ def _rig(p: dict[str, Any], stored: bool) -> tuple[dict[int, float], tuple, Body
         sizes = {int(i): float(mk["size"]) for i in mk["ids"]}
     except (KeyError, TypeError, ValueError) as e:
         raise ConfigError(f"[rig.markers] needs ids (a list of ints) and size [m] ({e})") from e
-    return sizes, tuple(load_reference_markers(p, check=not stored)), _body(p)
+    dictionary = str(mk.get("dictionary", default("rig.markers", "dictionary")))
+    return sizes, dictionary, tuple(load_reference_markers(p, check=not stored)), _body(p)
 
 
 def _body(p: dict[str, Any]) -> Body | None:
@@ -109,7 +111,9 @@ def settings_from_params(
     if batch < 1:
         raise ConfigError(f"extract.batch must be >= 1, got {batch}")
     stored = (recorded_params(index) if index is not None else None) or None
-    sizes, refs, body = _rig(params if stored is None else stored, stored=stored is not None)
+    sizes, dictionary, refs, body = _rig(
+        params if stored is None else stored, stored=stored is not None
+    )
 
     tables = {
         name: from_table(cls, ext.get(name, {}), f"extract.{name}")
@@ -118,6 +122,7 @@ def settings_from_params(
     settings = Settings(
         finger_sizes=sizes,
         references=refs,
+        dictionary=dictionary,
         registration_samples=int(
             ext.get("registration_samples", default("extract", "registration_samples"))
         ),

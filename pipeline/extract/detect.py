@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pipeline.cameras.aruco import aruco_dictionary
 from pipeline.cameras.camera import Intrinsics
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
@@ -28,7 +29,6 @@ class DetectConfig:
     """How markers are found.
 
     Attributes:
-        dictionary: Name of an OpenCV predefined dictionary, e.g. ``"DICT_4X4_50"``.
         refine_window: Half-size of the sub-pixel corner search window [px].
         refine_iterations: Maximum sub-pixel refinement iterations.
         refine_accuracy: Refinement stops when a corner moves less than this [px].
@@ -39,7 +39,6 @@ class DetectConfig:
         threshold_window_step: Step between windows [px].
     """
 
-    dictionary: str = default("extract.detect", "dictionary")
     refine_window: int = default("extract.detect", "refine_window")
     refine_iterations: int = default("extract.detect", "refine_iterations")
     refine_accuracy: float = default("extract.detect", "refine_accuracy")
@@ -50,10 +49,6 @@ class DetectConfig:
     threshold_window_step: int = default("extract.detect", "threshold_window_step")
 
     def __post_init__(self) -> None:
-        if not self.dictionary.startswith("DICT_") or not hasattr(cv2.aruco, self.dictionary):
-            raise ConfigError(
-                f"extract.detect.dictionary {self.dictionary!r} is not an OpenCV ArUco dictionary, e.g. 'DICT_4X4_50'"
-            )
         if self.refine_window < 1 or self.refine_iterations < 1 or not self.refine_accuracy > 0:
             raise ConfigError(
                 "extract.detect refine_window, refine_iterations and refine_accuracy must be positive"
@@ -96,10 +91,22 @@ class Detections:
 
 
 class MarkerDetector:
-    """A configured ArUco detector; build once per process, call per frame."""
+    """A configured ArUco detector; build once per process, call per frame.
 
-    def __init__(self, config: DetectConfig) -> None:
+    Args:
+        config: How markers are found (``[extract.detect]``).
+        dictionary: The markers' ArUco dictionary (``[rig.markers] dictionary``, a fact of the
+            rig that the recording stores).
+
+    Raises:
+        ConfigError: ``dictionary`` is not one OpenCV predefines.
+    """
+
+    def __init__(
+        self, config: DetectConfig, dictionary: str = default("rig.markers", "dictionary")
+    ) -> None:
         self.config = config
+        self.dictionary = dictionary
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         params.cornerRefinementWinSize = config.refine_window
@@ -112,8 +119,7 @@ class MarkerDetector:
         params.relativeCornerRefinmentWinSize = (
             1.0  # the default 0.3 module shrinks the window to 1 px on small markers
         )
-        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, config.dictionary))
-        self._detector = cv2.aruco.ArucoDetector(dictionary, params)
+        self._detector = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
 
     def __call__(
         self,

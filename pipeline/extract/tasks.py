@@ -14,6 +14,7 @@ from functools import lru_cache
 import numpy as np
 
 from pipeline.cameras.marker import MarkerPose
+from pipeline.config.keys import default
 from pipeline.errors import ExtractError
 from pipeline.extract.body import Body, image_roi
 from pipeline.extract.centerline import CenterlineConfig, axis_points, fit_centerline
@@ -40,6 +41,7 @@ class Settings:
     Attributes:
         finger_sizes: Side [m] of each robot marker, by id (the ids of the shape vector).
         references: The cube's reference markers (cube-frame poses, known from its build).
+        dictionary: The ArUco dictionary of every marker (``[rig.markers] dictionary``).
         detect: Marker detection settings.
         markers: Per-detection 3-D settings.
         fusion: Fusion settings.
@@ -52,6 +54,7 @@ class Settings:
 
     finger_sizes: dict[int, float]
     references: tuple[MarkerPose, ...]
+    dictionary: str = default("rig.markers", "dictionary")
     detect: DetectConfig = field(default_factory=DetectConfig)
     markers: Marker3DConfig = field(default_factory=Marker3DConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
@@ -93,8 +96,8 @@ class SampleResult:
 
 
 @lru_cache(maxsize=4)
-def _detector(config: DetectConfig) -> MarkerDetector:
-    return MarkerDetector(config)
+def _detector(config: DetectConfig, dictionary: str) -> MarkerDetector:
+    return MarkerDetector(config, dictionary)
 
 
 def register_task(index: RecordingIndex, settings: Settings) -> dict[str, CameraRegistration]:
@@ -103,7 +106,7 @@ def register_task(index: RecordingIndex, settings: Settings) -> dict[str, Camera
     Raises:
         ExtractError: A camera saw too few reference markers.
     """
-    detector = _detector(settings.detect)
+    detector = _detector(settings.detect, settings.dictionary)
     views = {
         cam: ReferenceViews(cam, index.lenses[cam], settings.references, settings.markers)
         for cam in index.cameras
@@ -144,7 +147,7 @@ def markers_task(
     registrations: dict[str, CameraRegistration],
 ) -> list[SampleResult]:
     """Marker positions of samples ``index.samples[first:stop]``, fused over frames and cameras."""
-    detector = _detector(settings.detect)
+    detector = _detector(settings.detect, settings.dictionary)
     ids = settings.marker_ids
     wanted = frozenset(ids)
     rois = {}

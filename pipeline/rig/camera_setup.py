@@ -133,7 +133,9 @@ def load_scene(params: dict[str, Any]) -> Scene:
         return Scene(
             cube=CubeGeometry((side, side, side)),
             reference_markers=load_reference_markers(params),
-            dictionary=str(_get(cam, "dictionary")),
+            dictionary=str(
+                rig_table(params, "markers").get("dictionary", default("rig.markers", "dictionary"))
+            ),
             appearance=appearance,
         )
     except ValueError as e:

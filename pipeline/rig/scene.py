@@ -23,6 +23,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from pipeline.cameras.aruco import aruco_dictionary
 from pipeline.cameras.marker import MarkerPose
 from pipeline.config.keys import default
 from pipeline.rig.state import FingerState
@@ -35,7 +36,6 @@ __all__ = [
     "Scene",
     "marker_texture",
     "marker_mipmaps",
-    "aruco_dictionary",
     "aruco_detector",
     "border_ratio",
     "tube_mesh",
@@ -45,23 +45,10 @@ __all__ = [
 _RING = 20  # vertices per ring of the finger's tube surface
 _MAX_RINGS = 61  # stations beyond this are subsampled for rendering
 CELL_PX = 16  # texture pixels per ArUco cell
+DEFAULT_DICTIONARY = default("rig.markers", "dictionary")
 
 
-def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
-    """The predefined OpenCV ArUco dictionary called ``name`` (e.g. ``"DICT_4X4_50"``).
-
-    Raises:
-        ValueError: OpenCV has no such dictionary.
-    """
-    code = getattr(cv2.aruco, name, None)
-    if not name.startswith("DICT_") or not isinstance(code, int):
-        raise ValueError(
-            f"unknown ArUco dictionary {name!r}; use an OpenCV name such as 'DICT_4X4_50'"
-        )
-    return cv2.aruco.getPredefinedDictionary(code)
-
-
-def aruco_detector(dictionary: str = "DICT_4X4_50") -> cv2.aruco.ArucoDetector:
+def aruco_detector(dictionary: str = DEFAULT_DICTIONARY) -> cv2.aruco.ArucoDetector:
     """An ArUco detector with sub-pixel corner refinement sized to the marker cells.
 
     These settings put the corners of the virtual markers (including 8 mm markers with a
@@ -317,7 +304,7 @@ class Scene:
 
     cube: CubeGeometry = field(default_factory=CubeGeometry)
     reference_markers: tuple[MarkerPose, ...] = ()
-    dictionary: str = "DICT_4X4_50"
+    dictionary: str = DEFAULT_DICTIONARY
     appearance: Appearance = field(default_factory=Appearance)
     _state: FingerState | None = field(default=None, init=False, repr=False)
     _mesh: TubeMesh | None = field(default=None, init=False, repr=False)
