@@ -6,7 +6,12 @@ number (as the virtual cameras' do), so resumed and uninterrupted recordings mus
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -129,3 +134,23 @@ def tiny_rig(
             cam.set_finger_state(alpha)
 
     return Rig(board, cams, config, vb, solve=lambda alpha: alpha, show=show)
+
+
+def record_and_kill(script: str, out: Path, after: int, env: dict | None = None) -> int:
+    """Run a recording ``script`` in a subprocess, SIGKILL it once ``after`` samples are written.
+
+    Returns:
+        The samples the kill left in ``out``'s parts folder.
+    """
+    proc = subprocess.Popen([sys.executable, "-c", script], env=env)
+    parts = out.with_name(out.name + ".parts")
+    deadline = time.monotonic() + 120
+    while (
+        len(list(parts.glob("sample-*.mcap"))) < after
+        and time.monotonic() < deadline
+        and proc.poll() is None
+    ):
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    return len(list(parts.glob("sample-*.mcap")))

@@ -4,16 +4,12 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from recording_rig import tiny_params, tiny_rig
+from recording_rig import record_and_kill, tiny_params, tiny_rig
 
 from pipeline.config import load_params
 from pipeline.errors import BoardTimeoutError, MotorLimitError, RecordingError
@@ -154,7 +150,7 @@ def test_faults_on_the_line_still_give_the_complete_recording(params, reference,
 _KILL_SCRIPT = """
 import sys, time
 sys.path.insert(0, {tests!r})
-from recording_rig import tiny_params, tiny_rig
+from recording_rig import record_and_kill, tiny_params, tiny_rig
 from pipeline.config import load_params
 from pipeline.record import record
 from pipeline.record.plan import build_plan
@@ -181,18 +177,7 @@ def _kill_and_resume(params_file: Path, out: Path, plan: dict) -> tuple:
     """
     script = _KILL_SCRIPT.format(tests=str(TESTS), params=str(params_file), out=str(out), plan=plan)
     env = {**os.environ, "PYTHONPATH": str(TESTS.parent)}
-    proc = subprocess.Popen([sys.executable, "-c", script], env=env)
-    parts = out.with_name(out.name + ".parts")
-    deadline = time.monotonic() + 60
-    while (
-        len(list(parts.glob("sample-*.mcap"))) < 4
-        and time.monotonic() < deadline
-        and proc.poll() is None
-    ):
-        time.sleep(0.01)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    kept = len(list(parts.glob("sample-*.mcap")))
+    kept = record_and_kill(script, out, 4, env)
     assert 4 <= kept < 11 and not out.exists()
     p = tiny_params(load_params(params_file))
     p["record"].update(plan)

@@ -65,14 +65,17 @@ def test_grid_plan_config_records_no_plan_keys():
 @pytest.mark.parametrize(
     ("table", "message"),
     [
-        ({"plan": "latin"}, "[record] plan must be one of ['grid', 'sobol'], got 'latin'"),
+        (
+            {"plan": "latin"},
+            "[record] plan must be one of ['grid', 'sobol', 'adaptive'], got 'latin'",
+        ),
         (
             {"plan": "sobol"},
             '[record] budget must be a whole number >= 1 with plan = "sobol", got None',
         ),
         ({"plan": "sobol", "budget": 0}, "got 0"),
         ({"plan": "sobol", "budget": 12.5}, "got 12.5"),
-        ({"budget": 64}, '[record] budget is used by plan = "sobol" only'),
+        ({"budget": 64}, '[record] budget is used by plan = "sobol" or "adaptive" only'),
     ],
 )
 def test_bad_plan_settings_are_refused_naming_the_key(table, message):
@@ -91,5 +94,7 @@ def test_cli_refuses_an_unknown_plan_with_one_line(params_file, tmp_path, capsys
     out = tmp_path / "x.mcap"
     assert run(["--params", str(bad), "record", "--out", str(out), "--quiet"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["error: [record] plan = \"latin\": expected one of ['grid', 'sobol']"]
+    assert err == [
+        "error: [record] plan = \"latin\": expected one of ['grid', 'sobol', 'adaptive']"
+    ]
     assert not out.exists() and not out.with_name(out.name + ".parts").exists()

@@ -248,8 +248,11 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "grid": _k(int, "levels per motor", 19, low=0),
         "random": _k(int, "samples", 40, low=0),
         "plan_seed": _k(int, "", 0, low=0),
-        "plan": _k(str, "", "grid", choices=("grid", "sobol")),
-        "budget": _k(int, "samples", None, low=1),  # None: absent (plan = "sobol" needs it)
+        "plan": _k(str, "", "grid", choices=("grid", "sobol", "adaptive")),
+        "budget": _k(int, "samples", None, low=1),  # None: absent (sobol and adaptive need it)
+        # adaptive only; None: half the budget (rounded up)
+        "first_batch": _k(int, "samples", None, low=1),
+        "rounds": _k(int, "", 2, low=1),  # adaptive only: placements after the first batch
         "frames": _k(int, "per camera", 1, low=1),
         "settle_time": _k(float, "s", 0.2, **_NONNEG),
         "color_format": _k(str, "", "jpeg", choices=COLOR_FORMATS),

@@ -23,7 +23,12 @@ class RecordConfig:
         random: Uniform random validation samples after the design samples.
         plan_seed: Seed of the random samples and of the Sobol scramble.
         plan: How the design samples are chosen, one of :data:`~pipeline.record.plan.PLANS`.
-        budget: Design samples of a ``plan = "sobol"`` (>= 1); None (absent) for a grid.
+        budget: Design samples of a ``plan = "sobol"`` or ``"adaptive"`` (>= 1); None (absent)
+            for a grid.
+        first_batch: Space-filling samples an adaptive plan records before its first fit;
+            None: half the budget, rounded up. ``plan = "adaptive"`` only.
+        rounds: Placements of an adaptive plan after its first batch (each one extracts,
+            fits and places an equal share of the rest of the budget).
         frames: Frames captured per camera per sample.
         settle_time: Wait after the motors arrive, before the first frame [s].
         color_format: ``"jpeg"``, ``"png"`` or ``"raw"`` (RawImage rgb8).
@@ -39,6 +44,8 @@ class RecordConfig:
     plan_seed: int = default("record", "plan_seed")
     plan: str = default("record", "plan")
     budget: int | None = default("record", "budget")
+    first_batch: int | None = default("record", "first_batch")
+    rounds: int = default("record", "rounds")
     frames: int = default("record", "frames")
     settle_time: float = default("record", "settle_time")
     color_format: str = default("record", "color_format")
@@ -52,15 +59,29 @@ class RecordConfig:
         if self.plan not in PLANS:
             raise ConfigError(f"[record] plan must be one of {list(PLANS)}, got {self.plan!r}")
         budget_ok = isinstance(self.budget, int) and not isinstance(self.budget, bool)
-        if self.plan == "sobol" and not (budget_ok and self.budget >= 1):
+        if self.plan != "grid" and not (budget_ok and self.budget >= 1):
             raise ConfigError(
-                f'[record] budget must be a whole number >= 1 with plan = "sobol", got {self.budget!r}'
+                f'[record] budget must be a whole number >= 1 with plan = "{self.plan}", got {self.budget!r}'
             )
         if self.plan == "grid" and self.budget is not None:
             raise ConfigError(
-                f'[record] budget is used by plan = "sobol" only (a grid has grid^P samples); '
+                f'[record] budget is used by plan = "sobol" or "adaptive" only (a grid has grid^P samples); '
                 f'remove budget = {self.budget!r} or set plan = "sobol"'
             )
+        if self.plan != "adaptive" and self.first_batch is not None:
+            raise ConfigError(
+                f'[record] first_batch is used by plan = "adaptive" only; remove first_batch = '
+                f'{self.first_batch!r} or set plan = "adaptive"'
+            )
+        if self.plan == "adaptive":
+            first = self.first_batch_size
+            if first < 1 or first > self.budget:
+                raise ConfigError(
+                    f"[record] budget = {self.budget} is smaller than its first_batch = {first}: "
+                    "the first batch is part of the budget; raise budget or lower first_batch"
+                )
+            if self.rounds < 1:
+                raise ConfigError(f"[record] rounds must be >= 1, got {self.rounds}")
         if self.grid < 0 or self.random < 0 or self.grid + self.random == 0:
             raise ConfigError(
                 f"[record] grid and random must be >= 0 and not both 0, got {self.grid}, {self.random}"
@@ -81,6 +102,13 @@ class RecordConfig:
         object.__setattr__(self, "sweep_min", tuple(int(v) for v in self.sweep_min))
         object.__setattr__(self, "sweep_max", tuple(int(v) for v in self.sweep_max))
 
+    @property
+    def first_batch_size(self) -> int:
+        """Samples of an adaptive plan's first batch: ``first_batch``, or half the budget."""
+        if self.first_batch is not None:
+            return int(self.first_batch)
+        return -(-int(self.budget or 0) // 2)
+
     @classmethod
     def from_table(cls, table: dict[str, Any], **overrides: Any) -> RecordConfig:
         """Build from ``[record]``, with non-None ``overrides`` (CLI flags) taking precedence.
@@ -91,14 +119,21 @@ class RecordConfig:
         return from_table(cls, table, "record", **overrides)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready fields; a grid plan leaves ``plan`` and ``budget`` out.
+        """JSON-ready fields; a grid plan leaves ``plan`` and ``budget`` out, and only an
+        adaptive plan has ``first_batch`` and ``rounds``.
 
-        So a grid recording's manifest and metadata are those written before Sobol plans
-        existed: its bytes, and the resume of its unfinished segments, are unchanged.
+        So a grid (or Sobol) recording's manifest and metadata are those written before Sobol
+        (adaptive) plans existed: its bytes, and the resume of its unfinished segments, are
+        unchanged.
         """
-        grid = self.plan == "grid"
-        return {
+        left_out = {"first_batch", "rounds"} if self.plan != "adaptive" else set()
+        if self.plan == "grid":
+            left_out |= {"plan", "budget"}
+        out = {
             f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
             for f in fields(self)
-            if not (grid and f.name in ("plan", "budget"))
+            if f.name not in left_out
         }
+        if self.plan == "adaptive":
+            out["first_batch"] = self.first_batch_size
+        return out

@@ -1,15 +1,18 @@
 """The sampling plan: which motor positions a recording visits, in which order, and when.
 
-Two plans (``[record] plan``, :data:`PLANS`) choose the design samples (split ``"grid"``):
+Three plans (``[record] plan``, :data:`PLANS`) choose the design samples (split ``"grid"``):
 
 - ``"grid"``: a full grid of ``grid`` levels per motor across the sweep range (whole steps, ends
 included), visited in serpentine (boustrophedon) order so that consecutive samples differ by
 one level of one motor;
 - ``"sobol"``: the first ``budget`` points of a scrambled Sobol sequence
   (:class:`scipy.stats.qmc.Sobol`, seeded by the plan seed) over the same range, each mapped to
-  a whole step, visited in the sequence's order.
+  a whole step, visited in the sequence's order;
+- ``"adaptive"``: ``first_batch`` Sobol points as above, then the rest of the ``budget`` in
+  ``rounds`` placements, each computed from the camera data of the samples before it
+  (:func:`next_plan`, :mod:`pipeline.record.adaptive`): the plan grows while it is recorded.
 
-Both are followed by ``random`` validation samples drawn uniformly from the same range with a
+All are followed by ``random`` validation samples drawn uniformly from the same range with a
 seeded generator (the same ones for either plan) and marked ``split = "random"``.
 
 :func:`schedule` turns a plan into simulation-clock times from the trapezoidal motion model,
@@ -21,7 +24,9 @@ from __future__ import annotations
 
 import hashlib
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.stats import qmc
@@ -30,10 +35,16 @@ from pipeline.config.keys import choices
 from pipeline.errors import ConfigError, MotorLimitError
 from pipeline.rig.board.motion import move_duration
 
+if TYPE_CHECKING:
+    from pipeline.models.fit import FitData
+
 __all__ = [
     "PLANS",
     "Plan",
     "build_plan",
+    "next_plan",
+    "random_points",
+    "round_sizes",
     "serpentine",
     "sobol_points",
     "Schedule",
@@ -53,11 +64,12 @@ class Plan:
     Attributes:
         alpha: Motor positions [steps], int64, shape (S, P).
         split: ``"grid"`` or ``"random"`` per sample, length S.
-        grid: Levels per motor of the grid part (0 for a Sobol plan).
+        grid: Levels per motor of the grid part (0 for a Sobol or adaptive plan).
         random: Number of random samples (the last ones).
         seed: Seed of the random part (and of the Sobol scramble).
         kind: How the design samples were chosen, one of :data:`PLANS`.
-        budget: Design samples of a Sobol plan; None for a grid.
+        budget: Design samples of a Sobol or adaptive plan; None for a grid.
+        first_batch: Samples of an adaptive plan's first batch; None for the others.
     """
 
     alpha: np.ndarray
@@ -67,6 +79,7 @@ class Plan:
     seed: int
     kind: str = "grid"
     budget: int | None = None
+    first_batch: int | None = None
 
     def __post_init__(self) -> None:
         a = np.asarray(self.alpha, dtype=np.int64)
@@ -89,6 +102,24 @@ class Plan:
     def motors(self) -> int:
         """Number of motors P."""
         return int(self.alpha.shape[1])
+
+    @property
+    def design(self) -> int:
+        """Number of design samples (split ``"grid"``) so far."""
+        return len(self) - self.random
+
+    def extended(self, alpha: np.ndarray, split: str) -> Plan:
+        """This plan with the samples ``alpha`` [steps], shape (n, P), of one split appended."""
+        return Plan(
+            np.concatenate([self.alpha, np.asarray(alpha, np.int64).reshape(-1, self.motors)]),
+            self.split + (split,) * len(alpha),
+            self.grid,
+            self.random + (len(alpha) if split == "random" else 0),
+            self.seed,
+            self.kind,
+            self.budget,
+            self.first_batch,
+        )
 
     def sha256(self) -> str:
         """Hash of the positions and splits (identifies the plan)."""
@@ -169,6 +200,7 @@ def build_plan(
     seed: int,
     kind: str = "grid",
     budget: int | None = None,
+    first_batch: int | None = None,
 ) -> Plan:
     """The design-plus-random plan over ``[sweep_min, sweep_max]``.
 
@@ -179,11 +211,14 @@ def build_plan(
         random: Uniform random samples appended after the design samples.
         seed: Seed of the random samples and of the Sobol scramble.
         kind: ``"grid"`` or ``"sobol"`` (:data:`PLANS`).
-        budget: Sobol points (>= 1); Sobol plans only.
+        budget: Sobol points (>= 1) of a Sobol plan; the design samples of an adaptive one.
+        first_batch: Sobol points of an adaptive plan's first batch; adaptive plans only,
+            which return that batch alone (:func:`next_plan` grows it).
 
     Raises:
-        ConfigError: No samples, an unknown kind, a Sobol plan without a budget >= 1, or a
-            sweep range with min > max.
+        ConfigError: No samples, an unknown kind, a Sobol or adaptive plan without a budget
+            >= 1, an adaptive first batch outside 1..budget or too small to cross-validate, or
+            a sweep range with min > max.
     """
     lo = np.asarray(sweep_min, dtype=np.int64)
     hi = np.asarray(sweep_max, dtype=np.int64)
@@ -194,6 +229,22 @@ def build_plan(
     if kind not in PLANS:
         raise ConfigError(f"[record] plan must be one of {list(PLANS)}, got {kind!r}")
     parts, split = [], []
+    if kind == "adaptive":
+        from pipeline.record.adaptive import FOLDS, min_first_batch
+
+        need = min_first_batch(lo.size)
+        if budget is None or first_batch is None or not 1 <= first_batch <= budget:
+            raise ConfigError(
+                f"[record] budget = {budget} is smaller than its first_batch = {first_batch}: "
+                "the first batch is part of the budget; raise budget or lower first_batch"
+            )
+        if first_batch < need or random < 0:
+            raise ConfigError(
+                f"an adaptive plan on {lo.size} motors needs [record] first_batch >= {need} "
+                f"(its {FOLDS}-fold cross-validation) and random >= 0; got {first_batch}, {random}"
+            )
+        alpha = sobol_points(lo, hi, first_batch, seed)
+        return Plan(alpha, ("grid",) * first_batch, 0, 0, seed, kind, budget, first_batch)
     if kind == "sobol":
         if budget is None or budget < 1 or random < 0:
             raise ConfigError(
@@ -218,8 +269,7 @@ def build_plan(
         parts.append(g)
         split += ["grid"] * len(g)
     if random:
-        rng = np.random.default_rng([seed, 0x5A3D])  # own stream: independent of the rig's seeds
-        parts.append(rng.integers(lo, hi + 1, size=(random, lo.size), dtype=np.int64))
+        parts.append(random_points(lo, hi, random, seed))
         split += ["random"] * random
     return Plan(
         np.concatenate(parts),
@@ -230,6 +280,59 @@ def build_plan(
         kind,
         budget if kind == "sobol" else None,
     )
+
+
+def random_points(lo: np.ndarray, hi: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """The ``n`` uniform random validation samples of every plan of ``seed`` [steps], (n, P)."""
+    rng = np.random.default_rng([seed, 0x5A3D])  # own stream: independent of the rig's seeds
+    return rng.integers(lo, hi + 1, size=(n, lo.size), dtype=np.int64)
+
+
+def round_sizes(budget: int, first_batch: int, rounds: int) -> tuple[int, ...]:
+    """Samples each placement of an adaptive plan adds: the rest of the budget, shared evenly.
+
+    Earlier rounds take the remainder, one sample each; rounds beyond the rest add nothing.
+    """
+    rest = budget - first_batch
+    r = min(rounds, rest)
+    return tuple(rest // r + (i < rest % r) for i in range(r)) if r > 0 else ()
+
+
+def next_plan(
+    plan: Plan,
+    sweep_min: np.ndarray,
+    sweep_max: np.ndarray,
+    random: int,
+    rounds: int,
+    design_data: Callable[[int], FitData],
+) -> Plan | None:
+    """The adaptive plan grown by one step, once every sample of ``plan`` is recorded.
+
+    A step is the next placement (:func:`pipeline.record.adaptive.place`) while design samples
+    remain in the budget, then the ``random`` validation samples; None when the plan is
+    complete (and always for a grid or Sobol plan, which are complete from the start).
+
+    Args:
+        plan: The plan so far, recorded.
+        sweep_min: Lowest position per motor [steps], shape (P,).
+        sweep_max: Highest position per motor [steps], shape (P,).
+        random: Validation samples after the design samples.
+        rounds: ``[record] rounds``.
+        design_data: The camera data (extracted shapes) of the first n samples, given n.
+    """
+    if plan.kind != "adaptive" or plan.random:
+        return None
+    lo, hi = np.asarray(sweep_min, np.int64), np.asarray(sweep_max, np.int64)
+    budget, first = int(plan.budget or 0), int(plan.first_batch or 0)
+    sizes = round_sizes(budget, first, rounds)
+    if plan.design < budget:
+        from pipeline.record.adaptive import place
+
+        r = [first + sum(sizes[:i]) for i in range(len(sizes))].index(plan.design)
+
+        points = place(design_data(plan.design), lo, hi, sizes[r], plan.seed, r + 1)
+        return plan.extended(points, "grid")
+    return plan.extended(random_points(lo, hi, random, plan.seed), "random") if random else None
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from pipeline.config import default, params_hash, section
 from pipeline.errors import OutputError, RecordingError, SoftIKError
 from pipeline.outputs import claim, os_error_line
 from pipeline.record.config import RecordConfig
-from pipeline.record.plan import Plan, Schedule, build_plan, schedule
+from pipeline.record.plan import Plan, Schedule, build_plan, next_plan, schedule
 from pipeline.record.rig import Rig, board_config, check_rig_config, open_rig, refuse_playback
 from pipeline.record.segments import Parts, merge
 from pipeline.recording import layout
@@ -207,8 +207,12 @@ def record(
     board = check_rig_config(eff)
     lo = np.array(cfg.sweep_min) if cfg.sweep_min else board.min_steps
     hi = np.array(cfg.sweep_max) if cfg.sweep_max else board.max_steps
-    plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed, cfg.plan, cfg.budget)
+    adaptive = cfg.plan == "adaptive"
+    first = cfg.first_batch_size if adaptive else None
+    plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed, cfg.plan, cfg.budget, first)
     plan.check_limits(board.min_steps, board.max_steps)
+    if adaptive:  # what decides the placements is part of what the recording depends on
+        eff["extract"] = copy.deepcopy(params.get("extract", {}))
     n_cams = camera_count(eff)
     content_params = copy.deepcopy(eff)
     content_params.setdefault("serial", {})["baud"] = board.baud  # the protocol's when not given
@@ -232,13 +236,14 @@ def record(
         "cameras": n_cams,
         "seed": seed,
         "plan": {
-            "samples": len(plan),
+            "samples": len(plan) + (cfg.budget - len(plan) + cfg.random if adaptive else 0),
             "grid": plan.grid,
-            "random": plan.random,
+            "random": cfg.random,
             "plan_seed": plan.seed,
             "motors": plan.motors,
-            "sha256": plan.sha256(),
+            "sha256": plan.sha256(),  # adaptive: of the first batch, the part known beforehand
             **({"kind": plan.kind, "budget": plan.budget} if plan.kind != "grid" else {}),
+            **({"first_batch": first, "rounds": cfg.rounds} if adaptive else {}),
         },
     }
     manifest["spec_sha256"] = params_hash(manifest)
@@ -246,7 +251,7 @@ def record(
     def result(recorded: int, resumed: int, up_to_date: bool, retried: int = 0) -> RecordResult:
         return RecordResult(
             out,
-            len(plan),
+            manifest["plan"]["samples"],
             recorded,
             resumed,
             up_to_date,
@@ -256,8 +261,25 @@ def record(
         )
 
     with claim(out, "record", needs=_MERGE_SPACE):
+        grow = (
+            (lambda p, data: next_plan(p, lo, hi, cfg.random, cfg.rounds, data))
+            if adaptive
+            else None
+        )
         return _record(
-            out, plan, manifest, cfg, eff, seed, force, quiet, faults, rig_factory, result
+            out,
+            plan,
+            manifest,
+            cfg,
+            eff,
+            seed,
+            force,
+            quiet,
+            faults,
+            rig_factory,
+            result,
+            grow,
+            params,
         )
 
 
@@ -273,8 +295,10 @@ def _record(
     faults: Faults | None,
     rig_factory: Callable[..., Rig],
     result: Callable[..., RecordResult],
+    grow: Callable[[Plan, Callable[[int], Any]], Plan | None] | None = None,
+    params: dict[str, Any] | None = None,
 ) -> RecordResult:
-    """:func:`record` while holding ``out``."""
+    """:func:`record` while holding ``out``; ``grow`` extends an adaptive plan once recorded."""
     parts = Parts(out)
     if out.exists() and not force:
         if read_spec_hash(out) == manifest["spec_sha256"]:
@@ -289,24 +313,38 @@ def _record(
     if force and parts.manifest() != json.loads(canonical_json(manifest)):
         parts.remove()  # an unfinished recording of these parameters resumes, even with --force
     done = parts.open(manifest)
-    todo = [k for k in range(len(plan)) if k not in done]
+    samples = manifest["plan"]["samples"]
     channels = manifest_channels(manifest)
-    retried = 0
+    retried, recorded = 0, 0
     with progress_bar(quiet) as bar:
         try:
             rig_desc = _load_rig_description(parts)
-            if todo:
-                advance = bar.task("recording", len(plan), done=len(done))
-                rig = rig_factory(eff, seed=seed, faults=faults)
-                try:
-                    rig_desc = _check_rig(parts, rig.description(), rig_desc)
-                    clock = _Clock(_timeline(plan, cfg, eff), rig.virtual)
+            advance = (
+                bar.task("recording", samples, done=len(done)) if len(done) < samples else None
+            )
+            rig: Rig | None = None
+            try:
+                while plan is not None:
+                    todo = [k for k in range(len(plan)) if k not in done]
+                    if todo and rig is None:
+                        rig = rig_factory(eff, seed=seed, faults=faults)
+                        rig_desc = _check_rig(parts, rig.description(), rig_desc)
+                    if todo:
+                        clock = _Clock(_timeline(plan, cfg, eff), rig.virtual)
                     for k in todo:
                         parts.write(k, channels, _sample_messages(rig, plan, k, cfg, clock))
+                        done.add(k)
+                        recorded += 1
                         advance()
-                finally:
+                    final, plan = (
+                        plan,
+                        _grown(plan, grow, parts, channels, manifest, rig_desc, params, done),
+                    )
+            finally:
+                if rig is not None:
                     retried = rig.board.retried
                     rig.close()
+            plan = final
             if rig_desc is None:
                 raise RecordingError(
                     f"{parts.folder} has every sample but no rig.json; pass --force to record again"
@@ -316,7 +354,9 @@ def _record(
                 parts,
                 len(plan),
                 channels,
-                _metadata(manifest, rig_desc),
+                _metadata(
+                    {**manifest, "plan": {**manifest["plan"], "sha256": plan.sha256()}}, rig_desc
+                ),
                 cfg.chunk_size,
                 lambda k: merged(),
             )
@@ -325,7 +365,7 @@ def _record(
             parts.close()
             if isinstance(e, RecordingError):
                 raise
-            hint = f"{kept} of {len(plan)} samples are kept in {parts.folder}; run the same command again to resume"
+            hint = f"{kept} of {samples} samples are kept in {parts.folder}; run the same command again to resume"
             if isinstance(e, KeyboardInterrupt):
                 raise KeyboardInterrupt(hint) from e
             if isinstance(e, OSError):
@@ -334,7 +374,41 @@ def _record(
                 ) from e
             raise type(e)(f"{e} [{hint}]") from e
     parts.remove()
-    return result(len(todo), len(done), False, retried)
+    return result(recorded, len(done) - recorded, False, retried)
+
+
+def _grown(
+    plan: Plan,
+    grow: Callable[[Plan, Callable[[int], Any]], Plan | None] | None,
+    parts: Parts,
+    channels: list[tuple[str, str, str, str, bytes]],
+    manifest: dict[str, Any],
+    rig_desc: dict[str, Any] | None,
+    params: dict[str, Any] | None,
+    done: set[int],
+) -> Plan | None:
+    """The plan's next step (None: complete), checked against segments already recorded for it.
+
+    Raises:
+        RecordingError: A resumed segment was recorded at other positions than the plan now
+            places there (the segments come from another placement).
+    """
+    if grow is None:
+        return None
+    from pipeline.record.design import design_data, recorded_alpha
+
+    metadata = _metadata(manifest, rig_desc or {})
+    nxt = grow(plan, lambda n: design_data(parts, n, channels, metadata, params or {}))
+    if nxt is None:
+        return None
+    for k in range(len(plan), len(nxt)):
+        if k in done and not np.array_equal(recorded_alpha(parts, k, channels), nxt.alpha[k]):
+            raise RecordingError(
+                f"{parts.path(k)} was recorded at {recorded_alpha(parts, k, channels).tolist()} steps, "
+                f"but the adaptive plan places sample {k} at {nxt.alpha[k].tolist()}; "
+                "pass --force to record it anew"
+            )
+    return nxt
 
 
 def _load_rig_description(parts: Parts) -> dict[str, Any] | None:

@@ -88,6 +88,7 @@ class Parts:
             )
         torn = [
             *self.folder.glob(".sample-*.tmp"),
+            *self.folder.glob(".design.*.tmp"),  # an adaptive plan's interim merge and table
             *self.out.parent.glob(f".{self.out.name}.*.tmp"),
         ]
         for tmp in torn:
@@ -118,8 +119,12 @@ def merge(
     metadata: dict[str, dict[str, str]],
     chunk_size: int,
     progress: Callable[[int], None] | None = None,
+    into: Path | None = None,
 ) -> None:
-    """Merge segments 0..samples-1 into ``parts.out``, atomically.
+    """Merge segments 0..samples-1 into ``parts.out`` (read-only after), atomically.
+
+    ``into`` writes the merge there instead and leaves it writable: an interim recording of
+    the samples so far (an adaptive plan extracts it, :mod:`pipeline.record.design`).
 
     Raises:
         RecordingError: A segment is missing or damaged (a damaged one is deleted, so the next
@@ -143,11 +148,15 @@ def merge(
                 progress(k)
 
     try:
-        with atomic_path(parts.out) as tmp, open(tmp, "wb") as fh:
-            write_mcap(fh, channels, stream(), metadata, compressed=True, chunk_size=chunk_size)
+        with atomic_path(into or parts.out) as tmp, open(tmp, "wb") as fh:
+            write_mcap(
+                fh, channels, stream(), metadata, compressed=into is None, chunk_size=chunk_size
+            )
     except RecordingError as e:
         raise RecordingError(
             f"{e}; it was removed: run the same command again to record it anew"
         ) from e
+    if into is not None:
+        return
     with contextlib.suppress(OSError):
         os.chmod(parts.out, 0o444)  # raw recordings are immutable
