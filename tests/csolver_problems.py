@@ -67,7 +67,9 @@ def goal_sets(ik: IKBundle, seed: int = 0) -> dict[str, list[tuple[np.ndarray, n
     offset; ``tip_nan``: only the tip, the rest NaN; ``tip_weights``: the same by zero
     weights over finite junk; ``nan``: 6 masks of left-out coordinates; ``weighted``: 6
     positive weightings; ``border``: the model's own shape at points on faces shared by two
-    regions (a tie between them, or nearly).
+    regions (a tie between them, or nearly); ``few``: 8 masks keeping only P or P + 1
+    coordinates, with 0.1, 1 or 10 mm of noise (the worst-conditioned goals: a mask can leave
+    the region Jacobian a condition number of 10⁴ to 10⁷).
     """
     rng = np.random.default_rng(seed)
     m, p = ik.model, ik.n_motors
@@ -105,4 +107,10 @@ def goal_sets(ik: IKBundle, seed: int = 0) -> dict[str, list[tuple[np.ndarray, n
         a[k % p] = lo[r, k % p] if k < p else hi[r, k % p]
         border.append(m.predict(a, region=int(r)))
     sets["border"] = [(np.array(border), None)]
+    sets["few"] = []
+    for _ in range(8):
+        keep = rng.permutation(n) < p + rng.integers(0, 2)
+        g = shapes(30, float(rng.choice([1e-4, 1e-3, 1e-2])))
+        g[:, ~keep] = np.nan
+        sets["few"].append((g, None))
     return sets

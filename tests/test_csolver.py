@@ -14,7 +14,7 @@ from pipeline.errors import CSolverError, IKError
 from pipeline.export import export_bundle
 from pipeline.models.fit import FitConfig, fit_model
 from pipeline.runtime import IKBundle, IKStatus
-from pipeline.runtime.ccode.generate import HEADER, SOURCE, c_solver_source
+from pipeline.runtime.ccode.generate import HEADER, SOURCE, c_solver_source, solver_tables
 from pipeline.runtime.ccode.library import CSolver, build_library, find_compiler
 from tests.csolver_problems import CONFIGS, goal_sets, make_bundles
 
@@ -29,10 +29,48 @@ FLOAT_SHAPE_ULP = 1e-7
 δ of FLOAT_SHAPE_ULP [m] per coordinate (8 float ulps of a 0.2 m coordinate; the goal's own
 rounding to float is half an ulp) can change ½‖e‖²: ‖e‖‖δ‖ + ½‖δ‖². The relative bound
 governs from residuals of about 1 mm."""
-FLOAT_COND_MAX = 300.0
-"""The float build is compared on goals whose winning region's weighted Jacobian has at most
-this condition number: the float normal equations square it, and rounding the tables to float
-alone moves a worse-conditioned optimum by more than 0.05 steps."""
+FLOAT_ALPHA = 0.05
+"""The float build's α is within this [steps] of the double build's, plus the sensitivity
+bound of :func:`_float_sensitivity` (below 0.05 steps on all but the worst-conditioned goals)."""
+UNIT_ROUNDOFF = 2.0**-24
+"""Unit roundoff of IEEE single precision."""
+
+
+def _float_sensitivity(tables, goals, weights, alpha, region):
+    """First-order bound [steps] on how far the least-squares optimum moves under single precision.
+
+    For each goal: the region's least squares on the motors strictly inside its box at the
+    double optimum α, min ‖A x + b‖ with A the weighted counted rows of J_r on the free motors
+    (m × n), x the free motors' steps from the anchor and b the residual with them at the
+    anchor. Householder QR in precision u is backward stable with a relative error
+    ε = m n u in each column of A and in b (Higham, Accuracy and Stability of Numerical
+    Algorithms, 2nd ed., Thm 19.4), and such a perturbation moves x by at most
+    ε (‖b‖ + ‖A‖‖x‖) / σ_min + ε ‖A‖ ‖r‖ / σ_min² to first order (Wedin; Golub and Van Loan,
+    Matrix Computations, 4th ed., 5.3.7), r the optimal residual. Returns shape (B,); 0 where
+    every motor is at a bound.
+    """
+    out = np.zeros(len(goals))
+    for i, g in enumerate(goals):
+        r = int(region[i])
+        free = (alpha[i] > tables.lo[r]) & (alpha[i] < tables.hi[r])
+        if not free.any():
+            continue
+        w = np.where(np.isnan(g), 0.0, 1.0 if weights is None else weights)
+        rows = w > 0
+        sw = np.sqrt(w[rows])[:, None]
+        offset = (tables.d[r] + tables.ref - np.nan_to_num(g))[rows]  # (m,) [m]
+        y = alpha[i] - tables.anchor[r]  # (P,) [steps]
+        jr = sw * tables.J[r][rows]  # (m, P)
+        a = jr[:, free]
+        resid = jr @ y + sw[:, 0] * offset
+        b = jr @ np.where(free, 0.0, y) + sw[:, 0] * offset
+        sv = np.linalg.svd(a, compute_uv=False)
+        eps = a.size * UNIT_ROUNDOFF
+        x = np.linalg.norm(y[free])
+        out[i] = eps * (
+            (np.linalg.norm(b) + sv[0] * x) / sv[-1] + sv[0] * np.linalg.norm(resid) / sv[-1] ** 2
+        )
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -82,6 +120,8 @@ def test_c_solver_answers_as_the_numpy_runtime(solvers, name):
     boxes = ik.model.partition.boxes
     total = 0
     for kind, batches in goal_sets(ik).items():
+        if kind == "few":  # numpy's normal equations are not exact there: the next test
+            continue
         for g, w in batches:
             ref = ik.solve_batch(g, w)
             alpha, obj, region, res, codes = c.solve_batch(g, _weights_rows(g, w))
@@ -108,28 +148,67 @@ def test_c_solver_answers_as_the_numpy_runtime(solvers, name):
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))
+def test_c_solver_is_exact_on_ill_conditioned_goals(solvers, name):
+    """On goals of P or P + 1 coordinates the C optimum is scipy's BVLS optimum in its region, and never worse than numpy's."""
+    from scipy.optimize import lsq_linear
+
+    ik, c, _ = solvers[name]
+    J, off = ik._solver.J, ik._solver.c
+    boxes = ik.model.partition.boxes
+    worst = 0.0
+    for g, w in goal_sets(ik)["few"]:
+        ref = ik.solve_batch(g, w)
+        alpha, obj, region, _, codes = c.solve_batch(g, w)
+        assert np.all(codes >= 0)
+        assert np.all(obj <= ref.objective + OBJ_REL * np.maximum(ref.objective, OBJ_FLOOR))
+        for i in range(len(g)):
+            r, rows = int(region[i]), ~np.isnan(g[i])
+            box = (boxes[r, :, 0], boxes[r, :, 1])
+            bvls = lsq_linear(J[r][rows], (g[i] - off[r])[rows], box, method="bvls", tol=1e-15)
+            e = J[r][rows] @ bvls.x + off[r][rows] - g[i][rows]
+            assert abs(obj[i] - 0.5 * e @ e) <= OBJ_REL * max(obj[i], OBJ_FLOOR)
+            worst = max(worst, float(np.abs(alpha[i] - bvls.x).max()))
+    assert worst <= 1e-6
+
+
+def _at_bounds(alpha, lo, hi):
+    """Which motors sit exactly on a bound of their region's box (the solvers write bounds exactly)."""
+    return (alpha == lo) | (alpha == hi)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
 def test_float_build_agrees_with_the_double_build(solvers, name):
-    """The float build's α is within 0.05 steps and its objective within 1e-4 of the double build's."""
+    """On every goal the float objective is within 1e-4 of the double's and the float α 1e-4-optimal in the double model; α is within 0.05 steps plus the sensitivity bound but where it lies on another face."""
     ik, c, cf = solvers[name]
-    J = ik._solver.J
-    compared = 0
+    tables = solver_tables(ik.model)
+    lo32, hi32 = (np.float32(b) for b in (tables.lo, tables.hi))
+    compared, sensitive, other_faces = 0, 0, 0
     for kind, batches in goal_sets(ik).items():
         for g, w in batches:
             wr = _weights_rows(g, w)
             alpha, obj, region, _, codes = c.solve_batch(g, wr)
             af, of, rf, _, cfcodes = cf.solve_batch(g, wr)
             assert np.all(cfcodes >= 0), kind
-            seen = ~np.isnan(g) & ((wr > 0) if wr is not None else True)
-            weight = np.sqrt(np.where(seen, 1.0 if wr is None else wr, 0.0))  # (B, N)
-            cond = np.linalg.cond(weight[:, :, None] * J[region])
-            well = cond <= FLOAT_COND_MAX
-            compared += int(well.sum())
             delta = np.sqrt(g.shape[1]) * FLOAT_SHAPE_ULP
             tol = FLOAT_OBJ_REL * obj + np.sqrt(2.0 * obj) * delta + 0.5 * delta**2
-            assert np.all(np.abs(of - obj)[well] <= tol[well]), kind
-            same = well & (rf == region)
-            assert np.all(np.abs(af - alpha)[same] <= 0.05), kind
-    assert compared >= 1500
+            assert np.all(np.abs(of - obj) <= tol), kind
+            # the float α, clipped to the double boxes, in the double model: near-optimal
+            inside = np.clip(af.astype(np.float64), tables.lo[rf], tables.hi[rf])
+            again = np.array(
+                [_objective_in(ik, a, int(r), x, w) for a, r, x in zip(inside, rf, g, strict=True)]
+            )
+            assert np.all(again - obj <= tol), kind
+            same = np.flatnonzero(rf == region)
+            bound = FLOAT_ALPHA + _float_sensitivity(tables, g[same], w, alpha[same], region[same])
+            near = np.abs(af - alpha)[same].max(axis=1) <= bound
+            # beyond the bound only where the float optimum lies on another face of the box
+            fixed = _at_bounds(alpha[same], tables.lo[region[same]], tables.hi[region[same]])
+            face = np.all(fixed == _at_bounds(af[same], lo32[rf[same]], hi32[rf[same]]), axis=1)
+            assert np.all(near | ~face), kind
+            compared += len(same)
+            sensitive += int(np.sum(bound > 2 * FLOAT_ALPHA))
+            other_faces += int(np.sum(~near))
+    assert compared >= 2000 and sensitive <= 0.02 * compared and other_faces <= 0.01 * compared
 
 
 def _one(c: CSolver, goal, weights=None, alpha_out=True):

@@ -3,14 +3,16 @@
 :func:`c_solver_source` reads a bundle's arrays (the ``.npz`` of ``softik export``, through
 :func:`~pipeline.runtime._npz.read_npz` and :class:`~pipeline.runtime.model.LocalPolyModel`)
 and fills the templates ``softik_ik.h.in`` and ``softik_ik.c.in`` beside this module: each
-region's affine model s = J_r α + c_r [m] (α in steps), its box, and the partition's lookup
-tables (the split tree or the grid edges) become ``const`` arrays. The solver itself (branch
-and bound over regions, the P = 2 closed form, face enumeration for any P) is described at
-the top of ``softik_ik.c.in``.
+region's affine model, stored about an anchor as s = J_r (α − a_r) + d_r + s_ref [m] (α in
+steps; :class:`SolverTables`), its box, and the partition's lookup tables (the split tree or
+the grid edges) become ``const`` arrays. The solver itself (branch and bound over regions,
+least squares by Householder QR, the P = 2 closed form, face enumeration for any P) is
+described at the top of ``softik_ik.c.in``.
 
 Reals are printed with ``repr``, the shortest decimal that reads back as the same double, so
-the double build holds the bundle's numbers bit for bit. Only first-order bundles on box
-partitions (``grid``, ``tree``) are exact as linear box QPs; others are refused with a
+the double build holds the bundle's Jacobians and boxes bit for bit, and the offsets d_r to
+the rounding of one double subtraction. Only first-order bundles on box partitions (``grid``,
+``tree``) are exact as linear box QPs; others are refused with a
 :class:`~pipeline.errors.CSolverError`. The two files carry one ``SOFTIK_SOURCE_ID``, and the
 ``.c`` refuses to compile with a header of another export.
 
@@ -31,7 +33,15 @@ from pipeline.errors import BundleError, CSolverError
 from pipeline.runtime._npz import read_npz
 from pipeline.runtime.model import LocalPolyModel
 
-__all__ = ["HEADER", "SOURCE", "MAX_MOTORS", "CSource", "c_solver_source"]
+__all__ = [
+    "HEADER",
+    "SOURCE",
+    "MAX_MOTORS",
+    "CSource",
+    "SolverTables",
+    "c_solver_source",
+    "solver_tables",
+]
 
 HEADER = "softik_ik.h"
 SOURCE = "softik_ik.c"
@@ -110,20 +120,65 @@ def _partition_tables(model: LocalPolyModel) -> str:
     )
 
 
-def _unit_tables(J: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+@dataclass(frozen=True, eq=False)
+class SolverTables:
+    """The model as the C solver stores it: s_r(α) = J_r (α − a_r) + d_r + s_ref.
+
+    Stored about an anchor and a reference shape so that the numbers the solver's arithmetic
+    meets are small (see the top of ``softik_ik.c.in``). The anchors and the reference shape
+    are floats (float32 values), so the single-precision build holds them exactly too.
+
+    Attributes:
+        J: Region Jacobians [m/step], shape (R, N, P) (the bundle's).
+        anchor: a_r, each box's centre rounded to float32 [steps], shape (R, P).
+        d: d_r = J_r a_r + c_r − s_ref [m], shape (R, N), computed in double.
+        ref: s_ref, the mean of the anchors' shapes rounded to float32 [m], shape (N,).
+        lo: Lower corners of the boxes [steps], shape (R, P).
+        hi: Upper corners [steps], shape (R, P).
+    """
+
+    J: np.ndarray
+    anchor: np.ndarray
+    d: np.ndarray
+    ref: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @classmethod
+    def of(cls, J: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> SolverTables:
+        """From the affine terms s = J_r α + c_r [m] (α in steps) and the boxes [steps]."""
+        anchor = (0.5 * (lo + hi)).astype(np.float32).astype(np.float64)  # (R, P)
+        centre = np.einsum("rnp,rp->rn", J, anchor) + c  # (R, N)
+        ref = centre.mean(axis=0).astype(np.float32).astype(np.float64)  # (N,)
+        return cls(J, anchor, centre - ref, ref, lo, hi)
+
+    def rounded(self) -> SolverTables:
+        """The tables of the single-precision build: every number rounded to float32."""
+        f = [
+            np.asarray(a, dtype=np.float32).astype(np.float64)
+            for a in (self.J, self.anchor, self.d, self.ref, self.lo, self.hi)
+        ]
+        return SolverTables(*f)
+
+    def affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """(J_r (R, N, P) [m/step], c_r (R, N) [m]) with s = J_r α + c_r, in double."""
+        c = self.d + self.ref - np.einsum("rnp,rp->rn", self.J, self.anchor)
+        return self.J, c
+
+
+def _unit_tables(t: SolverTables) -> tuple[np.ndarray, np.ndarray, bool]:
     """Tables of the unit-weight lower bounds (see ``softik_unit_bounds_`` in the template).
 
     Returns:
-        Rows Q_rᵀ then c_r, shape (R, P + 1, N); Q_rᵀc_r then |c_r|², shape (R, P + 1); and
-        whether every J_r has full column rank (else the bounds are left out).
+        Q_rᵀ, shape (R, P, N); Q_rᵀd_r then |d_r|², shape (R, P + 1); and whether every J_r
+        has full column rank (else the bounds are left out).
     """
-    r, n, p = J.shape
-    q, tri = np.linalg.qr(J)  # (R, N, P), (R, P, P)
+    r, n, p = t.J.shape
+    q, tri = np.linalg.qr(t.J)  # (R, N, P), (R, P, P)
     diag = np.abs(np.diagonal(tri, axis1=1, axis2=2))  # (R, P)
     full_rank = bool(n >= p and np.all(diag > 1e-10 * diag.max(axis=1, keepdims=True)))
-    rows = np.concatenate([np.swapaxes(q, 1, 2), c[:, None, :]], axis=1)  # (R, P + 1, N)
-    d = np.concatenate([np.einsum("rnp,rn->rp", q, c), (c * c).sum(axis=1)[:, None]], axis=1)
-    return rows, d, full_rank
+    d = np.concatenate([np.einsum("rnp,rn->rp", q, t.d), (t.d * t.d).sum(axis=1)[:, None]], 1)
+    return np.swapaxes(q, 1, 2), d, full_rank
 
 
 def _check_exportable(model: LocalPolyModel, path: object) -> None:
@@ -146,6 +201,13 @@ def _check_exportable(model: LocalPolyModel, path: object) -> None:
         raise CSolverError(f"{path}: {model.n_regions} regions do not fit 16-bit region tables")
 
 
+def solver_tables(model: LocalPolyModel) -> SolverTables:
+    """The tables the C solver of a first-order box model stores (see :class:`SolverTables`)."""
+    J, c = model.first_order_terms()  # (R, N, P) [m/step], (R, N) [m]
+    boxes = model.partition.boxes
+    return SolverTables.of(J, c, boxes[..., 0], boxes[..., 1])
+
+
 def c_solver_source(bundle: str | os.PathLike[str]) -> CSource:
     """Generate the C solver of an IK bundle.
 
@@ -165,11 +227,10 @@ def c_solver_source(bundle: str | os.PathLike[str]) -> CSource:
         raise BundleError(f"{path}: not an IK bundle; create one with softik export")
     model = LocalPolyModel.from_arrays(arrays, manifest["model"])
     _check_exportable(model, path)
-    J, c = model.first_order_terms()  # (R, N, P) [m/step], (R, N) [m]
-    lo, hi = model.partition.boxes[..., 0], model.partition.boxes[..., 1]
-    r, n, p = J.shape
+    tables = solver_tables(model)
+    r, n, p = tables.J.shape
     markers = [int(m) for m in model.marker_ids]
-    unit_q, unit_d, full_rank = _unit_tables(J, c)
+    unit_q, unit_d, full_rank = _unit_tables(tables)
     fields = {
         "BUNDLE_NAME": path.name,
         "BUNDLE_SHA256": sha256_file(path),
@@ -184,10 +245,12 @@ def c_solver_source(bundle: str | os.PathLike[str]) -> CSource:
         "UPPER": ", ".join(_real(v) for v in model.upper),
         "TOLERANCE_MM": _real(float(manifest.get("reach_tolerance_mm", 1.0))),
         "FACES": str(3**p),
-        "J": _array(J),
-        "C": _array(c),
-        "LO": _array(lo),
-        "HI": _array(hi),
+        "J": _array(tables.J),
+        "ANCHOR": _array(tables.anchor),
+        "D": _array(tables.d),
+        "REF": _array(tables.ref),
+        "LO": _array(tables.lo),
+        "HI": _array(tables.hi),
         "PARTITION_TABLES": _partition_tables(model),
         "UNIT_RANK": "1" if full_rank else "0",
         "UNIT_Q": _array(unit_q),
