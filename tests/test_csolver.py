@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import shutil
 import subprocess
 import threading
 
@@ -253,6 +254,28 @@ def test_bad_inputs_return_their_documented_codes(solvers):
     assert _one(c, good, alpha_out=False)[0] == -4
 
 
+def test_batch_solves_each_row_as_a_single_call_and_counts_bad_rows(solvers):
+    """softik_ik_solve_batch gives each row softik_ik_solve's answer and code, returns the bad rows' count, and takes NULL outputs."""
+    ik, c, _ = solvers["p3_tree"]
+    goals = goal_sets(ik, seed=9)["weighted"][0][0][:12].copy()
+    weights = np.ones_like(goals)
+    goals[3, 0], weights[5, 2], weights[7] = np.inf, -1.0, 0.0  # codes -1, -2, -3
+    alpha, obj, region, res, codes = c.solve_batch(goals, weights)
+    expected = [_one(c, g, w)[0] for g, w in zip(goals, weights, strict=True)]
+    assert codes.tolist() == expected and sorted(set(expected) - {0, 1}) == [-3, -2, -1]
+    for i in np.flatnonzero(codes >= 0):
+        code, a, o, r = _one(c, goals[i], weights[i])
+        assert np.array_equal(alpha[i], a) and obj[i] == o and region[i] == r
+    bad = codes < 0
+    assert np.all(np.isnan(alpha[bad])) and np.all(region[bad] == -1)
+    g = np.ascontiguousarray(goals)
+    w = np.ascontiguousarray(weights)
+    a = np.empty((len(g), c.n_motors))
+    assert c.batch(len(g), g.ctypes.data, w.ctypes.data, a.ctypes.data, *[None] * 4) == 3
+    assert np.array_equal(a[~bad], alpha[~bad])
+    assert c.batch(0, None, None, None, None, None, None, None) == 0
+
+
 def test_a_nan_goal_entry_is_left_out_like_a_zero_weight(solvers):
     """A NaN entry gives the same answer as weight 0 on a finite value there."""
     ik, c, _ = solvers["p3_tree"]
@@ -311,6 +334,30 @@ def test_generated_code_compiles_warning_free_as_c99_and_cpp(bundles, tmp_path, 
     assert out.returncode == 0, out.stderr
     run = subprocess.run([str(tmp_path / "main")], capture_output=True, text=True, check=False)
     assert run.returncode == 0 and run.stdout.split()[0] in ("0", "1")
+
+
+def test_float_build_needs_no_double_arithmetic_on_a_single_precision_fpu(bundles, tmp_path):
+    """Built for a Cortex-M4F (make boards' toolchain), the float solver calls no soft-double routine and no double libm."""
+    cc = shutil.which("arm-none-eabi-gcc")
+    if cc is None:
+        pytest.skip("arm-none-eabi-gcc not installed (make board-toolchains)")
+    src = c_solver_source(bundles["finger_tree46"])
+    (tmp_path / HEADER).write_text(src.header)
+    (tmp_path / SOURCE).write_text(src.source)
+    m4f = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
+    flags = ["-std=c99", "-Os", "-Wall", "-Wextra", "-Werror", "-pedantic", "--specs=nano.specs"]
+    out = _compile([cc, *flags, *m4f, "-DSOFTIK_REAL=float", "-c", SOURCE, "-o", "m4f.o"], tmp_path)
+    assert out.returncode == 0, out.stderr
+    nm = subprocess.run(
+        ["arm-none-eabi-nm", "-u", "m4f.o"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    undefined = set(nm.stdout.split()) - {"U"}
+    assert "sqrtf" in undefined
+    assert not {u for u in undefined if u.startswith("__aeabi_d") or u in ("sqrt", "fabs")}
 
 
 def test_a_header_of_another_export_does_not_compile(bundles, tmp_path):

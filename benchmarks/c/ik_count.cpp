@@ -16,6 +16,7 @@ struct Counted {
     Counted &operator*=(Counted o) { ++n_mul; v *= o.v; return *this; }
     Counted &operator/=(Counted o) { ++n_div; v /= o.v; return *this; }
     Counted operator-() const { return Counted(-v); }
+    explicit operator float() const { return float(v); }  // the float build's sqrtf branch (not taken)
 };
 static Counted operator+(Counted a, Counted b) { ++n_add; return Counted(a.v + b.v); }
 static Counted operator-(Counted a, Counted b) { ++n_add; return Counted(a.v - b.v); }
@@ -25,6 +26,7 @@ static bool operator<(Counted a, Counted b) { ++n_cmp; return a.v < b.v; }
 static bool operator>(Counted a, Counted b) { ++n_cmp; return a.v > b.v; }
 static bool operator<=(Counted a, Counted b) { ++n_cmp; return a.v <= b.v; }
 static bool operator>=(Counted a, Counted b) { ++n_cmp; return a.v >= b.v; }
+static bool operator==(Counted a, Counted b) { ++n_cmp; return a.v == b.v; }
 static Counted sqrt(Counted a) { ++n_sqrt; return Counted(std::sqrt(a.v)); }
 static bool isinf(Counted a) { ++n_cmp; return std::isinf(a.v); }
 static bool isnan(Counted a) { ++n_cmp; return std::isnan(a.v); }

@@ -207,17 +207,18 @@ class CSolver:
         Returns:
             alpha (B, P) [steps], objective (B,) [m²], region (B,), residual per marker
             (B, M) [mm] and the C return code per goal (B,); reals of the library's type
-            (float32 for a float build).
+            (float32 for a float build). A goal with a negative code keeps NaN outputs and
+            region -1.
         """
         g = np.ascontiguousarray(goals, dtype=self.dtype)
         w = None if weights is None else np.ascontiguousarray(weights, dtype=self.dtype)
         if g.ndim != 2 or g.shape[1] != self.n_shape or (w is not None and w.shape != g.shape):
             raise CSolverError(f"goals and weights must have shape (B, {self.n_shape})")
         b = g.shape[0]
-        alpha = np.empty((b, self.n_motors), dtype=self.dtype)
-        obj = np.empty(b, dtype=self.dtype)
-        region = np.empty(b, dtype=np.intc)
-        res = np.empty((b, self.n_markers), dtype=self.dtype)
+        alpha = np.full((b, self.n_motors), np.nan, dtype=self.dtype)  # rows of bad goals stay
+        obj = np.full(b, np.nan, dtype=self.dtype)  # NaN and region -1: C writes nothing there
+        region = np.full(b, -1, dtype=np.intc)
+        res = np.full((b, self.n_markers), np.nan, dtype=self.dtype)
         codes = np.empty(b, dtype=np.intc)
         self.batch(
             b, _ptr(g), _ptr(w), _ptr(alpha), _ptr(obj), _ptr(region), _ptr(res), _ptr(codes)
