@@ -22,6 +22,7 @@ OUTPUTS := $(RAW) data/shapes/default.parquet models/default.model.npz reports/d
 .PHONY: help all test bench lint clean clean-venv finger validate
 
 include firmware/avr.mk
+include firmware/boards.mk
 
 help: ## Show this list of targets
 	@grep -hE '^[a-zA-Z_./-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | awk -F'\t' '{printf "  \033[36m%-14s\033[0m %s\n", $$1, $$2}'
