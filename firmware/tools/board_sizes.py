@@ -133,7 +133,7 @@ def _run(argv: list[str], cwd: Path) -> str:
     proc = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         lines = proc.stderr.strip().splitlines() or ["no message"]
-        said = [ln for ln in lines if "overflow" in ln or "will not fit" in ln]
+        said = [ln for ln in lines if "overflowed" in ln or "will not fit" in ln]
         first = next(iter(said + [ln for ln in lines if "error" in ln]), lines[-1])
         raise RuntimeError(first.split(": ", 1)[-1] if "ld" in first else first)
     return proc.stdout
