@@ -360,6 +360,81 @@ def test_float_build_needs_no_double_arithmetic_on_a_single_precision_fpu(bundle
     assert not {u for u in undefined if u.startswith("__aeabi_d") or u in ("sqrt", "fabs")}
 
 
+def test_the_object_needs_only_libm_and_keeps_no_mutable_state(bundles, tmp_path):
+    """Compiled, softik_ik.c calls nothing but libm's sqrt/sqrtf and defines no writable data, in double and float."""
+    src = c_solver_source(bundles["p3_tree"])
+    (tmp_path / HEADER).write_text(src.header)
+    (tmp_path / SOURCE).write_text(src.source)
+    for real in ([], ["-DSOFTIK_REAL=float"]):
+        out = _compile(
+            [*find_compiler(), "-std=c99", "-O2", *real, "-c", SOURCE, "-o", "s.o"], tmp_path
+        )
+        assert out.returncode == 0, out.stderr
+        nm = subprocess.run(["nm", "s.o"], cwd=tmp_path, capture_output=True, text=True, check=True)
+        rows = [line.split() for line in nm.stdout.splitlines()]
+        undefined = {r[1] for r in rows if r[0] == "U"}
+        assert undefined <= {"sqrt", "sqrtf"} and undefined
+        assert not [r for r in rows if len(r) == 3 and r[1] in "BbDdCGgSs"]  # no .data/.bss
+        assert {r[2] for r in rows if len(r) == 3 and r[1] == "T"} == {
+            "softik_ik_solve",
+            "softik_ik_predict",
+            "softik_ik_solve_batch",
+        }
+
+
+@pytest.mark.parametrize("p", [1, 4])
+def test_c_solver_answers_as_numpy_for_one_and_four_motors(tmp_path, cache, p):
+    """With P = 1 (tree) and P = 4 (grid, face enumeration) the C solver gives numpy's objectives and, where unique, its α."""
+    from pipeline.models.fit import FitData
+    from tests.problems import finger_shape
+
+    rng = np.random.default_rng(p)
+    alpha = rng.uniform(0.0, 1000.0, (1500, p))
+    shapes = finger_shape(alpha, p)
+    data = FitData(alpha, shapes, shapes[0], np.zeros(p), np.full(p, 1000.0), np.arange(3))
+    cfg = (
+        FitConfig(order=1, partition="tree", regions=5)
+        if p == 1
+        else FitConfig(order=1, partition="grid", grid_shape=(2, 1, 2, 2))
+    )
+    fit_model(data, cfg).save(tmp_path / "m.model.npz", {"fit": cfg.to_json()})
+    export_bundle(tmp_path / "m.model.npz", tmp_path / "m.npz")
+    ik, c = (
+        IKBundle.load(tmp_path / "m.npz"),
+        CSolver.for_source(c_solver_source(tmp_path / "m.npz")),
+    )
+    goals = ik.predict(rng.uniform(-100.0, 1100.0, (300, p))) + rng.normal(
+        scale=2e-3, size=(300, 9)
+    )
+    goals[:100, :6] = np.nan  # tip only
+    ref = ik.solve_batch(goals)
+    a, obj, region, _, codes = c.solve_batch(goals)
+    assert np.all(codes >= 0)
+    assert np.all(np.abs(obj - ref.objective) <= OBJ_REL * np.maximum(ref.objective, OBJ_FLOOR))
+    same = region == ref.region
+    full = np.arange(300) >= 100  # a tip goal leaves P = 4 under-determined: any optimum will do
+    assert same.mean() > 0.9 and np.all(np.abs(a - ref.alpha)[same & full] <= 1e-6)
+    for i in range(300):  # C's α gives C's objective in numpy's model of C's region
+        again = _objective_in(ik, a[i], int(region[i]), goals[i], None)
+        assert abs(again - obj[i]) <= OBJ_REL * max(obj[i], OBJ_FLOOR)
+
+
+def test_c_export_refuses_more_than_eight_motors(tmp_path):
+    """A nine-motor bundle is refused in one line naming the limit."""
+    from pipeline.models.fit import FitData
+
+    rng = np.random.default_rng(0)
+    alpha = rng.uniform(0.0, 100.0, (200, 9))
+    shapes = np.tile(alpha[:, :1] * 1e-4, (1, 9)) + alpha @ rng.normal(size=(9, 9)) * 1e-5
+    data = FitData(alpha, shapes, shapes[0], np.zeros(9), np.full(9, 100.0), np.arange(3))
+    cfg = FitConfig(order=1, partition="tree", regions=2)
+    fit_model(data, cfg).save(tmp_path / "m.model.npz", {"fit": cfg.to_json()})
+    export_bundle(tmp_path / "m.model.npz", tmp_path / "m.npz")
+    with pytest.raises(CSolverError, match="1 to 8 motors; this bundle has 9") as info:
+        c_solver_source(tmp_path / "m.npz")
+    assert "\n" not in str(info.value)
+
+
 def test_a_header_of_another_export_does_not_compile(bundles, tmp_path):
     """softik_ik.c refuses to compile beside the softik_ik.h of another bundle."""
     a, b = c_solver_source(bundles["finger_tree46"]), c_solver_source(bundles["finger_grid"])
@@ -463,6 +538,9 @@ def test_export_cli_writes_the_c_solver_once_and_never_over_foreign_files(
     header, source = (folder / HEADER).read_text(), (folder / SOURCE).read_text()
     assert header == c_solver_source(tmp_path / "b.npz").header
     assert "#define SOFTIK_R 46" in header and "#define SOFTIK_P 2" in header
+    for doc in ("motor positions alpha in steps", "goals in metres", "Shape-vector order"):
+        assert doc in header  # the header documents units and the shape-vector order
+    assert 'extern "C" {' in header
     assert _export_c(params_file, model, tmp_path / "b.npz", folder) == 0
     assert "is up to date" in capsys.readouterr().out.splitlines()[-1]
     (folder / HEADER).write_text("/* my own header */\n")
