@@ -31,9 +31,10 @@ QUICK = "--quick" in sys.argv
 
 def _truth_bundle(params: dict, root: Path) -> tuple[Path, Path]:
     """A 40-region first-order bundle on a noise-free simulator grid, in ``root``."""
+    from pipeline.config.fit import config_from_params
     from pipeline.evaluate.truth_table import grid_commands, truth_table
     from pipeline.export import export_bundle
-    from pipeline.models.artifact import config_from_params, fit_file
+    from pipeline.models.artifact import fit_file
     from pipeline.rig import load_finger
     from pipeline.table import write_table
 

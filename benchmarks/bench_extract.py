@@ -26,8 +26,8 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from pipeline.config import load_params  # noqa: E402
+from pipeline.config.extract import recorded_params  # noqa: E402
 from pipeline.extract.cli_support import run_from_params  # noqa: E402
-from pipeline.extract.config import recorded_params  # noqa: E402
 from pipeline.recording.index import index_recording  # noqa: E402
 from pipeline.table import read_table  # noqa: E402
 

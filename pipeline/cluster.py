@@ -34,20 +34,16 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 from urllib.parse import urlsplit
 
-from pipeline.config import check_keys, keys_of
 from pipeline.config.keys import default
 from pipeline.errors import ClusterError, ConfigError, SoftIKError
 
-__all__ = ["COMPUTE_KEYS", "INSTALL_HINT", "ClusterConfig", "cluster_from_params", "map_on_cluster"]
+__all__ = ["INSTALL_HINT", "ClusterConfig", "map_on_cluster"]
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 INSTALL_HINT = "pip install 'softik[cluster]'"
 SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
-COMPUTE_KEYS = keys_of("compute")
-"""The keys of ``[compute]``: the local pool's ``workers`` (:mod:`pipeline.compute`) and the
-cluster's."""
 
 
 @dataclass(frozen=True)
@@ -82,36 +78,6 @@ class ClusterConfig:
                 "[compute] retries must be >= 0 and connect_timeout, worker_wait > 0 [s]; "
                 f"got {self.retries}, {self.connect_timeout_s}, {self.worker_wait_s}"
             )
-
-
-def cluster_from_params(
-    compute: dict[str, Any], scheduler: str | None = None
-) -> ClusterConfig | None:
-    """The cluster of ``[compute]`` (``scheduler``, ``retries``, ``connect_timeout``,
-    ``worker_wait``), with ``scheduler`` (the ``--scheduler`` flag) taking precedence; None
-    when neither names a scheduler, i.e. run locally.
-
-    Every reader of ``[compute]`` calls this, so it checks the whole table, ``workers`` too.
-
-    Raises:
-        ConfigError: An unknown key in ``[compute]``, or a bad address or value.
-    """
-    check_keys(compute, COMPUTE_KEYS, "compute")
-    address = (
-        scheduler
-        if scheduler is not None
-        else str(compute.get("scheduler", default("compute", "scheduler")))
-    )
-    if not address.strip():
-        return None
-    return ClusterConfig(
-        address=address.strip(),
-        retries=int(compute.get("retries", default("compute", "retries"))),
-        connect_timeout_s=float(
-            compute.get("connect_timeout", default("compute", "connect_timeout"))
-        ),
-        worker_wait_s=float(compute.get("worker_wait", default("compute", "worker_wait"))),
-    )
 
 
 def _distributed() -> Any:

@@ -26,14 +26,14 @@ from pathlib import Path
 from typing import Any
 
 from pipeline._io import sha256_file
-from pipeline.config import check_keys, keys_of, params_hash
+from pipeline.config import params_hash
+from pipeline.config.export import ExportConfig, export_config
 from pipeline.errors import BundleError, ConfigError
 from pipeline.outputs import claim
 from pipeline.runtime._npz import read_npz, write_npz
 from pipeline.runtime.bundle import (
     BUNDLE_SCHEMA,
     BUNDLE_SCHEMA_VERSION,
-    DEFAULT_TOLERANCE_MM,
     IKBundle,
 )
 from pipeline.runtime.model import LocalPolyModel
@@ -45,8 +45,6 @@ __all__ = [
     "export_bundle",
     "read_selection",
 ]
-
-_EXPORT_KEYS = keys_of("export")
 
 
 @dataclass(frozen=True)
@@ -132,7 +130,8 @@ def _model_source(
 ) -> tuple[Path, dict[str, Any], dict[str, Any]]:
     """The model file to export, the source's provenance, and the validation figures."""
     if source.suffix == ".json":
-        from pipeline.models.artifact import config_from_params, fit_file
+        from pipeline.config.fit import config_from_params
+        from pipeline.models.artifact import fit_file
 
         sel = read_selection(source)
         if not sel["table"].is_file():
@@ -177,21 +176,16 @@ def export_bundle(
         ConfigError: Bad ``selected.json`` or unknown ``[export]`` keys.
     """
     source, out = Path(source), Path(out)
-    export_params = dict(export_params or {})
-    check_keys(export_params, _EXPORT_KEYS, "export")
-    tolerance = float(export_params.get("reach_tolerance_mm", DEFAULT_TOLERANCE_MM))
-    if not tolerance > 0:
-        raise ConfigError(f"[export] reach_tolerance_mm must be > 0; got {tolerance}")
+    config = export_config(export_params)
     with claim(out, "export"):
-        return _export(source, out, export_params, dict(fit_params or {}), tolerance)
+        return _export(source, out, config, dict(fit_params or {}))
 
 
 def _export(
     source: Path,
     out: Path,
-    export_params: dict[str, Any],
+    config: ExportConfig,
     fit_params: dict[str, Any],
-    tolerance: float,
 ) -> ExportResult:
     """:func:`export_bundle` while holding ``out``."""
     model_path, source_prov, validation = _model_source(source, out, fit_params)
@@ -206,8 +200,8 @@ def _export(
         "fit": model_manifest.get("fit"),
         "fit_params": model_manifest.get("params"),
         "fit_params_sha256": model_manifest.get("params_sha256"),
-        "export_params": export_params,
-        "export_params_sha256": params_hash(export_params),
+        "export_params": config.params,
+        "export_params_sha256": params_hash(config.params),
         "train_rms_mm": model_manifest.get("train_rms_mm"),
         "region_samples": model_manifest.get("region_samples"),
         "validation": validation,
@@ -223,7 +217,7 @@ def _export(
         "order": fields["order"],
         "regions": fields["regions"],
         "normalisation": fields["normalisation"],
-        "reach_tolerance_mm": tolerance,
+        "reach_tolerance_mm": config.reach_tolerance_mm,
         "provenance": provenance,
     }
     if out.is_file():

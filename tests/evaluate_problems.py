@@ -18,9 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.config import load_params
+from pipeline.config.fit import config_from_params
 from pipeline.evaluate.truth_table import grid_commands, truth_table
 from pipeline.export import export_bundle
-from pipeline.models.artifact import config_from_params, fit_file
+from pipeline.models.artifact import fit_file
 from pipeline.rig import VirtualFinger, load_finger
 from pipeline.table import write_table
 

@@ -15,8 +15,8 @@ import pytest
 from pipeline.cameras.aruco import ARUCO_DICTIONARIES, aruco_dictionary
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.config.extract import settings_from_params
 from pipeline.errors import ConfigError
-from pipeline.extract.config import settings_from_params
 from pipeline.extract.detect import MarkerDetector
 from pipeline.rig.camera_setup import load_cameras
 from tests.conftest import REPO

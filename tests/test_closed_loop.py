@@ -9,6 +9,7 @@ import pytest
 from evaluate_problems import small_rig
 
 from pipeline.cli import run
+from pipeline.config.fit import config_from_params
 from pipeline.errors import BundleError, ConfigError
 from pipeline.evaluate import (
     EvaluateConfig,
@@ -21,7 +22,7 @@ from pipeline.evaluate import (
 )
 from pipeline.evaluate.truth_table import truth_table
 from pipeline.export import export_bundle
-from pipeline.models.artifact import config_from_params, fit_file
+from pipeline.models.artifact import fit_file
 from pipeline.runtime import IKBundle
 from pipeline.table import make_table, read_table, write_table
 

@@ -20,8 +20,9 @@ from extract_recording import write_recording
 from extract_scenes import default_lens, finger_markers, render, to_camera, wall_scene
 
 from pipeline.cli import run
-from pipeline.cluster import ClusterConfig, cluster_from_params
+from pipeline.cluster import ClusterConfig
 from pipeline.compute import map_tasks
+from pipeline.config.compute import cluster_from_params
 from pipeline.errors import ClusterError, ConfigError, RecordingError
 from pipeline.extract.stage import _run_batch, run_extract
 from pipeline.extract.tasks import Settings, markers_task, register_task

@@ -22,7 +22,7 @@ def test_extract_depends_on_the_camera_interface_not_the_simulator(params_file):
         "import importlib, json, sys\n"
         f"for m in {modules + ['pipeline.cli.extract']!r}: importlib.import_module(m)\n"
         "from pipeline.config import load_params\n"
-        "from pipeline.extract.config import settings_from_params\n"
+        "from pipeline.config.extract import settings_from_params\n"
         f"settings_from_params(load_params({str(params_file)!r}))\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )

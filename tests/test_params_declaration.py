@@ -176,7 +176,7 @@ def test_a_bool_is_not_a_number_and_a_number_is_not_a_bool():
 def test_the_declared_choices_are_the_ones_the_code_accepts():
     """The choices of a name are the constants the readers check against (one list each)."""
     from pipeline.cameras.camera import DISTORTION_MODELS
-    from pipeline.extract.config import MODES
+    from pipeline.config.extract import MODES
     from pipeline.models.fit import BORROW, PARTITIONS
     from pipeline.recording.layout import COLOR_FORMATS, DEPTH_FORMATS
     from pipeline.rig.board.config import BACKENDS, PROTOCOLS

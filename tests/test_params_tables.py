@@ -18,21 +18,21 @@ import pytest
 
 from pipeline.cameras.reference_markers import load_reference_markers
 from pipeline.cli import run
-from pipeline.cluster import cluster_from_params
 from pipeline.config import TABLES, check_keys, from_table, load_params
+from pipeline.config.compute import cluster_from_params
+from pipeline.config.extract import settings_from_params
+from pipeline.config.fit import config_from_params
+from pipeline.config.validate import validate_config
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import ConfigError, SoftIKError
 from pipeline.evaluate.config import evaluate_config
 from pipeline.export import export_bundle
-from pipeline.extract.config import settings_from_params
-from pipeline.models.artifact import config_from_params
 from pipeline.models.fit import FitConfig
 from pipeline.record.config import RecordConfig
 from pipeline.record.rig import board_config
 from pipeline.rig.camera_setup import load_cameras, load_noise, load_scene
 from pipeline.rig.instance import gap_from_params
 from pipeline.rig.spec import solver_from_params, spec_from_params
-from pipeline.validate import validate_config
 
 KEY, TABLE = "misspelt_key", "misspelt_table"
 

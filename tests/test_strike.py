@@ -126,8 +126,9 @@ def test_strike_cli_reports_the_success_rate(rig, tmp_path, capsys):
 
 def test_strike_refuses_other_robots_and_bad_params(rig, tmp_path):
     """A bundle of another robot, or an unknown [demo.strike] key, is refused before anything moves."""
+    from pipeline.config.fit import config_from_params
     from pipeline.export import export_bundle
-    from pipeline.models.artifact import config_from_params, fit_file
+    from pipeline.models.artifact import fit_file
     from pipeline.table import make_table, read_table, write_table
 
     table = read_table(rig.table)

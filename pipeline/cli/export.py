@@ -32,12 +32,11 @@ def export(
     ] = None,
 ) -> None:
     """Write the self-contained IK bundle a controller loads ([export] in params.toml)."""
-    from pipeline.config import section
     from pipeline.export import export_bundle
     from pipeline.runtime.ccode.write import write_c_solver
 
     p = _common.params()
-    result = export_bundle(model, out, section(p, "export"), p.get("fit", {}))
+    result = export_bundle(model, out, p.get("export", {}), p.get("fit", {}))
     what = f"{result.partition}, {result.regions} regions, order {result.order}, {result.size_bytes / 1024:.1f} KiB"
     _common.echo_outcome(out, result.up_to_date, what, f"wrote {out}: {what}")
     if c_dir is not None:

@@ -55,10 +55,10 @@ def fit(
     ] = "samples",
 ) -> None:
     """Fit local polynomial models over a partition of the motor box ([fit] in params.toml)."""
-    from pipeline.config import section
-    from pipeline.models.artifact import config_from_params, fit_file
+    from pipeline.config.fit import config_from_params
+    from pipeline.models.artifact import fit_file
 
-    fit_params = section(_common.params(), "fit")
+    fit_params = _common.params().get("fit", {})
     count, shape = parse_regions(regions)
     config = config_from_params(
         fit_params, order=order, partition=partition, regions=count, grid_shape=shape, target=target

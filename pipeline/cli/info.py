@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from pipeline.cli import _common, app
-from pipeline.config import params_hash, section
+from pipeline.config import params_hash, shown_table
 
 
 @app.command("params")
@@ -19,6 +19,6 @@ def show_params(
 ) -> None:
     """Print the parameters (as JSON) and their hash, as a stage would record them."""
     p = _common.params()
-    chosen = section(p, table) if table else p
+    chosen = shown_table(p, table)
     typer.echo(json.dumps(chosen, indent=2, sort_keys=True))
     typer.echo(f"sha256: {params_hash(chosen)}", err=True)

@@ -51,16 +51,16 @@ def validate(
     quiet: _common.Quiet = False,
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
-    from pipeline.cluster import cluster_from_params
-    from pipeline.config import default, section
-    from pipeline.models.artifact import config_from_params
+    from pipeline.config.compute import compute_config
+    from pipeline.config.fit import config_from_params
+    from pipeline.config.validate import validate_config
     from pipeline.table import read_metadata
-    from pipeline.validate import validate_config, validate_file
+    from pipeline.validate import validate_file
 
     p = _common.params()
     config, selection = validate_config(
-        section(p, "validate"),
-        config_from_params(section(p, "fit")),
+        p.get("validate", {}),
+        config_from_params(p.get("fit", {})),
         folds=folds,
         orders=tuple(_common.parse_ints(orders, "--orders")) if orders else None,
         partitions=tuple(s.strip() for s in partition.split(",") if s.strip())
@@ -71,8 +71,8 @@ def validate(
     )
     selection.allowed(config.orders)  # fails here, before the progress bar
     read_metadata(table)  # a missing or foreign table fails here, before the progress bar
-    workers = int(section(p, "compute").get("workers", default("compute", "workers")))
-    cluster = cluster_from_params(section(p, "compute"), scheduler)
+    compute = compute_config(p, scheduler)
+    workers, cluster = compute.workers, compute.cluster
     from pipeline._progress import progress_bar
 
     where = "" if cluster is None else f" on {cluster.address}"

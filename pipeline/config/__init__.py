@@ -20,6 +20,7 @@ from pipeline.config.tables import (
     params_hash,
     rig_table,
     section,
+    shown_table,
 )
 
 __all__ = [
@@ -38,5 +39,6 @@ __all__ = [
     "params_hash",
     "rig_table",
     "section",
+    "shown_table",
     "tables_of",
 ]

@@ -40,6 +40,7 @@ __all__ = [
     "load_params",
     "section",
     "params_hash",
+    "shown_table",
     "RIG_TABLES",
     "rig_table",
 ]
@@ -99,6 +100,15 @@ def section(params: dict[str, Any], dotted: str) -> dict[str, Any]:
             f"params.toml entry {dotted!r} must be a table, not {type(node).__name__}"
         )
     return node
+
+
+def shown_table(params: dict[str, Any], dotted: str | None) -> dict[str, Any]:
+    """The table ``dotted`` of ``params`` as a stage records it (all of them for None).
+
+    Raises:
+        ConfigError: The table is missing.
+    """
+    return section(params, dotted) if dotted else params
 
 
 def params_hash(obj: Any) -> str:

@@ -31,7 +31,7 @@ def register_cameras(frames: Sequence[Sequence[RGBDFrame]], params: dict[str, An
     Raises:
         CameraError: A camera sees too few reference markers.
     """
-    from pipeline.extract.config import settings_from_params
+    from pipeline.config.extract import settings_from_params
     from pipeline.extract.detect import MarkerDetector
     from pipeline.extract.registration import ReferenceViews, register_camera
 

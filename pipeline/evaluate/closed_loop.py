@@ -155,7 +155,7 @@ class ClosedLoop:
 
 def global_model(table: ShapeTable, order: int, fit_params: dict[str, Any]) -> IKBundle:
     """A single polynomial of ``order`` over the whole motor box, fitted on ``table``, as a solver."""
-    from pipeline.models.artifact import config_from_params
+    from pipeline.config.fit import config_from_params
     from pipeline.models.fit import FitData, fit_model
 
     config = config_from_params(

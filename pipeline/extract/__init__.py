@@ -19,7 +19,6 @@ _EXPORTS = {
     "Settings": "pipeline.extract.tasks",
     "index_recording": "pipeline.recording.index",
     "iter_samples": "pipeline.recording.reader",
-    "settings_from_params": "pipeline.extract.config",
 }
 
 __all__ = sorted(_EXPORTS)

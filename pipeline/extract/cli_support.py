@@ -8,8 +8,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pipeline.config import default
-from pipeline.extract.config import settings_from_params
+from pipeline.config.compute import compute_config
+from pipeline.config.extract import settings_from_params
 from pipeline.extract.stage import ExtractSummary, run_extract
 from pipeline.recording.index import index_recording
 
@@ -29,19 +29,14 @@ def run_from_params(
     """Run the stage with settings from ``params`` (``mode``, ``workers`` and ``scheduler``
     override them; a scheduler, from here or ``[compute] scheduler``, runs it on that Dask
     cluster)."""
-    from pipeline.cluster import cluster_from_params
-
     params = dict(params)
     if mode is not None:
         params["extract"] = {**params.get("extract", {}), "mode": mode}
     index = index_recording(recording)
     mode_, batch, settings, record = settings_from_params(params, index)
-    n_workers = (
-        int(params.get("compute", {}).get("workers", default("compute", "workers")))
-        if workers is None
-        else workers
-    )
-    cluster = cluster_from_params(params.get("compute", {}), scheduler)
+    compute = compute_config(params, scheduler)
+    n_workers = compute.workers if workers is None else workers
+    cluster = compute.cluster
 
     def go(progress: Callable[[int, int], None] | None = None) -> ExtractSummary:
         return run_extract(

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from pipeline._io import sha256_file
-from pipeline.config import check_keys, keys_of, params_hash
+from pipeline.config import params_hash
 from pipeline.errors import BundleError
 from pipeline.models.fit import FitConfig, FitData, fit_model
 from pipeline.outputs import claim
@@ -24,9 +24,7 @@ from pipeline.runtime._npz import read_npz
 from pipeline.runtime.model import LocalPolyModel
 from pipeline.table import read_table
 
-__all__ = ["FitResult", "config_from_params", "fit_file", "fit_provenance"]
-
-_FIT_KEYS = keys_of("fit")
+__all__ = ["FitResult", "fit_file", "fit_provenance"]
 
 
 @dataclass(frozen=True)
@@ -46,12 +44,6 @@ class FitResult:
     regions: int
     order: int
     train_rms_mm: float
-
-
-def config_from_params(fit_params: dict[str, Any], **choice: Any) -> FitConfig:
-    """A :class:`FitConfig` from the ``[fit]`` params table and the command-line choice."""
-    check_keys(fit_params, _FIT_KEYS, "fit")
-    return FitConfig(**{**{k: fit_params[k] for k in _FIT_KEYS if k in fit_params}, **choice})
 
 
 def fit_provenance(

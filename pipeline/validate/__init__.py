@@ -2,11 +2,10 @@
 
 See :mod:`pipeline.validate.study` (the study), :mod:`pipeline.validate.summary` (selection
 and crossover), :mod:`pipeline.validate.report` and :mod:`pipeline.validate.figure` (outputs),
-:mod:`pipeline.validate.config` (the ``[validate]`` table) and :mod:`pipeline.validate.run`
-(the whole stage, idempotent).
+:mod:`pipeline.validate.run` (the whole stage, idempotent); the ``[validate]`` table is read
+by :mod:`pipeline.config.validate`.
 """
 
-from pipeline.validate.config import VALIDATE_KEYS, validate_config
 from pipeline.validate.run import ValidateResult, validate_file
 from pipeline.validate.study import (
     CV_COLUMNS,
@@ -25,11 +24,9 @@ __all__ = [
     "StudyConfig",
     "StudyResult",
     "Summary",
-    "VALIDATE_KEYS",
     "ValidateResult",
     "fold_of",
     "run_study",
     "summarise",
-    "validate_config",
     "validate_file",
 ]

@@ -1,4 +1,5 @@
-"""Extraction settings from ``params.toml`` and the rig description stored in the recording.
+"""``[extract]``: extraction settings from ``params.toml`` and the rig description stored in
+the recording, parsed once into an :class:`ExtractConfig`.
 
 The ``[extract]`` tables give the algorithm settings. What the rig *is* (the robot's marker
 ids and printed size, the reference markers' cube-frame poses) comes from the parameters the
@@ -11,11 +12,11 @@ from __future__ import annotations
 
 import json
 import tomllib
-from typing import Any
+from typing import Any, NamedTuple
 
 from pipeline.cameras.reference_markers import load_reference_markers
-from pipeline.config import check_keys, default, from_table, keys_of, rig_table, section
-from pipeline.config.keys import choices
+from pipeline.config.keys import choices, default, keys_of
+from pipeline.config.tables import check_keys, from_table, rig_table, section
 from pipeline.errors import ConfigError
 from pipeline.extract.body import Body
 from pipeline.extract.centerline import CenterlineConfig
@@ -26,7 +27,14 @@ from pipeline.extract.registration import RegistrationConfig
 from pipeline.extract.tasks import Settings
 from pipeline.recording.index import RecordingIndex
 
-__all__ = ["EXTRACT_KEYS", "EXTRACT_TABLES", "MODES", "recorded_params", "settings_from_params"]
+__all__ = [
+    "EXTRACT_KEYS",
+    "EXTRACT_TABLES",
+    "MODES",
+    "ExtractConfig",
+    "recorded_params",
+    "settings_from_params",
+]
 
 MODES = choices("extract", "mode")
 
@@ -41,6 +49,23 @@ EXTRACT_TABLES: dict[str, type] = {
 }
 """The sub-tables ``[extract.NAME]``: each one's keys are its config's fields, each one a
 field of :class:`~pipeline.extract.tasks.Settings`."""
+
+
+class ExtractConfig(NamedTuple):
+    """What the extract stage runs with.
+
+    Attributes:
+        mode: ``markers`` or ``centerline``.
+        batch: Samples per parallel task.
+        settings: Everything a task needs besides the recording.
+        params: What the table records (and hashes): ``[extract]`` as given and the rig facts
+            read from the recording (marker sizes, reference markers).
+    """
+
+    mode: str
+    batch: int
+    settings: Settings
+    params: dict[str, Any]
 
 
 def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
@@ -96,8 +121,8 @@ def _body(p: dict[str, Any]) -> Body | None:
 
 def settings_from_params(
     params: dict[str, Any], index: RecordingIndex | None = None
-) -> tuple[str, int, Settings, dict[str, Any]]:
-    """(mode, batch, settings, the params to record) for a recording.
+) -> ExtractConfig:
+    """The extraction settings for a recording: (mode, batch, settings, the params to record).
 
     Raises:
         ConfigError: A table is missing or malformed, or has an unknown key or sub-table.
@@ -143,4 +168,4 @@ def settings_from_params(
             ],
         },
     }
-    return mode, batch, settings, record
+    return ExtractConfig(mode, batch, settings, record)

@@ -1,4 +1,4 @@
-"""The ``[validate]`` params table: what the study compares and how it picks the export.
+"""``[validate]``: what the study compares and how it picks the export, parsed once.
 
 Command-line options replace the table's values (None leaves them). Every key is checked, so
 a misspelt one (``select_order``) is refused instead of leaving the default in place.
@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from pipeline.config import check_keys
 from pipeline.config.keys import default, keys_of
+from pipeline.config.tables import check_keys
 from pipeline.errors import ConfigError
 from pipeline.models.fit import FitConfig
 from pipeline.validate.study import StudyConfig

@@ -1,0 +1,58 @@
+"""Parameters are parsed once, inside pipeline/config/: no other module reads raw tables.
+
+The raw-table readers (``section``, ``check_keys``, ``rig_table``) turn a ``params.toml``
+table into checked values; outside :mod:`pipeline.config` a stage receives what they built
+(a frozen config), so there is one place where each table is read.
+"""
+
+from __future__ import annotations
+
+import ast
+
+from tests.conftest import REPO
+
+READERS = {"section", "check_keys", "rig_table"}
+
+NOT_YET = {
+    "pipeline/cameras/reference_markers.py",
+    "pipeline/demo/strike.py",
+    "pipeline/record/recorder.py",
+    "pipeline/record/rig.py",
+    "pipeline/rig/board/config.py",
+    "pipeline/rig/camera_setup.py",
+    "pipeline/rig/instance.py",
+    "pipeline/rig/spec.py",
+}
+"""Modules that still read their own tables (issue #12 item 1, to move into pipeline/config/).
+The list may only shrink: a module leaves it when its parsing moves."""
+
+
+def _readers_used(path) -> set[str]:
+    """The raw-table readers a module calls or imports."""
+    used = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Call):
+            f = node.func
+            name = (
+                f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
+            )
+            if name in READERS:
+                used.add(name)
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("pipeline.config"):
+            used |= {a.name for a in node.names} & READERS
+    return used
+
+
+def test_only_pipeline_config_reads_raw_params_tables():
+    """No module outside pipeline/config/ (and the shrinking NOT_YET list) calls or imports
+    section, check_keys or rig_table."""
+    found = {}
+    for path in sorted((REPO / "pipeline").rglob("*.py")):
+        rel = path.relative_to(REPO).as_posix()
+        if rel.startswith("pipeline/config/"):
+            continue
+        used = _readers_used(path)
+        if used:
+            found[rel] = sorted(used)
+    assert sorted(set(found) - NOT_YET) == [], found
+    assert sorted(NOT_YET - set(found)) == [], "parsed in pipeline/config/ now: drop from NOT_YET"
