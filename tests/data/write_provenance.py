@@ -22,13 +22,21 @@ from pathlib import Path
 from recording_rig import tiny_params, tiny_rig
 
 from pipeline.config import load_params, params_hash
-from pipeline.extract.config import settings_from_params
 from pipeline.extract.stage import STAGE_VERSION
-from pipeline.models.artifact import config_from_params, fit_provenance
+from pipeline.models.artifact import fit_provenance
 from pipeline.record import record
 from pipeline.recording import read_metadata
-from pipeline.validate import validate_config
 from pipeline.validate.run import _provenance
+
+try:  # the parsers live in pipeline/config/ since a91dc35
+    from pipeline.config.extract import settings_from_params
+    from pipeline.config.fit import config_from_params
+    from pipeline.config.validate import validate_config
+except ImportError:  # the code of 43780f0 and before
+    from pipeline.extract.config import settings_from_params  # type: ignore[no-redef]
+
+    from pipeline.models.artifact import config_from_params  # type: ignore[no-redef]
+    from pipeline.validate import validate_config  # type: ignore[no-redef]
 
 
 def provenance(params_file: Path) -> dict:
