@@ -158,6 +158,7 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "size": _k(float, "m", **_POS),
         "standoff": _k(float, "m", **_NONNEG),
         "stations": _k(float, "m", shape=(None,), **_NONNEG),
+        "faces": _k(float, "deg", (), shape=(None,)),  # (): every marker on +d2 (90 deg)
     },
     "rig.instance": {
         "seed": _k(int, "", low=0),

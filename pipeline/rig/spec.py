@@ -251,6 +251,7 @@ def spec_from_params(params: dict[str, Any]) -> FingerSpec:
             stations=tuple(_get(mk, "stations", "rig.markers")),
             size=float(_get(mk, "size", "rig.markers")),
             standoff=float(_get(mk, "standoff", "rig.markers")),
+            faces=tuple(mk.get("faces", default("rig.markers", "faces"))),
         )
         segments = int(_get(inst, "stiffness_segments", "rig.instance"))
         if segments < 1:
