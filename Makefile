@@ -13,13 +13,17 @@ PY := $(VENV)/bin/python
 SOFTIK := $(VENV)/bin/softik
 STAMP := $(VENV)/.installed
 RAW := data/raw/default.mcap
+THREE := params-three.toml
+THREE_RAW := data/raw/three.mcap
 
 OUTPUTS := $(RAW) data/shapes/default.parquet models/default.model.npz reports/default/report.md \
 	models/selected.json models/ik_bundle.npz reports/default/closed_loop.md data/shapes/finger.parquet \
-	models/finger.model.npz reports/finger/report.md models/finger.selected.json models/finger_bundle.npz
+	models/finger.model.npz reports/finger/report.md models/finger.selected.json models/finger_bundle.npz \
+	$(THREE_RAW) data/shapes/three.parquet models/three.model.npz reports/three/report.md \
+	models/three.selected.json models/three_bundle.npz reports/three/closed_loop.md
 .PRECIOUS: $(OUTPUTS)
 
-.PHONY: help all test bench lint clean clean-venv finger validate
+.PHONY: help all test bench lint clean clean-venv finger three validate
 
 include firmware/avr.mk
 include firmware/boards.mk
@@ -88,6 +92,34 @@ reports/finger/report.md models/finger.selected.json &: data/shapes/finger.parqu
 	@touch reports/finger/report.md models/finger.selected.json
 
 finger: models/finger.model.npz reports/finger/report.md ## Real finger data: import-csv, fit, validate (reports/finger/)
+
+# The three-tendon finger (params-three.toml, docs/rig.md): the whole chain on its own params
+# file and its own outputs, beside the default pipeline's.
+$(THREE_RAW): $(THREE) $(STAMP) ## Record the three-tendon finger's plan (params-three.toml)
+	$(SOFTIK) --params $(THREE) record --out $@ --quiet
+	@touch $@
+
+data/shapes/three.parquet: $(THREE_RAW) $(THREE) $(STAMP) ## Extract shape vectors from the three-tendon recording
+	$(SOFTIK) --params $(THREE) extract $< --out $@ --quiet
+	@touch $@
+
+models/three.model.npz: data/shapes/three.parquet $(THREE) $(STAMP) ## Fit first-order local models to the three-tendon table
+	$(SOFTIK) --params $(THREE) fit $< $(FIT_ARGS) --out $@
+	@touch $@
+
+reports/three/report.md models/three.selected.json &: data/shapes/three.parquet $(THREE) $(STAMP)
+	$(SOFTIK) --params $(THREE) validate $< --out reports/three --selected models/three.selected.json --quiet
+	@touch reports/three/report.md models/three.selected.json
+
+models/three_bundle.npz: models/three.selected.json $(THREE) $(STAMP) ## Export the model validate selected on the three-tendon table
+	$(SOFTIK) --params $(THREE) export --model models/three.selected.json --out $@
+	@touch $@
+
+reports/three/closed_loop.md: models/three_bundle.npz $(THREE) $(STAMP) ## Closed-loop evaluation of the three-tendon bundle
+	$(SOFTIK) --params $(THREE) evaluate $< --out $(@D) --quiet
+	@touch $@
+
+three: models/three.model.npz reports/three/report.md reports/three/closed_loop.md ## Three-tendon finger: record, extract, fit, validate, export, evaluate (params-three.toml)
 
 # The firmware simulation tests need the AVR toolchain: built here first (installed with apt-get
 # when root); without it they skip, naming the install command.

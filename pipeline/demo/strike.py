@@ -23,6 +23,10 @@ Per ball (``softik demo strike``):
 
 Every ball's frames, detection, commands and result are written to one MCAP episode
 (:mod:`pipeline.demo.episode`).
+
+The demo is built and measured for the two-tendon finger of params.toml (:data:`STRIKE_MOTORS`):
+its tip is the bundle's last marker and its ball placement was tuned on that finger's planar
+reach. Another robot (the three-tendon finger of params-three.toml) is refused in one line.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from pipeline.evaluate.targets import check_bundle_matches
 
 __all__ = [
     "DEMO_TABLES",
+    "STRIKE_MOTORS",
     "StrikeConfig",
     "Strike",
     "StrikeRun",
@@ -52,6 +57,8 @@ __all__ = [
 ]
 
 DEMO_TABLES = tables_of("demo")
+STRIKE_MOTORS = 2
+"""The number of motors (tendons) of the one robot the demo supports."""
 """The sub-tables of ``[demo]``, one per demo that has settings."""
 
 
@@ -220,9 +227,14 @@ def run_strikes(
     demo = params.get("demo", {})
     check_keys(demo, (), "demo", tables=DEMO_TABLES)
     config = strike_config(dict(demo.get("strike", {})), seed=seed)
+    finger = load_finger(params)
+    if finger.motors.count != STRIKE_MOTORS:
+        raise ConfigError(
+            f"softik demo strike drives the two-tendon finger (P = {STRIKE_MOTORS}) only; these params "
+            f"describe a robot with P = {finger.motors.count} motors: run it with params.toml and its bundle"
+        )
     # tip goals leave most of the shape out: the selector tree, grown on whole shapes, is no guide
     bundle = IKBundle.load(bundle_path, policy="best")
-    finger = load_finger(params)
     ids = [int(i) for i in bundle.marker_ids]
     check_bundle_matches(finger, ids, bundle.manifest, str(bundle_path))
     tip_id = ids[-1]
