@@ -91,6 +91,28 @@ def test_markers_keep_facing_minus_y_while_bending(nominal):
     assert np.all(np.diff(centres[:, 0]) > 0)  # spread along the bent finger, base to tip
 
 
+def test_a_marker_on_another_face_faces_along_its_angle(params):
+    """A marker at face angle f faces cos f d1 + sin f d2, stands radius + standoff out, and
+    face 90 is the default +d2 placement."""
+    faces = [90.0, 0.0, 210.0, 330.0, 180.0, 45.0]
+    markers = {**params["rig"]["markers"], "faces": faces}
+    finger = load_finger({**params, "rig": {**params["rig"], "markers": markers}}, nominal=True)
+    state = finger.solve([300, -200])
+    k = {float(s): i for i, s in enumerate(state.s)}
+    spec = finger.spec
+    for m, face, station in zip(state.markers, faces, spec.markers.stations, strict=True):
+        frame = state.rotations[k[station]]
+        c, s = np.cos(np.radians(face)), np.sin(np.radians(face))
+        normal = c * frame[:, 0] + s * frame[:, 1]
+        assert np.allclose(m.normal, normal, atol=1e-12)
+        assert np.allclose(m.x_axis, s * frame[:, 0] - c * frame[:, 1], atol=1e-12)
+        out = (m.center - state.positions[k[station]]) @ normal
+        assert out == pytest.approx(spec.radius + spec.markers.standoff, abs=1e-12)
+    default = load_finger(params, nominal=True).solve([300, -200]).markers[0]
+    assert np.array_equal(default.normal, state.markers[0].normal)
+    assert np.array_equal(default.center, state.markers[0].center)
+
+
 def test_same_seed_and_alpha_give_identical_results(params):
     """Two fingers of the same seed agree bit for bit, whatever else they solved before."""
     a, b = load_finger(params, seed=3), load_finger(params, seed=3)
@@ -174,6 +196,7 @@ def test_mount_pose_is_configurable(params):
         ("tendons", "offsets", [[0.009, 0.0], [-0.005, 0.0]], "inside the finger"),
         ("motors", "max_steps", [-2000, 1000], "min < max"),
         ("markers", "ids", [0, 1, 2, 3, 4, 4], "distinct"),
+        ("markers", "faces", [90.0, 90.0], "one finite angle"),
         ("finger", "young", "soft", "malformed"),
     ],
 )

@@ -33,15 +33,21 @@ def _tables(params: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
-def test_the_shipped_params_fit_the_declaration(params_file):
-    """Every table, key and value of the checkout's params.toml is declared and allowed."""
-    with open(params_file, "rb") as fh:
+SHIPPED = ("params.toml", "params-three.toml")
+"""The params files the checkout ships (the default finger and the three-tendon one)."""
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_the_shipped_params_fit_the_declaration(repo_root, name):
+    """Every table, key and value of each shipped params file is declared and allowed."""
+    with open(repo_root / name, "rb") as fh:
         check_values(tomllib.load(fh))
 
 
-def test_every_declared_table_and_required_key_is_in_the_shipped_params(params_file):
-    """Each declared table appears in params.toml, with every key that has no default."""
-    with open(params_file, "rb") as fh:
+@pytest.mark.parametrize("name", SHIPPED)
+def test_every_declared_table_and_required_key_is_in_the_shipped_params(repo_root, name):
+    """Each declared table appears in each shipped params file, with every key that has no default."""
+    with open(repo_root / name, "rb") as fh:
         found = _tables(tomllib.load(fh))
     assert sorted(found) == sorted(DECLARATION)
     missing = [

@@ -148,3 +148,13 @@ def test_strike_refuses_other_robots_and_bad_params(rig, tmp_path):
     with pytest.raises(ConfigError, match=r"\[demo.strike\] has unknown keys \['size'\]"):
         run_strikes(rig.bundle, tmp_path / "x.mcap", {**params, "demo": {"strike": {"size": 1}}})
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_strike_refuses_the_three_tendon_finger_in_one_line(repo_root, tmp_path, capsys):
+    """params-three.toml (P = 3): exit 1, one line naming P = 2 and P = 3, nothing written."""
+    out = tmp_path / "x.mcap"
+    argv = ["--params", str(repo_root / "params-three.toml"), "demo", "strike", "--out", str(out)]
+    assert run([*argv, "--bundle", str(tmp_path / "three.npz"), "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "P = 2" in err[0] and "P = 3" in err[0]
+    assert not out.exists()
