@@ -219,7 +219,7 @@ def _tables_end(prefix: str, elf: Path, cwd: Path) -> int:
 
 
 def main() -> int:
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "build" / "boards"
+    out = (Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "build" / "boards").resolve()
     missing = sorted({t.cc for t in TARGETS if shutil.which(t.cc) is None})
     if missing:
         print(
