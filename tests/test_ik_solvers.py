@@ -36,10 +36,11 @@ def test_exact_first_order_matches_lsq_linear(seed, p):
     assert abs(sol.objective[0] - obj) <= 1e-9 * max(1.0, obj)
 
 
-@pytest.mark.parametrize("p", [3, 4])
-def test_screen_is_exact_on_thousands_of_goals(p):
-    """P = 3 and 4: single and batch solves equal BVLS in every region on 1500 goals, near and far."""
-    pb = smooth_regions(p)
+@pytest.mark.parametrize(("p", "r", "count"), [(3, 8, 1500), (4, 8, 1500), (4, 40, 300)])
+def test_screen_is_exact_on_thousands_of_goals(p, r, count):
+    """P = 3 and 4: single and batch solves equal BVLS in every region on 1500 goals, near and
+    far (and with 40 regions, whose loose bounds take several rounds of exact solves)."""
+    pb = smooth_regions(p, r=r, count=count)
     J, c, lo, hi = pb["J"], pb["c"], pb["lo"], pb["hi"]
     prob = build_problem(J, c, lo, hi)
     assert prob.kernel == "screen"

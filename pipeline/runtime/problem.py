@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.runtime.result import Solution
+
 __all__ = ["IKProblem", "quadratic_terms"]
 
 
@@ -99,3 +101,9 @@ class IKProblem:
         resid -= goals
         wr = resid if self.unit_weights else resid * self.weights
         return resid, 0.5 * np.einsum("bn,bn->b", resid, wr)
+
+    def solution(self, goals: np.ndarray, alpha: np.ndarray, region: np.ndarray) -> Solution:
+        """The solution at α (B, P) in the given regions (B,), its objective and residual
+        recomputed from the model itself, for goals (B, N)."""
+        resid, obj = self.objective(region, alpha, goals)
+        return Solution(alpha, region, resid, obj, np.ones(goals.shape[0], dtype=bool))
