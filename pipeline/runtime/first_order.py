@@ -167,14 +167,14 @@ def first_order_start(pb: IKProblem, region: np.ndarray, goals: np.ndarray) -> n
         region: A region per goal, shape (B,).
         goals: Goal shapes [m], shape (B, N), zero where the weight is zero.
     """
+    if pb.kernel == "plane" and goals.shape[0] == 1:  # P = 2, positive definite: floats
+        r = int(region[0])
+        (h00, h01), (_, h11) = pb.H[r].tolist()
+        (lo0, lo1), (hi0, hi1) = pb.data[0].box[r]
+        f0, f1 = (pb.k[r] - pb.M[r] @ goals[0]).tolist()
+        return np.array([box_qp_2(h00, h01, h11, f0, f1, lo0, hi0, lo1, hi1)])
     H, lo, hi = pb.H[region], pb.lo[region], pb.hi[region]
     f = pb.k[region] - np.einsum("bpn,bn->bp", pb.M[region], goals)
-    if pb.kernel == "plane" and goals.shape[0] == 1:  # P = 2, positive definite: floats
-        h = H[0].tolist()
-        x = box_qp_2(
-            h[0][0], h[0][1], h[1][1], *f[0].tolist(), lo[0, 0], hi[0, 0], lo[0, 1], hi[0, 1]
-        )
-        return np.array([x])
     if pb.kernel == "plane":
         x = box_qp_2(
             H[:, 0, 0], H[:, 0, 1], H[:, 1, 1], f[:, 0], f[:, 1], lo[:, 0], hi[:, 0], lo[:, 1],

@@ -119,14 +119,75 @@ def poly_terms(model, lo: np.ndarray, hi: np.ndarray) -> PolyTerms:
     return out
 
 
-def _gram(
-    coef: np.ndarray, phi: object, g: np.ndarray, w: np.ndarray | None, p: int, n: int
-) -> tuple[np.ndarray, list]:
-    """Residual row (N,) and the Gram matrix [e, J_1..J_P] W [e, J_1..J_P]ᵀ as nested lists."""
-    y = np.dot(phi, coef).reshape(1 + p, n)
-    y[0] -= g
-    gram = (y @ y.T) if w is None else ((y * w) @ y.T)
+def _phi(recipe: tuple[tuple[int, int], ...], z: list) -> list:
+    """The monomials φ(z) of one point z (P floats), as T floats, then −1 (the goal's row)."""
+    phi = [1.0]
+    for parent, q in recipe:
+        phi.append(phi[parent] * z[q])
+    phi.append(-1.0)
+    return phi
+
+
+def _gram(coef: np.ndarray, phi: list, w: np.ndarray | None, p: int, n: int) -> tuple:
+    """Residual row (N,) and the Gram matrix [e, J_1..J_P] W [e, J_1..J_P]ᵀ as nested lists,
+    from the monomials φ (T floats, then −1 for the goal row of ``coef``, see :func:`refine`)."""
+    y = np.dot(np.fromiter(phi, float, len(phi)), coef)  # fromiter: far cheaper than a list
+    y = y.reshape(1 + p, n)
+    gram = np.dot(y, y.T) if w is None else np.dot(y * w, y.T)  # np.dot: cheaper than @ here
     return y[0], gram.tolist()
+
+
+def _plane_step(lo: list, hi: list):
+    """P = 2 in a box: the damped Gauss–Newton step by the closed form, on Python floats."""
+    lo0, lo1 = lo
+    hi0, hi1 = hi
+
+    def step(gram: list, mu: float, z: list) -> tuple[list, float]:
+        _, a, b = gram[0]
+        h00, h01 = gram[1][1], gram[1][2]
+        h11 = gram[2][2]
+        z0, z1 = z
+        x0, x1 = box_qp_2(
+            h00 + mu * max(h00, 1e-300), h01, h11 + mu * max(h11, 1e-300), a, b,
+            lo0 - z0, hi0 - z0, lo1 - z1, hi1 - z1,
+        )  # fmt: skip
+        pred = -(a * x0 + b * x1) - 0.5 * (h00 * x0 * x0 + 2.0 * h01 * x0 * x1 + h11 * x1 * x1)
+        return [min(max(z0 + x0, lo0), hi0), min(max(z1 + x1, lo1), hi1)], pred
+
+    return step
+
+
+def _box_step(lo: list, hi: list, p: int):
+    """Any P in a box: the damped Gauss–Newton step by the box QP kernel."""
+    zlo, zhi = np.array(lo), np.array(hi)
+
+    def step(gram: list, mu: float, z: list) -> tuple[list, float]:
+        G = np.array(gram)
+        grad, H = G[1:, 0], G[1:, 1:]
+        Hd = H + np.diag(mu * np.maximum(np.diagonal(H), 1e-300))
+        zz = np.array(z)
+        delta = solve_box_qp(Hd[None], grad[None], (zlo - zz)[None], (zhi - zz)[None]).x[0]
+        pred = -float(grad @ delta) - 0.5 * float(delta @ H @ delta)
+        return np.minimum(np.maximum(zz + delta, zlo), zhi).tolist(), pred
+
+    return step
+
+
+def _polytope_step(polytope: tuple[np.ndarray, np.ndarray], centre, scale, p: int):
+    """A k-means cell A α ≤ b, in z: (A·scale) z ≤ b − A centre, by the polytope kernel."""
+    az = polytope[0] * scale
+    bz = polytope[1] - polytope[0] @ centre
+
+    def step(gram: list, mu: float, z: list) -> tuple[list, float]:
+        G = np.array(gram)
+        grad, H = G[1:, 0], G[1:, 1:]
+        Hd = H + np.diag(mu * np.maximum(np.diagonal(H), 1e-300))
+        zz = np.array(z)
+        delta = solve_polytope_qp(Hd, grad, az, bz - az @ zz, x0=np.zeros(p)).x
+        pred = -float(grad @ delta) - 0.5 * float(delta @ H @ delta)
+        return (zz + delta).tolist(), pred
+
+    return step
 
 
 def refine(
@@ -153,9 +214,12 @@ def refine(
     Returns:
         α [steps] (P,), residual s(α) − g [m] (N,), objective [m²], converged.
     """
-    coef = terms.coef[region]
     p = terms.n_motors
-    n = coef.shape[1] // (1 + p)
+    t, k = terms.coef.shape[1:]
+    n = k // (1 + p)
+    coef = np.zeros((t + 1, k))  # the region's coefficients and the goal: s − g = [φ, −1] @ coef
+    coef[:t] = terms.coef[region]
+    coef[t, :n] = goal
     lo, hi = terms.zlo[region].tolist(), terms.zhi[region].tolist()
     centre, scale = terms.centre[region], terms.scale[region]
     if start is None:
@@ -164,64 +228,23 @@ def refine(
         z = ((np.asarray(start, dtype=float) - centre) / scale).tolist()
         if polytope is None:
             z = [min(max(v, a), b) for v, a, b in zip(z, lo, hi, strict=True)]
-    if polytope is not None:  # A α ≤ b in z: (A·scale) z ≤ b − A centre
-        az = polytope[0] * scale
-        bz = polytope[1] - polytope[0] @ centre
+    if polytope is not None:
+        step = _polytope_step(polytope, centre, scale, p)
+    elif p == 2:
+        step = _plane_step(lo, hi)
+    else:
+        step = _box_step(lo, hi, p)
     recipe = terms.recipe
-    phi = [1.0]
-    for parent, q in recipe:
-        phi.append(phi[parent] * z[q])
-    e, gram = _gram(coef, phi, goal, weights, p, n)
+    e, gram = _gram(coef, _phi(recipe, z), weights, p, n)
     f = 0.5 * gram[0][0]
     mu, nu = mu0, 2.0
     converged = False
     for _ in range(MAX_ITER):
-        grad = gram[0][1:]
-        H = [row[1:] for row in gram[1:]]
-        d = [max(H[i][i], 1e-300) for i in range(p)]
-        if polytope is not None:
-            Hd = np.array(H) + mu * np.diag(d)
-            step = solve_polytope_qp(Hd, np.array(grad), az, bz - az @ np.array(z), x0=np.zeros(p))
-            delta = step.x.tolist()
-        elif p == 2:
-            x0, x1 = box_qp_2(
-                H[0][0] + mu * d[0],
-                H[0][1],
-                H[1][1] + mu * d[1],
-                grad[0],
-                grad[1],
-                lo[0] - z[0],
-                hi[0] - z[0],
-                lo[1] - z[1],
-                hi[1] - z[1],
-            )
-            delta = [x0, x1]
-        else:
-            Hd = np.array(H) + mu * np.diag(d)
-            zz = np.array(z)
-            delta = (
-                solve_box_qp(
-                    Hd[None],
-                    np.array(grad)[None],
-                    (np.array(lo) - zz)[None],
-                    (np.array(hi) - zz)[None],
-                )
-                .x[0]
-                .tolist()
-            )
-        pred = -sum(grad[i] * delta[i] for i in range(p)) - 0.5 * sum(
-            H[i][j] * delta[i] * delta[j] for i in range(p) for j in range(p)
-        )
+        trial, pred = step(gram, mu, z)
         if pred <= FTOL * f + _ABS:
             converged = True
             break
-        trial = [z[i] + delta[i] for i in range(p)]
-        if polytope is None:
-            trial = [min(max(trial[i], lo[i]), hi[i]) for i in range(p)]
-        phi = [1.0]
-        for parent, q in recipe:
-            phi.append(phi[parent] * trial[q])
-        e_new, gram_new = _gram(coef, phi, goal, weights, p, n)
+        e_new, gram_new = _gram(coef, _phi(recipe, trial), weights, p, n)
         f_new = 0.5 * gram_new[0][0]
         if f_new <= f:
             rho = (f - f_new) / pred
