@@ -17,25 +17,16 @@ import ctypes
 import shutil
 import subprocess
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from _timing import batch_rates, median_us, tiled
 
 from pipeline.runtime import IKBundle
 from pipeline.runtime.ccode.generate import HEADER, SOURCE, c_solver_source
 from pipeline.runtime.ccode.library import CFLAGS, find_compiler
 
 HERE = Path(__file__).resolve().parent / "c"
-
-
-def _median_us(fn, items) -> float:
-    times = []
-    for x in items:
-        t0 = time.perf_counter()
-        fn(x)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)) * 1e6
 
 
 def _fit_finger_tree(finger: tuple[np.ndarray, np.ndarray], folder: Path) -> Path:
@@ -102,9 +93,9 @@ def bench_c_solver(finger: tuple[np.ndarray, np.ndarray], row, quick: bool) -> N
             ik_c.solve(g)
         numpy_us, ctypes_us, wrapped_us = [], [], []
         for block in np.array_split(np.arange(count), 5):  # alternate, so load bursts hit all
-            numpy_us.append(_median_us(ik.solve, goals[block]))
-            ctypes_us.append(_median_us(direct, [ptrs[i] for i in block]))
-            wrapped_us.append(_median_us(ik_c.solve, goals[block]))
+            numpy_us.append(median_us(ik.solve, goals[block])[0])
+            ctypes_us.append(median_us(direct, [ptrs[i] for i in block])[0])
+            wrapped_us.append(median_us(ik_c.solve, goals[block])[0])
         numpy_us, ctypes_us = float(np.median(numpy_us)), float(np.median(ctypes_us))
         wrapped_us = float(np.median(wrapped_us))
         row("numpy single goal, IKBundle.solve", f"{numpy_us:.1f} µs", "")
@@ -128,16 +119,10 @@ def bench_c_solver(finger: tuple[np.ndarray, np.ndarray], row, quick: bool) -> N
         )
         row("  comparisons per goal", f"{ops[4]:.0f}", "")
         total = 50_000 if quick else 300_000
-        batch = np.tile(goals, (total // count + 1, 1))[:total]
-        for name, bundle in (("numpy", ik), ("C", ik_c)):
-            bundle.solve_batch(batch[:1000])
-            walls = []
-            for _ in range(3):
-                t0 = time.perf_counter()
-                bundle.solve_batch(batch)
-                walls.append(time.perf_counter() - t0)
+        rates = batch_rates({"numpy": ik, "C": ik_c}, tiled(goals, total))  # runs alternated
+        for name, (wall, cpu) in rates.items():
             row(
                 f"batch throughput, {name} solve_batch of {total:,}",
-                f"{total / np.median(walls):,.0f} goals/s",
+                f"{wall:,.0f} goals/s ({cpu:,.0f} per CPU s)",
                 "",
             )

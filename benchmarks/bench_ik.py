@@ -41,41 +41,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _timing import batch_rates, cpu_median_us, median_us, tiled  # noqa: E402
+
 from pipeline.runtime import IKBundle  # noqa: E402
 
 FINGER = ROOT / "data" / "external" / "learning-cube-finger"
 QUICK = "--quick" in sys.argv
+TARGETS_ONLY = "--targets" in sys.argv
+"""Only the sections with issue #18's targets: before/after, higher order, motors."""
 
 
 def _goals(ik: IKBundle, count: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     alpha = rng.uniform(ik.lower, ik.upper, (count, ik.n_motors))
     return ik.predict(alpha) + rng.normal(scale=1e-3, size=(count, ik.model.s0.shape[0]))
-
-
-def _median_us(fn, items) -> tuple[float, float]:
-    """Median and 95th percentile wall-clock time per call [µs]."""
-    times = []
-    for x in items:
-        t0 = time.perf_counter()
-        fn(x)
-        times.append(time.perf_counter() - t0)
-    t = np.array(times) * 1e6
-    return float(np.median(t)), float(np.percentile(t, 95))
-
-
-def _cpu_median_us(fn, items) -> float:
-    """Median CPU time of this thread per call [µs]: the latency on a core of its own.
-
-    On a machine shared with other jobs the wall clock also counts time spent waiting for a
-    core; the thread's CPU clock does not.
-    """
-    times = []
-    for x in items:
-        t0 = time.thread_time_ns()
-        fn(x)
-        times.append(time.thread_time_ns() - t0)
-    return float(np.median(times)) / 1e3
 
 
 @contextlib.contextmanager
@@ -125,7 +104,7 @@ def _interleaved_with_osqp(
             us, obj = _osqp_loop(ik, goals[b * k : (b + 1) * k])
         osqp_us.append(us)
         objs.append(obj)
-        ours_us.append(_median_us(ik.solve, goals[b * per : (b + 1) * per])[0])
+        ours_us.append(median_us(ik.solve, goals[b * per : (b + 1) * per])[0])
     return float(np.median(osqp_us)), np.concatenate(objs), float(np.median(ours_us))
 
 
@@ -185,8 +164,8 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
     goals = _goals(ik, n_single)
     for g in goals[:200]:
         ik.solve(g)  # warm caches
-    med, p95 = _median_us(ik.solve, goals)
-    cpu = _cpu_median_us(ik.solve, goals)
+    med, p95 = median_us(ik.solve, goals)
+    cpu = cpu_median_us(ik.solve, goals)
     _row(
         "single-goal latency, IKBundle.solve (wall)",
         f"{med:.1f} µs (p95 {p95:.1f})",
@@ -231,17 +210,10 @@ def bench_case(label: str, path: Path, table: tuple[np.ndarray, np.ndarray] | No
 def _batch_and_size(ik: IKBundle, goals: np.ndarray, loads: list[float], path: Path) -> None:
     per_goal_s = 1e-6 if ik.manifest["order"] == 1 else 1e-3
     total = int(min(300_000, 20.0 / per_goal_s)) if not QUICK else 50_000
-    batch = np.tile(goals, (max(1, total // len(goals)), 1))[: max(total, 1)]
-    ik.solve_batch(batch[:1000])
-    walls, cpus = [], []
-    for _ in range(1 if per_goal_s > 1e-6 else 3):  # median of three for the fast bundles
-        t0, c0 = time.perf_counter(), time.thread_time()
-        ik.solve_batch(batch)
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.thread_time() - c0)
-    rate, cpu_rate = len(batch) / np.median(walls), len(batch) / np.median(cpus)
+    runs = 1 if per_goal_s > 1e-6 else 3  # median of three for the fast bundles
+    rate, cpu_rate = batch_rates({"bundle": ik}, tiled(goals, total), runs)["bundle"]
     _row(
-        f"batched throughput, solve_batch of {len(batch):,} (wall)",
+        f"batched throughput, solve_batch of {total:,} (wall)",
         f"{rate:,.0f} goals/s",
         "≥ 200,000 goals/s",
     )
@@ -278,7 +250,7 @@ def bench_tree_pick(table: tuple[np.ndarray, np.ndarray]) -> None:
         f"\n[higher order] finger data, tree partition, 9 regions, order 3, {len(goals)} reachable goals"
     )
     for name, ik in (("tree", tree), ("first_order", first), ("best (all regions)", best)):
-        med, _ = _median_us(ik.solve, goals)
+        med, _ = median_us(ik.solve, goals)
         mm = np.median([ik.solve(g).residual_mm.max() for g in goals[:100]])
         _row(f"policy {name}: latency / median worst residual", f"{med:.0f} µs / {mm:.2e} mm", "")
     hits = 0
@@ -302,21 +274,8 @@ def _cpu_us_blocks(cases: dict, blocks: int = 5) -> dict:
     out: dict = {k: [] for k in cases}
     for b in range(blocks):
         for k, (ik, goals) in cases.items():
-            part = goals[b::blocks]
-            out[k].append(_cpu_median_us(ik.solve, part))
+            out[k].append(cpu_median_us(ik.solve, goals[b::blocks]))
     return {k: float(np.median(v)) for k, v in out.items()}
-
-
-def _batch_rate(ik: IKBundle, goals: np.ndarray, total: int) -> float:
-    """solve_batch throughput [goals per thread-CPU second], median of three runs."""
-    batch = np.tile(goals, (max(1, total // len(goals)), 1))[:total]
-    ik.solve_batch(batch[:100])
-    runs = []
-    for _ in range(3):
-        c0 = time.thread_time()
-        ik.solve_batch(batch)
-        runs.append(time.thread_time() - c0)
-    return len(batch) / float(np.median(runs))
 
 
 def _motor_case(p: int, folder: Path, regions: int, n_goals: int) -> tuple[IKBundle, np.ndarray]:
@@ -334,45 +293,63 @@ def _motor_case(p: int, folder: Path, regions: int, n_goals: int) -> tuple[IKBun
     return ik, goals + rng.normal(scale=1e-3, size=goals.shape)
 
 
-def bench_motors() -> None:
+THREE = ROOT / "models" / "three.model.npz"
+"""`make three`'s first-order fit of the three-tendon finger (params-three.toml)."""
+
+
+def bench_motors(folder: Path) -> None:
     """First-order bundles of P = 2, 3, 4 motors with the same number of regions."""
-    regions, n_goals = 40, (600 if QUICK else 3000)
+    from pipeline.export import export_bundle
+
+    n_goals = 600 if QUICK else 3000
+    three = None
+    if THREE.is_file():
+        export_bundle(THREE, folder / "three.npz")
+        three = IKBundle.load(folder / "three.npz")
+    regions = three.model.n_regions if three is not None else 40
+    source = f"P = 3: {THREE.name} (make three)" if three else "P = 3 simulated too"
     print(
-        f"\n[motors] simulated P-tendon finger (tests/problems.py), first-order tree, {regions} "
-        f"regions each, fitted on 3000 samples; {n_goals} goals (prediction + 1 mm noise)"
+        f"\n[motors] first-order trees of {regions} regions; P = 2 and 4: the simulated "
+        f"P-tendon finger (tests/problems.py, 3000 samples); {source}; {n_goals} goals "
+        "(prediction + 1 mm noise)"
     )
-    cases = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for p in (2, 3, 4):
-            cases[p] = _motor_case(p, Path(tmp), regions, n_goals)
-            for g in cases[p][1][:100]:
-                cases[p][0].solve(g)
-    single = _cpu_us_blocks(cases)
-    rates = {
-        p: _batch_rate(ik, goals, 20_000 if QUICK else 100_000) for p, (ik, goals) in cases.items()
+    cases = {
+        p: (three, _goals(three, n_goals, seed=3))
+        if p == 3 and three is not None
+        else _motor_case(p, folder, regions, n_goals)
+        for p in (2, 3, 4)
     }
+    for ik, goals in cases.values():
+        for g in goals[:100]:
+            ik.solve(g)
+    single = _cpu_us_blocks(cases)
+    total = 20_000 if QUICK else 100_000
+    rates = _alternated_rates(cases, total)
     for p, (ik, _) in cases.items():
         kernel = ik._solver._full.kernel
-        target = {2: "", 3: "≤ 3× P = 2", 4: "≤ 6× P = 2"}[p]
-        _row(
-            f"P = {p} ({kernel}): single solve, thread CPU",
-            f"{single[p]:.1f} µs = {single[p] / single[2]:.2f}× P = 2",
-            target,
-        )
-        _row(
-            "  solve_batch, per thread CPU second",
-            f"{rates[p]:,.0f} goals/s = {rates[2] / rates[p]:.2f}× slower",
-            target,
-        )
+        label = f"P = {p} ({kernel}, {ik.model.n_regions} regions)"
+        _row(f"{label}: single solve, thread CPU", f"{single[p]:.1f} µs", "")
+        _row("  solve_batch, per thread CPU second", f"{rates[p]:,.0f} goals/s", "")
+        if p > 2:
+            limit = {3: 3.0, 4: 6.0}[p]
+            _target(f"P = {p} single solve / P = 2", single[p] / single[2], limit)
+            _target(f"P = {p} solve_batch time per goal / P = 2", rates[2] / rates[p], limit)
     n_ref = 30 if QUICK else 150
     for p, (ik, goals) in cases.items():
         ref = _reference_objectives(ik, goals[:n_ref])
         ours = np.array([ik.solve(g).objective for g in goals[:n_ref]])
-        _row(
-            f"P = {p}: objective vs BVLS in every region, max rel.",
-            f"{np.max(np.abs(ours - ref) / ref):.1e}",
-            "≤ 1e-9",
-        )
+        worst = float(np.max(np.abs(ours - ref) / ref))
+        _row(f"P = {p}: objective vs BVLS in every region, max rel.", f"{worst:.1e}", "≤ 1e-9")
+        _target(f"P = {p} objective vs BVLS, max relative difference", worst, 1e-9, "{:.1e}")
+
+
+def _alternated_rates(cases: dict, total: int) -> dict:
+    """solve_batch goals per thread-CPU second of each (bundle, goals) case, runs alternated."""
+    out: dict = {k: [] for k in cases}
+    for _ in range(3):
+        for k, (ik, goals) in cases.items():
+            out[k].append(batch_rates({k: ik}, tiled(goals, total), runs=1)[k][1])
+    return {k: float(np.median(v)) for k, v in out.items()}
 
 
 def bench_higher_order(table: tuple[np.ndarray, np.ndarray]) -> None:
@@ -411,6 +388,7 @@ def bench_higher_order(table: tuple[np.ndarray, np.ndarray]) -> None:
             f"{single[order]:.1f} µs = {single[order] / single[1]:.1f}× order 1",
             "≤ 10×",
         )
+        _target(f"order {order} single solve (tree) / order 1", single[order] / single[1], 10.0)
         model, boxes, worse = models[order], models[order].partition.boxes, []
         for g in goals[:n_ls]:
             res = ik.solve(g)
@@ -426,21 +404,48 @@ def bench_higher_order(table: tuple[np.ndarray, np.ndarray]) -> None:
                 gtol=1e-15,
             )
             worse.append((res.objective - ref.cost) / ref.cost)
-        worse = np.array(worse)
+        share = float(np.mean(np.array(worse) <= 1e-6))
         _row(
             "  vs least_squares (trf) from the region centre",
-            f"{np.mean(worse <= 1e-6):.1%} within 1e-6 or better (worst {worse.max():+.1e})",
+            f"{share:.1%} within 1e-6 or better (worst {max(worse):+.1e})",
             "within 1e-6 or better",
         )
+        _target(
+            f"order {order}: share within 1e-6 of least_squares or better", share, 1.0, "{:.1%}",
+            higher_is_better=True,
+        )  # fmt: skip
+        cpu = _alternated_rates({order: (ik, goals)}, 2000 if QUICK else 10_000)[order]
+        loop = 1e6 / single[order]
         _row(
             "  solve_batch, per thread CPU second",
-            f"{_batch_rate(ik, goals, 2000 if QUICK else 10_000):,.0f} goals/s",
+            f"{cpu:,.0f} goals/s = {cpu / loop:.1f}× a loop of single solves",
             "vectorised",
         )
 
 
-BEFORE = "968c7d7"
-"""main just before the runtime restructure (issue #18): the 'before' of bench_before_after."""
+TARGETS: list[tuple[str, str, str, bool]] = []
+"""Every figure with a target, in the order measured: (name, value, target, met)."""
+
+
+def _target(
+    name: str, value: float, limit: float, fmt: str = "{:.2f}×", higher_is_better: bool = False
+) -> None:
+    met = value >= limit if higher_is_better else value <= limit
+    TARGETS.append(
+        (name, fmt.format(value), ("≥ " if higher_is_better else "≤ ") + fmt.format(limit), met)
+    )
+
+
+def print_targets() -> None:
+    """The figures with a target, side by side, each flagged met or missed."""
+    print("\n[targets] every ratio of this run with its target")
+    for name, value, target, met in TARGETS:
+        print(f"  {'met   ' if met else 'MISSED'}  {name:<58} {value:>10}   target {target}")
+
+
+BEFORE = {"main before #18": "968c7d7", "main before this change": "0ffe526"}
+"""The 'before' commits of bench_before_after: just before the runtime restructure (issue #18),
+and the last runtime change on main before the speed work on P ≥ 3 and higher orders."""
 
 _MEASURE = r"""
 import json, sys, time
@@ -449,13 +454,13 @@ sys.path.insert(0, sys.argv[1])
 from pipeline.runtime import IKBundle
 ik = IKBundle.load(sys.argv[2])
 goals = np.load(sys.argv[3])
-for g in goals[:200]:
+for g in goals[:100]:
     ik.solve(g)
 times = []
 for g in goals:
     t0 = time.thread_time_ns(); ik.solve(g); times.append(time.thread_time_ns() - t0)
-batch = np.tile(goals, (int(sys.argv[4]) // len(goals), 1))
-ik.solve_batch(batch[:1000])
+batch = np.tile(goals, (int(sys.argv[4]) // len(goals) + 1, 1))[: int(sys.argv[4])]
+ik.solve_batch(batch[:100])
 runs = []
 for _ in range(3):
     c0 = time.thread_time(); ik.solve_batch(batch); runs.append(time.thread_time() - c0)
@@ -463,96 +468,91 @@ print(json.dumps({"single_us": float(np.median(times)) / 1e3, "rate": len(batch)
 """
 
 
+def _checkout(commit: str, folder: Path) -> Path | None:
+    """``pipeline/`` at a commit, extracted into folder (None when the commit is not here)."""
+    import subprocess
+
+    try:
+        archive = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", commit, "pipeline"], capture_output=True, check=True
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    folder.mkdir()
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    return folder
+
+
 def bench_before_after(finger: tuple[np.ndarray, np.ndarray]) -> None:
-    """P = 2 single latency and batch throughput: this tree against main before #18."""
+    """Single latency and batch throughput of the same bundles and goals under the commits of
+    :data:`BEFORE` and this tree, each case's runs alternated, one process per run."""
     import json
     import subprocess
 
     from pipeline.models.fit import FitConfig, FitData, fit_model
 
     with tempfile.TemporaryDirectory() as tmp:
-        old = Path(tmp) / "before"
-        old.mkdir()
-        try:
-            archive = subprocess.run(
-                ["git", "-C", str(ROOT), "archive", BEFORE, "pipeline"],
-                capture_output=True,
-                check=True,
-            ).stdout
-        except (OSError, subprocess.CalledProcessError):
-            print(f"\n[before/after] commit {BEFORE} not in this checkout's history (skipped)")
-            return
-        subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+        folder = Path(tmp)
+        roots = {k: _checkout(c, folder / c) for k, c in BEFORE.items()}
+        missing = [BEFORE[k] for k, v in roots.items() if v is None]
+        roots = {k: v for k, v in roots.items() if v is not None}
+        roots["this tree"] = ROOT
         alpha, shapes = finger
         data = FitData(alpha, shapes, shapes[0], alpha.min(axis=0), alpha.max(axis=0), np.arange(3))
-        ik = _bundle(
-            fit_model(data, FitConfig(order=1, partition="tree", regions=40)), Path(tmp), "f"
-        )
         rng = np.random.default_rng(3)
-        goals = ik.predict(rng.uniform(data.lower, data.upper, (1000 if QUICK else 3000, 2)))
-        np.save(Path(tmp) / "goals.npy", goals + rng.normal(scale=1e-3, size=goals.shape))
-        total = "30000" if QUICK else "300000"
-        runs: dict[str, list] = {"before": [], "after": []}
-        for _ in range(2 if QUICK else 3):
-            for name, root in (("before", old), ("after", ROOT)):
-                out = subprocess.run(
-                    [
-                        sys.executable,
-                        "-c",
-                        _MEASURE,
-                        str(root),
-                        str(Path(tmp) / "f.npz"),
-                        str(Path(tmp) / "goals.npy"),
-                        total,
-                    ],
-                    capture_output=True,
-                    text=True,
-                    check=True,
-                )
-                runs[name].append(json.loads(out.stdout))
-        more = {}  # P = 3, 4 on the simulated finger: one run each (before #18 they were slow)
+        cases = {}  # label → (bundle, goals file, batch size, repeats)
+        for label, order, regions in (("P = 2", 1, 40), ("order 2", 2, 9), ("order 5", 5, 9)):
+            cfg = FitConfig(order=order, partition="tree", regions=regions)
+            ik = _bundle(fit_model(data, cfg), folder, f"f{order}")
+            count = (1000 if QUICK else 3000) if order == 1 else 200
+            goals = ik.predict(rng.uniform(data.lower, data.upper, (count, 2)))
+            np.save(folder / f"f{order}.npy", goals + rng.normal(scale=1e-3, size=goals.shape))
+            total = (30_000 if QUICK else 300_000) if order == 1 else 1000
+            name = f"{label}, finger data, {regions} regions"
+            cases[name] = (folder / f"f{order}.npz", folder / f"f{order}.npy", total, 2)
         for p in (3, 4):
-            ik_p, goals_p = _motor_case(p, Path(tmp), 40, 500)
-            np.save(Path(tmp) / f"goals{p}.npy", goals_p)
-            for name, root in (("before", old), ("after", ROOT)):
-                args = [str(root), str(Path(tmp) / f"p{p}.npz"), str(Path(tmp) / f"goals{p}.npy")]
-                out = subprocess.run(
-                    [sys.executable, "-c", _MEASURE, *args, "1000"],
-                    capture_output=True,
-                    text=True,
-                    check=True,
-                )
-                more[p, name] = json.loads(out.stdout)
-    print(
-        f"\n[before/after] finger data, first-order tree, 40 regions, P = 2: main at {BEFORE} against this tree, alternating runs"
-    )
-    med = {
-        k: {f: float(np.median([r[f] for r in v])) for f in ("single_us", "rate")}
-        for k, v in runs.items()
-    }
-    b, a = med["before"], med["after"]
-    _row(
-        "single solve, thread CPU: before / after",
-        f"{b['single_us']:.1f} / {a['single_us']:.1f} µs",
-        "after ≤ before",
-    )
-    _row(
-        "solve_batch per CPU second: before / after",
-        f"{b['rate']:,.0f} / {a['rate']:,.0f}",
-        "after ≥ before",
-    )
-    for p in (3, 4):
-        b, a = more[p, "before"], more[p, "after"]
-        _row(
-            f"P = {p} (simulated finger, 40 regions): single, before / after",
-            f"{b['single_us']:.0f} / {a['single_us']:.0f} µs",
-            "",
-        )
-        _row(
-            "  solve_batch per CPU second, before / after",
-            f"{b['rate']:,.0f} / {a['rate']:,.0f}",
-            "",
-        )
+            _, goals_p = _motor_case(p, folder, 40, 500)
+            np.save(folder / f"goals{p}.npy", goals_p)
+            name = f"P = {p}, simulated finger, 40 regions"
+            cases[name] = (folder / f"p{p}.npz", folder / f"goals{p}.npy", 5000, 1)
+        runs: dict = {(c, k): [] for c in cases for k in roots}
+        for case, (bundle, goals_file, total, repeats) in cases.items():
+            for _ in range(repeats if QUICK else repeats + 1):
+                for k, root in roots.items():
+                    args = [str(root), str(bundle), str(goals_file), str(total)]
+                    out = subprocess.run(
+                        [sys.executable, "-c", _MEASURE, *args],
+                        capture_output=True,
+                        text=True,
+                        check=True,
+                    )
+                    runs[case, k].append(json.loads(out.stdout))
+    names = " / ".join(f"{k} ({BEFORE.get(k, 'working tree')})" for k in roots)
+    print(f"\n[before/after] the same bundles and goals under {names}; thread CPU time")
+    if missing:
+        print(f"  (commits {', '.join(missing)} not in this checkout's history: left out)")
+    for case in cases:
+        med = {
+            k: {f: float(np.median([r[f] for r in runs[case, k]])) for f in ("single_us", "rate")}
+            for k in roots
+        }
+        single = " / ".join(f"{med[k]['single_us']:.1f}" for k in roots)
+        rate = " / ".join(f"{med[k]['rate']:,.0f}" for k in roots)
+        _row(f"{case}: single [µs]", single, "")
+        _row("  solve_batch [goals per CPU second]", rate, "")
+        first = next(iter(roots))
+        if case.startswith("P = 2") and first == "main before #18":
+            b, a = med[first], med["this tree"]
+            _target(
+                "P = 2 single solve, this tree / main before #18",
+                a["single_us"] / b["single_us"],
+                1.0,
+            )
+            _target(
+                "P = 2 solve_batch time per goal, this tree / main before #18",
+                b["rate"] / a["rate"],
+                1.0,
+            )
 
 
 def _numpy_call_us() -> float:
@@ -592,6 +592,14 @@ def main() -> None:
             np.loadtxt(FINGER / "alpha.csv", delimiter=","),
             np.loadtxt(FINGER / "shapes.csv", delimiter=","),
         )
+    if TARGETS_ONLY:
+        if finger is not None:
+            bench_before_after(finger)
+            bench_higher_order(finger)
+        with tempfile.TemporaryDirectory() as tmp:
+            bench_motors(Path(tmp))
+        print_targets()
+        return
     selected = ROOT / "models" / "ik_bundle.npz"
     first_order = ROOT / "models" / "default.model.npz"  # `make all`: tree, 46 regions, order 1
     with tempfile.TemporaryDirectory() as tmp:
@@ -635,7 +643,9 @@ def main() -> None:
         from _c_solver import bench_c_solver  # benchmarks/_c_solver.py: the compiled solver
 
         bench_c_solver(finger, _row, QUICK)
-    bench_motors()
+    with tempfile.TemporaryDirectory() as tmp:
+        bench_motors(Path(tmp))
+    print_targets()
 
 
 if __name__ == "__main__":

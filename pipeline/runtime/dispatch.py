@@ -109,10 +109,11 @@ def solve_one(
         problem: From :func:`build_problem`.
         goal: Goal shape [m], shape (N,), zero (or any finite value) where the weight is zero.
     """
-    g = np.asarray(goal, dtype=float)
+    if goal.__class__ is not np.ndarray:  # cheaper than np.asarray on the common array
+        goal = np.asarray(goal, dtype=float)
     if not problem.unit_weights:
-        g = np.where(problem.weights > 0, g, 0.0)
-    return SOLVERS[_name(problem)][0](problem, g)
+        goal = np.where(problem.weights > 0, goal, 0.0)
+    return SOLVERS["polytope" if problem.polytope is not None else problem.kernel][0](problem, goal)
 
 
 def solve(problem: IKProblem, goals: np.ndarray) -> Solution:

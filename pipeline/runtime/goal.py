@@ -14,6 +14,7 @@ numpy and the standard library only.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -52,7 +53,11 @@ def check_goal(
         ) from e
     if g.shape != (n,):
         raise BadGoalError(f"goal must have {n} entries (3 per marker), got shape {g.shape}")
-    if weights is None and np.abs(g).max(initial=0.0) <= MAX_POSITION_M:  # no NaN, inf, huge
+    # No NaN, inf or entry beyond the bound: ‖g‖ ≤ the bound implies it (math.hypot: cheaper
+    # than any numpy reduction here, and it neither overflows nor warns); else the exact test.
+    if weights is None and (
+        math.hypot(*g.tolist()) <= MAX_POSITION_M or np.abs(g).max(initial=0.0) <= MAX_POSITION_M
+    ):
         return g, None
     if np.isinf(g).any():
         raise BadGoalError(
