@@ -22,8 +22,22 @@ in one run:
   (``benchmarks/_c_solver.py``): ctypes call, ``backend="c"``, a C loop with its operation
   count, batch throughput — target: the ctypes call ≥ 10× faster than numpy's single goal.
 
+Issue #18's sections, whose ratios end the run in one ``[targets]`` list, each flagged met or
+missed (thread-CPU time; the cases of a ratio timed in alternating blocks of the same run):
+
+* ``[before/after]``: the same bundles and goals (finger data: P = 2 first order, orders 2
+  and 5; simulated P = 3, 4) under main before #18, main before the speed work and this tree,
+  one process per run — target: P = 2 single and batch no worse than before #18;
+* ``[higher order]``: orders 2-5 with the tree selector against the first-order bundle of the
+  same table — target ≤ 10×; objective within 1e-6 relative of ``least_squares`` (trf, box)
+  from the region centre, or better; batch throughput beside a loop of single solves;
+* ``[motors]``: first-order trees of P = 2, 3, 4 with the same number of regions (P = 3:
+  ``make three``'s bundle when it exists) — target: P = 3 ≤ 3× and P = 4 ≤ 6× P = 2, single and
+  batch; objective against BVLS in every region.
+
 Goals are the model's own predictions at random motor positions plus 1 mm noise per
-coordinate. Usage: ``python benchmarks/bench_ik.py [--quick]``.
+coordinate. Usage: ``python benchmarks/bench_ik.py [--quick] [--targets]`` (``--targets``:
+only issue #18's sections).
 """
 
 from __future__ import annotations
@@ -293,21 +307,24 @@ def _motor_case(p: int, folder: Path, regions: int, n_goals: int) -> tuple[IKBun
     return ik, goals + rng.normal(scale=1e-3, size=goals.shape)
 
 
-THREE = ROOT / "models" / "three.model.npz"
-"""`make three`'s first-order fit of the three-tendon finger (params-three.toml)."""
+THREE = Path(os.environ.get("SOFTIK_BENCH_THREE", ROOT / "models" / "three_bundle.npz"))
+"""`make three`'s bundle of the three-tendon finger (params-three.toml: first order, tree);
+``$SOFTIK_BENCH_THREE`` names another."""
 
 
 def bench_motors(folder: Path) -> None:
     """First-order bundles of P = 2, 3, 4 motors with the same number of regions."""
-    from pipeline.export import export_bundle
-
     n_goals = 600 if QUICK else 3000
-    three = None
-    if THREE.is_file():
-        export_bundle(THREE, folder / "three.npz")
-        three = IKBundle.load(folder / "three.npz")
+    three = IKBundle.load(THREE) if THREE.is_file() else None
+    if three is not None and (three.model.order != 1 or three.n_motors != 3):
+        print(f"\n({THREE} is not a first-order P = 3 bundle: the simulated P = 3 is used)")
+        three = None
     regions = three.model.n_regions if three is not None else 40
-    source = f"P = 3: {THREE.name} (make three)" if three else "P = 3 simulated too"
+    source = (
+        f"P = 3: {THREE.name} (make three, N = {three.model.s0.shape[0]})"
+        if three
+        else "P = 3 simulated too"
+    )
     print(
         f"\n[motors] first-order trees of {regions} regions; P = 2 and 4: the simulated "
         f"P-tendon finger (tests/problems.py, 3000 samples); {source}; {n_goals} goals "

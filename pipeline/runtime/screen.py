@@ -209,6 +209,26 @@ def _exact(
     return _best_face((u1 @ sc.maps[regions])[:, 0], p)
 
 
+def _exact_one(pb: IKProblem, sc: Screen, r: int, u: np.ndarray) -> tuple[np.ndarray, float]:
+    """:func:`_exact` for one region r and u (P,), in as few numpy calls as it takes (the
+    single-goal path): t (P,) and the excess."""
+    if sc.maps is None:
+        t, e = _exact(pb, sc, np.array([r]), u[None])
+        return t[0], e.item(0)
+    p = u.shape[0]
+    maps = sc.maps[r]
+    y = u @ maps[:p]
+    y += maps[p]
+    k = y.shape[0] // (2 * p)
+    reach = np.maximum.reduce(np.abs(y[: p * k]).reshape(p, k), axis=0)  # max_p |t_p|
+    ex = y[p * k :]
+    ex *= ex
+    val = np.add.reduce(ex.reshape(p, k), axis=0)
+    val[reach > _FEASIBLE] = np.inf
+    best = int(val.argmin())
+    return y[best : p * k : k], val.item(best)
+
+
 def _exact_grouped(
     pb: IKProblem, sc: Screen, regions: np.ndarray, u: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -246,17 +266,20 @@ def screen_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarra
     if gap.item(win) == 0.0:  # u lies in its box: its optimum is the lowest bound of all
         alpha = u[win::r].copy()
     else:
-        t, e = _exact(pb, sc, np.array([win]), u[None, win::r])
-        value = np.where(gap == 0.0, lower, np.inf)  # exact where known
-        value[win] = phi.item(win) + e.item(0)
-        todo = np.flatnonzero((lower < value.min()) & (value == np.inf))
-        solved = {win: t[0]}
-        if todo.size:
-            tt, ee = _exact(pb, sc, todo, u.reshape(p, r)[:, todo].T)
-            value[todo] = phi[todo] + ee
-            solved.update(zip(todo.tolist(), tt, strict=True))
-        win = int(value.argmin())
-        alpha = _alpha(sc, win, solved[win]) if win in solved else u[win::r].copy()
+        t, e = _exact_one(pb, sc, win, u[win::r])
+        best = phi.item(win) + e
+        if np.count_nonzero(lower < best) > 1:  # another region may beat it
+            value = np.where(gap == 0.0, lower, np.inf)  # exact where known
+            value[win] = best
+            todo = np.flatnonzero((lower < value.min()) & (value == np.inf))
+            solved = {win: t}
+            if todo.size:
+                tt, ee = _exact(pb, sc, todo, u.reshape(p, r)[:, todo].T)
+                value[todo] = phi[todo] + ee
+                solved.update(zip(todo.tolist(), tt, strict=True))
+            win = int(value.argmin())
+            t = solved.get(win)
+        alpha = u[win::r].copy() if t is None else _alpha(sc, win, t)
     resid = pb.J[win] @ alpha
     resid += pb.c[win]
     resid -= g
@@ -272,26 +295,34 @@ def screen_batch(pb: IKProblem, g: np.ndarray) -> Solution:
     u, phi, gap, lower = _bounds(sc, g, r, p)
     u = u.reshape(b, p, r)
     value = np.where(gap == 0.0, lower, np.inf)  # (B, R): exact where known
-    t = np.empty((b, r, p))  # scaled optima, read only where solved below
+    t = np.empty((b, r, p))  # scaled optima, written and read only where solved (few pages)
     rows = np.arange(b)
     step = max(64, _PAIR_SCRATCH // (16 * p * 3**p))
+    first = lower.argmin(axis=1)  # round 0: each goal's lowest bound, unless u solves it
+    live = rows[value[rows, first] == np.inf]  # goals that may have a region below their best
+    pairs = (live, first[live])
     for round_ in range(_ROUNDS + 1):
-        if round_ < _ROUNDS:  # each goal's lowest open bound, if below its best value
-            open_ = np.where(value == np.inf, lower, np.inf)
-            first = open_.argmin(axis=1)
-            keep = open_[rows, first] < value.min(axis=1)
-            pairs = (rows[keep], first[keep])
-        else:  # then every region whose bound is still below the best
-            pairs = np.nonzero((lower < value.min(axis=1)[:, None]) & (value == np.inf))
-        if not pairs[0].size:
-            break
         for i in range(0, pairs[0].size, step):
             bb, kk = pairs[0][i : i + step], pairs[1][i : i + step]
             t[bb, kk], e = _exact_grouped(pb, sc, kk, u[bb, :, kk])
             value[bb, kk] = phi[bb, kk] + e
+        if not live.size or round_ == _ROUNDS:
+            break
+        lo_l, va_l = lower[live], value[live]  # (L, R)
+        best = va_l.min(axis=1)
+        if round_ < _ROUNDS - 1:  # the lowest open bound, if below the goal's best
+            open_ = np.where(va_l == np.inf, lo_l, np.inf)
+            nxt = open_.argmin(axis=1)
+            keep = open_[np.arange(live.size), nxt] < best
+            live = live[keep]
+            pairs = (live, nxt[keep])
+        else:  # then every region whose bound is still below the best
+            i, k = np.nonzero((lo_l < best[:, None]) & (va_l == np.inf))
+            pairs, live = (live[i], k), live[:0]
     region = value.argmin(axis=1)
-    held = gap[rows, region] == 0.0
-    alpha = np.where(held[:, None], u[rows, :, region], _alpha(sc, region, t[rows, region]))
+    alpha = u[rows, :, region]  # (B, P): right where u lies in the winning box
+    face = np.flatnonzero(gap[rows, region] > 0.0)  # the others were solved on a face
+    alpha[face] = _alpha(sc, region[face], t[face, region[face]])
     return pb.solution(g, alpha, region)
 
 
