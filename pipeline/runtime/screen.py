@@ -9,12 +9,12 @@ the goal with an (N, R(2P+1)) matrix gives every u_r, φ_r, and so the lower bou
 the exact minimum over the slab lo_i ≤ α_i ≤ hi_i, which contains the box. The search is
 best first: the region of the lowest bound is solved (by u_r when u_r lies in its box, then the
 bound is its optimum and nothing can beat it, else by face enumeration); then every region
-whose bound is still below the best value found, all at once. Regions whose bound is at or
-above the best are skipped: the pruning is exact.
+whose bound is still below the best value found (a batch first in rounds of one region per
+goal). Regions whose bound is at or above the best are skipped: the pruning is exact.
 
 Face enumeration works in u (:func:`~pipeline.runtime.kernels.boxqp.unconstrained_faces`):
-one product of u with a (P, 2PK) map per region gives every face's minimiser, scaled to the box,
-and its excess over φ_r as P squares, K = 3^P faces, with no product with the goal. Beyond
+one product of (u, 1) with a (P + 1, 2PK) map per region gives every face's minimiser, scaled
+to the box, and its excess over φ_r as P squares, K = 3^P faces, with no product with the goal. Beyond
 P = 5 the box kernel's active-set method solves the regions instead.
 
 Layout, chosen so that no step reduces over a short axis (numpy's slowest case): the goal
@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.runtime.kernels import ENUMERATE_MAX_P, solve_box_qp, unconstrained_faces
+from pipeline.runtime.kernels.plane import _GEMM_SINGLE  # batches: one OpenBLAS thread
 from pipeline.runtime.problem import IKProblem
 from pipeline.runtime.result import Solution
 
@@ -48,10 +49,6 @@ bounds are loose (nearly redundant motors)."""
 _PAIR_SCRATCH = 2**20
 """Bound on the face values of the (goal, region) pairs a batch solves at once [bytes]
 (2PK doubles a pair): small enough to stay in cache, which halves the time per pair."""
-
-_GEMM_SINGLE = 65536 * 4
-"""Batches multiply the goals in row blocks below m·n·k = 262,144, which OpenBLAS keeps on one
-thread (see :data:`pipeline.runtime.kernels.plane._GEMM_SINGLE`)."""
 
 
 @dataclass(frozen=True, eq=False)
