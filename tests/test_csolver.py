@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import re
 import shutil
 import subprocess
 import threading
@@ -336,14 +337,22 @@ def test_generated_code_compiles_warning_free_as_c99_and_cpp(bundles, tmp_path, 
     assert run.returncode == 0 and run.stdout.split()[0] in ("0", "1")
 
 
+def _cross_source(bundle, folder, compiler: str, install: str):
+    """The bundle's generated files written into ``folder`` and the cross compiler's path (else skip)."""
+    cc = shutil.which(compiler)
+    if cc is None:
+        pytest.skip(f"{compiler} not installed ({install})")
+    src = c_solver_source(bundle)
+    (folder / HEADER).write_text(src.header)
+    (folder / SOURCE).write_text(src.source)
+    return cc, src
+
+
 def test_float_build_needs_no_double_arithmetic_on_a_single_precision_fpu(bundles, tmp_path):
     """Built for a Cortex-M4F (make boards' toolchain), the float solver calls no soft-double routine and no double libm."""
-    cc = shutil.which("arm-none-eabi-gcc")
-    if cc is None:
-        pytest.skip("arm-none-eabi-gcc not installed (make board-toolchains)")
-    src = c_solver_source(bundles["finger_tree46"])
-    (tmp_path / HEADER).write_text(src.header)
-    (tmp_path / SOURCE).write_text(src.source)
+    cc, _ = _cross_source(
+        bundles["finger_tree46"], tmp_path, "arm-none-eabi-gcc", "make board-toolchains"
+    )
     m4f = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
     flags = ["-std=c99", "-Os", "-Wall", "-Wextra", "-Werror", "-pedantic", "--specs=nano.specs"]
     out = _compile([cc, *flags, *m4f, "-DSOFTIK_REAL=float", "-c", SOURCE, "-o", "m4f.o"], tmp_path)
@@ -434,6 +443,19 @@ def test_c_export_refuses_more_than_eight_motors(tmp_path):
     with pytest.raises(CSolverError, match="1 to 8 motors; this bundle has 9") as info:
         c_solver_source(tmp_path / "m.npz")
     assert "\n" not in str(info.value)
+
+
+def test_avr_build_refuses_tables_that_memcpy_p_cannot_read(bundles, tmp_path):
+    """For AVR the tables' counted bytes are their flash size, and a bundle over the limit is an #error naming the fix."""
+    avr, src = _cross_source(bundles["finger_tree46"], tmp_path, "avr-gcc", "make avr-toolchain")
+    counted = int(re.search(r"SOFTIK_AVR_TABLE_BYTES_ (\d+)L", src.source).group(1))
+    argv = [avr, "-mmcu=atmega2560", "-std=c99", "-Os", "-Wall", "-Wextra", "-Werror", "-c", SOURCE]
+    out = _compile([*argv, "-o", "s.o"], tmp_path)
+    assert out.returncode == 0, out.stderr
+    size = subprocess.run(["avr-size", "-A", "s.o"], cwd=tmp_path, capture_output=True, text=True)
+    assert f".progmem.data {counted} " in " ".join(size.stdout.split()) + " "
+    out = _compile([*argv, f"-DSOFTIK_AVR_TABLE_LIMIT={counted - 1}L", "-o", "t.o"], tmp_path)
+    assert out.returncode != 0 and "export a bundle with fewer regions" in out.stderr
 
 
 def test_a_header_of_another_export_does_not_compile(bundles, tmp_path):

@@ -201,6 +201,21 @@ def _check_exportable(model: LocalPolyModel, path: object) -> None:
         raise CSolverError(f"{path}: {model.n_regions} regions do not fit 16-bit region tables")
 
 
+def _avr_table_bytes(model: LocalPolyModel, t: SolverTables) -> int:
+    """Bytes of the tables in AVR flash: 4-byte reals and 2-byte ints (no unit-weight tables)."""
+    part = model.partition
+    reals = t.J.size + t.anchor.size + t.d.size + t.ref.size + t.lo.size + t.hi.size
+    reals += 2 * t.lo.shape[1]  # the motor limits
+    if part.kind == "tree":
+        reals += part.tree_threshold.size
+        ints = part.tree_feature.size + part.tree_left.size + part.tree_right.size
+        ints += part.tree_region.size
+    else:
+        reals += part.grid_edges.size
+        ints = part.grid_shape.size
+    return 4 * reals + 2 * ints
+
+
 def solver_tables(model: LocalPolyModel) -> SolverTables:
     """The tables the C solver of a first-order box model stores (see :class:`SolverTables`)."""
     J, c = model.first_order_terms()  # (R, N, P) [m/step], (R, N) [m]
@@ -252,6 +267,7 @@ def c_solver_source(bundle: str | os.PathLike[str]) -> CSource:
         "LO": _array(tables.lo),
         "HI": _array(tables.hi),
         "PARTITION_TABLES": _partition_tables(model),
+        "AVR_TABLE_BYTES": str(_avr_table_bytes(model, tables)),
         "UNIT_RANK": "1" if full_rank else "0",
         "UNIT_Q": _array(unit_q),
         "UNIT_D": _array(unit_d),
