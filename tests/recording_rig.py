@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.record.rig import Rig, board_config
+from pipeline.config.board import board_config
+from pipeline.record.rig import Rig
 from pipeline.rig.board import Faults, VirtualBoard, open_board
 
 

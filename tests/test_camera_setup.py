@@ -7,8 +7,8 @@ import copy
 import pytest
 
 from pipeline.cameras.camera import Camera
-from pipeline.cameras.reference_markers import load_reference_markers
 from pipeline.config import load_params
+from pipeline.config.cameras import load_reference_markers
 from pipeline.errors import CameraError, ConfigError
 from pipeline.rig.camera_setup import load_cameras
 

@@ -14,12 +14,6 @@ from tests.conftest import REPO
 READERS = {"section", "check_keys", "rig_table"}
 
 NOT_YET = {
-    "pipeline/cameras/reference_markers.py",
-    "pipeline/demo/strike.py",
-    "pipeline/record/recorder.py",
-    "pipeline/record/rig.py",
-    "pipeline/rig/board/config.py",
-    "pipeline/rig/camera_setup.py",
     "pipeline/rig/instance.py",
     "pipeline/rig/spec.py",
 }

@@ -60,6 +60,25 @@ def test_every_declared_table_and_required_key_is_in_the_shipped_params(repo_roo
     assert missing == []
 
 
+def test_the_shipped_params_set_each_defaulted_key_to_its_declared_default(params_file):
+    """A key with a declared default has that value in params.toml: one default per key, so
+    leaving a key out of the file changes nothing."""
+    with open(params_file, "rb") as fh:
+        params = tomllib.load(fh)
+    differ = []
+    for path, tables in _tables(params).items():
+        for key, value in (item for table in tables for item in table.items()):
+            declared = DECLARATION[path].get(key)
+            if declared is None or declared.default is REQUIRED or declared.default is None:
+                continue
+            want = (
+                list(declared.default) if isinstance(declared.default, tuple) else declared.default
+            )
+            if value != want:
+                differ.append(f"[{path}] {key} = {value!r}, declared {want!r}")
+    assert differ == []
+
+
 def test_every_declared_default_is_an_allowed_value():
     """A key's default passes its own declaration (None means: derived by its reader)."""
     from pipeline.config.check import check_value

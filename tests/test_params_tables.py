@@ -16,9 +16,10 @@ from typing import Any
 
 import pytest
 
-from pipeline.cameras.reference_markers import load_reference_markers
 from pipeline.cli import run
 from pipeline.config import TABLES, check_keys, from_table, load_params
+from pipeline.config.board import board_config
+from pipeline.config.cameras import load_reference_markers
 from pipeline.config.compute import cluster_from_params
 from pipeline.config.extract import settings_from_params
 from pipeline.config.fit import config_from_params
@@ -29,7 +30,6 @@ from pipeline.evaluate.config import evaluate_config
 from pipeline.export import export_bundle
 from pipeline.models.fit import FitConfig
 from pipeline.record.config import RecordConfig
-from pipeline.record.rig import board_config
 from pipeline.rig.camera_setup import load_cameras, load_noise, load_scene
 from pipeline.rig.instance import gap_from_params
 from pipeline.rig.spec import solver_from_params, spec_from_params

@@ -11,7 +11,6 @@ interface, not the other way round, and ``extract`` imports only this package (c
 | :mod:`~pipeline.cameras.camera` | ``Camera`` protocol, ``RGBDFrame``, ``Intrinsics`` |
 | :mod:`~pipeline.cameras.marker` | ``MarkerPose`` and the cube and marker frames |
 | :mod:`~pipeline.cameras.aruco` | the ArUco dictionaries by name (``[rig.markers] dictionary``) |
-| :mod:`~pipeline.cameras.reference_markers` | the cube's reference markers from ``params.toml`` |
 | :mod:`~pipeline.cameras.realsense` | the pyrealsense2 backend: live devices and recordings |
 """
 
@@ -28,7 +27,6 @@ _EXPORTS = {
     "MarkerPose": "pipeline.cameras.marker",
     "aruco_dictionary": "pipeline.cameras.aruco",
     "RGBDFrame": "pipeline.cameras.camera",
-    "load_reference_markers": "pipeline.cameras.reference_markers",
 }
 
 __all__ = sorted(_EXPORTS)

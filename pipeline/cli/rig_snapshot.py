@@ -41,8 +41,9 @@ def snapshot(
     """Write every camera's current colour and depth to OUT (the virtual finger posed at ALPHA)."""
     import copy
 
+    from pipeline.config.cameras import camera_table
     from pipeline.errors import ConfigError
-    from pipeline.rig.camera_setup import camera_table, load_cameras, show_finger
+    from pipeline.rig.camera_setup import load_cameras, show_finger
     from pipeline.rig.snapshot import write_snapshot
 
     params = copy.deepcopy(_common.params())

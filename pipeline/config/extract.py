@@ -14,7 +14,7 @@ import json
 import tomllib
 from typing import Any, NamedTuple
 
-from pipeline.cameras.reference_markers import load_reference_markers
+from pipeline.config.cameras import load_reference_markers
 from pipeline.config.keys import choices, default, keys_of
 from pipeline.config.tables import check_keys, from_table, rig_table, section
 from pipeline.errors import ConfigError

@@ -117,8 +117,8 @@ _NONNEG = {"low": 0.0}  # >= 0
 _PROB = {"low": 0.0, "high": 1.0}
 _VEC3 = {"shape": (3,)}
 _INTRINSICS = {
-    "fx": _k(float, "px", 615.0, **_POS),
-    "fy": _k(float, "px", 615.0, **_POS),
+    "fx": _k(float, "px", 500.0, **_POS),
+    "fy": _k(float, "px", 500.0, **_POS),
     "ppx": _k(float, "px", None),  # None: the image centre, (width - 1) / 2
     "ppy": _k(float, "px", None),
     "distortion": _k(str, "", "none", choices=DISTORTION_MODELS),
@@ -182,7 +182,7 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "height": _k(int, "px", 480, low=1),
         "fps": _k(int, "Hz", 30, low=1),
         "depth_scale": _k(float, "m", 1e-4, **_POS),
-        "min_reference_markers": _k(int, "", 1, low=0),
+        "min_reference_markers": _k(int, "", 3, low=0),
         "seed": _k(int, "", 0, low=0),
         **_INTRINSICS,
     },

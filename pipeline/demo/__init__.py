@@ -7,7 +7,7 @@ miss.
 
 from pipeline.demo.ball import BallDetection, BallLook, detect_ball, segment_ball
 from pipeline.demo.cameras import register_cameras
-from pipeline.demo.strike import Strike, StrikeConfig, StrikeRun, run_strikes, strike_config
+from pipeline.demo.strike import Strike, StrikeConfig, StrikeRun, run_strikes
 
 __all__ = [
     "BallDetection",
@@ -19,5 +19,4 @@ __all__ = [
     "register_cameras",
     "run_strikes",
     "segment_ball",
-    "strike_config",
 ]

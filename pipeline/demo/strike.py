@@ -40,26 +40,21 @@ import numpy as np
 
 from pipeline._io import sha256_file
 from pipeline._progress import progress_bar
-from pipeline.config import check_keys, from_table, tables_of
 from pipeline.config.keys import default
 from pipeline.errors import CameraError, ConfigError
 from pipeline.evaluate.targets import check_bundle_matches
 
 __all__ = [
-    "DEMO_TABLES",
     "STRIKE_MOTORS",
     "StrikeConfig",
     "Strike",
     "StrikeRun",
-    "strike_config",
     "place_ball",
     "run_strikes",
 ]
 
-DEMO_TABLES = tables_of("demo")
 STRIKE_MOTORS = 2
 """The number of motors (tendons) of the one robot the demo supports."""
-"""The sub-tables of ``[demo]``, one per demo that has settings."""
 
 
 @dataclass(frozen=True)
@@ -88,15 +83,6 @@ class StrikeConfig:
             raise ConfigError(
                 f"[demo.strike] radius and hit_mm must be > 0 and clearance >= 0; got {self.radius}, {self.hit_mm}, {self.clearance}"
             )
-
-
-def strike_config(table: dict[str, Any], **overrides: Any) -> StrikeConfig:
-    """A :class:`StrikeConfig` from ``[demo.strike]`` with command-line overrides.
-
-    Raises:
-        ConfigError: Unknown keys or bad values.
-    """
-    return from_table(StrikeConfig, table, "demo.strike", **overrides)
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,9 +210,9 @@ def run_strikes(
 
     if balls < 1:
         raise ConfigError(f"--balls must be >= 1; got {balls}")
-    demo = params.get("demo", {})
-    check_keys(demo, (), "demo", tables=DEMO_TABLES)
-    config = strike_config(dict(demo.get("strike", {})), seed=seed)
+    from pipeline.config.demo import strike_config
+
+    config = strike_config(params, seed=seed)
     finger = load_finger(params)
     if finger.motors.count != STRIKE_MOTORS:
         raise ConfigError(

@@ -24,12 +24,14 @@ import numpy as np
 
 from pipeline._io import atomic_write_text, canonical_json
 from pipeline._progress import progress_bar
-from pipeline.config import default, params_hash, section
+from pipeline.config import params_hash
+from pipeline.config.board import board_config
+from pipeline.config.record import camera_fps, effective_params, record_config
 from pipeline.errors import OutputError, RecordingError, SoftIKError
 from pipeline.outputs import claim, os_error_line
 from pipeline.record.config import RecordConfig
 from pipeline.record.plan import Plan, Schedule, build_plan, next_plan, schedule
-from pipeline.record.rig import Rig, board_config, check_rig_config, open_rig, refuse_playback
+from pipeline.record.rig import Rig, check_rig_config, open_rig, refuse_playback
 from pipeline.record.segments import Parts, merge
 from pipeline.recording import layout
 from pipeline.recording.images import encode_color, encode_depth
@@ -39,11 +41,9 @@ from pipeline.recording.writer import Message
 from pipeline.rig.board import Faults
 from pipeline.rig.camera_setup import camera_count
 
-__all__ = ["record", "RecordResult", "effective_params", "PARAM_TABLES"]
+__all__ = ["record", "RecordResult"]
 
 _MERGE_SPACE = "the merge needs about twice the recording's size in free space"
-
-PARAM_TABLES = ("rig", "cameras", "serial", "record")  # what a recording depends on, and records
 
 
 @dataclass(frozen=True)
@@ -71,17 +71,9 @@ class RecordResult:
     retried: int = 0
 
 
-def effective_params(params: dict[str, Any], cameras: int | None) -> dict[str, Any]:
-    """The tables a recording depends on, with ``--cameras`` applied to ``[cameras] count``."""
-    eff = {k: copy.deepcopy(params[k]) for k in PARAM_TABLES if k in params}
-    if cameras is not None:
-        section(eff, "cameras")["count"] = int(cameras)
-    return eff
-
-
 def _timeline(plan: Plan, cfg: RecordConfig, params: dict[str, Any]) -> Schedule:
     board = board_config(params)
-    fps = float(section(params, "cameras").get("fps", default("cameras", "fps")))
+    fps = camera_fps(params)
     return schedule(plan, board.max_speed, board.acceleration, cfg.settle_time, cfg.frames, fps)
 
 
@@ -203,7 +195,7 @@ def record(
     out = Path(out)
     eff = effective_params(params, cameras)
     refuse_playback(eff)
-    cfg = RecordConfig.from_table(section(eff, "record"), grid=grid, random=random)
+    cfg = record_config(eff, grid=grid, random=random)
     board = check_rig_config(eff)
     lo = np.array(cfg.sweep_min) if cfg.sweep_min else board.min_steps
     hi = np.array(cfg.sweep_max) if cfg.sweep_max else board.max_steps

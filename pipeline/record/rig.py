@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import rig_table, section
+from pipeline.config.board import board_config
 from pipeline.errors import ConfigError
 from pipeline.recording import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
 
-__all__ = ["Rig", "open_rig", "board_config", "check_rig_config", "refuse_playback"]
+__all__ = ["Rig", "open_rig", "check_rig_config", "refuse_playback"]
 
 
 class Rig:
@@ -115,14 +115,6 @@ class Rig:
                 self.virtual_board.close()
 
 
-def board_config(params: dict[str, Any]) -> BoardConfig:
-    """The board configuration: ``[serial]`` with the robot's limits from ``[rig.motors]``."""
-    motors = rig_table(params, "motors")
-    return BoardConfig.from_params(
-        section(params, "serial"), motors["min_steps"], motors["max_steps"]
-    )
-
-
 def refuse_playback(params: dict[str, Any]) -> None:
     """Refuse RealSense recordings as cameras: their frames cannot follow the motors.
 
@@ -130,7 +122,7 @@ def refuse_playback(params: dict[str, Any]) -> None:
         ConfigError: ``[cameras.realsense] playback`` lists files.
     """
     from pipeline.cameras.realsense import RealSenseConfig
-    from pipeline.rig.camera_setup import camera_table
+    from pipeline.config.cameras import camera_table
 
     cam = camera_table(params)
     if cam.get("backend", "virtual") == "realsense" and RealSenseConfig.from_cameras(cam).playback:
@@ -149,7 +141,8 @@ def check_rig_config(params: dict[str, Any]) -> BoardConfig:
     Raises:
         ConfigError: A bad ``[serial]`` or ``[cameras]`` setting, or backends that do not match.
     """
-    from pipeline.rig.camera_setup import camera_count, camera_table
+    from pipeline.config.cameras import camera_table
+    from pipeline.rig.camera_setup import camera_count
 
     config = board_config(params)
     camera_count(params)

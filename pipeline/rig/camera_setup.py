@@ -3,14 +3,13 @@
 ``load_cameras(params)`` returns the cameras ``record`` drives: virtual ones (the default)
 sharing one :class:`~pipeline.rig.scene.Scene`, or RealSense devices. Tell virtual cameras
 what the finger looks like with :func:`show_finger` (a no-op for real cameras). The cube's
-reference markers come from :func:`~pipeline.cameras.reference_markers.load_reference_markers`.
+reference markers come from :func:`~pipeline.config.cameras.load_reference_markers`.
 
 Every configuration is checked here, once, with errors that name the table and the fix:
 resolutions and frame rates must be ones a RealSense D400 offers, and every virtual camera
 must see enough reference markers to be registered. Each loader reads ``[cameras]`` through
-:func:`camera_table`, which refuses an unknown key or sub-table anywhere under ``[cameras]``,
-whichever backend is in use (``record`` stores these tables, and ``extract`` reads the
-reference markers from the recording).
+:func:`~pipeline.config.cameras.camera_table`, which refuses an unknown key or sub-table
+anywhere under ``[cameras]``, whichever backend is in use.
 """
 
 from __future__ import annotations
@@ -19,12 +18,14 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from pipeline.cameras.camera import Camera, Intrinsics
-from pipeline.cameras.reference_markers import (
-    REFERENCE_MARKER_KEYS,
+from pipeline.config import default, from_table
+from pipeline.config.cameras import (
+    camera_table,
+    cube_side,
     load_reference_markers,
+    marker_dictionary,
     vector3,
 )
-from pipeline.config import check_keys, default, from_table, keys_of, rig_table, section, tables_of
 from pipeline.errors import ConfigError
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import Appearance, CubeGeometry, Scene
@@ -32,12 +33,9 @@ from pipeline.rig.state import FingerState
 from pipeline.rig.virtual_camera import CameraPose, VirtualCamera, VirtualCameraConfig
 
 __all__ = [
-    "CAMERA_KEYS",
-    "CAMERA_TABLES",
     "REALSENSE_RESOLUTIONS",
     "REALSENSE_FPS",
     "camera_count",
-    "camera_table",
     "check_stream",
     "load_scene",
     "load_noise",
@@ -63,43 +61,11 @@ MAX_CAMERAS = 4
 
 INTRINSIC_KEYS = ("fx", "fy", "ppx", "ppy", "distortion", "coeffs")
 """Keys of ``[cameras]`` that a ``[[cameras.poses]]`` entry may override for its camera."""
-CAMERA_KEYS = keys_of("cameras")
-"""The keys of ``[cameras]`` itself."""
-CAMERA_TABLES: dict[str, tuple[str, ...]] = {
-    name: keys_of(f"cameras.{name}") + tables_of(f"cameras.{name}") for name in tables_of("cameras")
-}
-"""The keys (and arrays of tables) of each sub-table ``[cameras.NAME]`` (of each entry of
-``[[cameras.poses]]``)."""
 
 
 def _get(cam: dict[str, Any], key: str) -> Any:
     """``[cameras] key``, or its declared default."""
     return cam.get(key, default("cameras", key))
-
-
-def _entries(value: Any) -> list[tuple[int, dict[str, Any]]]:
-    """The tables of an array of tables, numbered (a malformed entry is its reader's to name)."""
-    items = value if isinstance(value, list) else []
-    return [(i, e) for i, e in enumerate(items) if isinstance(e, dict)]
-
-
-def camera_table(params: dict[str, Any]) -> dict[str, Any]:
-    """The ``[cameras]`` table of ``params``, once it and every table under it are checked.
-
-    Raises:
-        ConfigError: The table is missing, or it or a table under it has an unknown key or
-            sub-table (the message names the table, the unknown names and the known ones).
-    """
-    cam = section(params, "cameras")
-    check_keys(cam, CAMERA_KEYS, "cameras", tables=CAMERA_TABLES)
-    for name in ("scene", "noise", "reference_markers", "realsense"):
-        if name in cam:
-            check_keys(section(params, f"cameras.{name}"), CAMERA_TABLES[name], f"cameras.{name}")
-    for i, pose in _entries(cam.get("poses")):
-        check_keys(pose, CAMERA_TABLES["poses"], f"[[cameras.poses]] #{i}")
-    for i, marker in _entries(cam.get("reference_markers", {}).get("markers")):
-        check_keys(marker, REFERENCE_MARKER_KEYS, f"[cameras.reference_markers] markers[{i}]")
-    return cam
 
 
 def check_stream(width: int, height: int, fps: float) -> None:
@@ -122,7 +88,7 @@ def check_stream(width: int, height: int, fps: float) -> None:
 def load_scene(params: dict[str, Any]) -> Scene:
     """The empty cube (``[rig.cube]``) with its reference markers, from ``[cameras]`` and ``[cameras.scene]``."""
     cam = camera_table(params)
-    side = float(rig_table(params, "cube").get("side", 0.0))
+    side = cube_side(params)
     table = cam.get("scene", {})
     try:
         appearance = Appearance(
@@ -133,9 +99,7 @@ def load_scene(params: dict[str, Any]) -> Scene:
         return Scene(
             cube=CubeGeometry((side, side, side)),
             reference_markers=load_reference_markers(params),
-            dictionary=str(
-                rig_table(params, "markers").get("dictionary", default("rig.markers", "dictionary"))
-            ),
+            dictionary=marker_dictionary(params),
             appearance=appearance,
         )
     except ValueError as e:

@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import check_keys
 from pipeline.config.keys import choices, default, keys_of, tables_of
 from pipeline.errors import ConfigError
 from pipeline.rig.board._cube_firmware import CUBE_ACCEL, CUBE_BAUD, CUBE_SPEED, CUBE_VARIANTS
@@ -163,22 +162,15 @@ class BoardConfig:
 
     @classmethod
     def from_params(cls, table: dict[str, Any], min_steps: Any, max_steps: Any) -> BoardConfig:
-        """Build from the ``[serial]`` table and the robot's motor limits [steps].
+        """Build from the ``[serial]`` table and the robot's motor limits [steps]
+        (parsed by :func:`pipeline.config.board.serial_config`).
 
         Raises:
             ConfigError: An unknown key or sub-table, or a bad value (the message names it).
         """
-        check_keys(table, SERIAL_KEYS, "serial", tables=SERIAL_TABLES)
-        # sub-tables such as [serial.virtual] belong to a backend, not to the board
-        extra = {k: v for k, v in table.items() if k in SERIAL_TABLES}
-        for name, sub in extra.items():
-            if not isinstance(sub, dict):
-                raise ConfigError(f"[serial] {name} must be a table, got {sub!r}")
-            check_keys(sub, SERIAL_TABLES[name], f"serial.{name}")
-        kwargs = {k: v for k, v in table.items() if k in SERIAL_KEYS}
-        return cls(
-            min_steps=np.asarray(min_steps), max_steps=np.asarray(max_steps), extra=extra, **kwargs
-        )
+        from pipeline.config.board import serial_config
+
+        return serial_config(table, min_steps, max_steps)
 
     def check_limits(self, alpha: np.ndarray) -> np.ndarray:
         """Return ``alpha`` as whole steps, or raise if any lies outside the limits.

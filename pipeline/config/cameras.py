@@ -1,9 +1,14 @@
-"""The cube's reference markers, read from ``[cameras.reference_markers]``.
+"""``[cameras]``: the camera tables checked once, and the cube's reference markers.
 
-They are a fact of the cube's build, like a calibration target's geometry: ArUco markers fixed
-to its walls at known cube-frame poses. ``extract`` registers the cameras on them and the
-virtual cameras render them; both read them here, from the params file or from the parameters
-a recording stores.
+:func:`camera_table` refuses an unknown key or sub-table anywhere under ``[cameras]``,
+whichever backend is in use (``record`` stores these tables, and ``extract`` reads the
+reference markers from the recording); the virtual and RealSense cameras are built from it by
+:mod:`pipeline.rig.camera_setup` and :mod:`pipeline.cameras.realsense`.
+
+The cube's reference markers are a fact of the cube's build, like a calibration target's
+geometry: ArUco markers fixed to its walls at known cube-frame poses. ``extract`` registers
+the cameras on them and the virtual cameras render them; both read them with
+:func:`load_reference_markers`, from the params file or from the parameters a recording stores.
 """
 
 from __future__ import annotations
@@ -14,15 +19,68 @@ from typing import Any
 import numpy as np
 
 from pipeline.cameras.marker import MarkerPose
-from pipeline.config import check_keys, keys_of, section
+from pipeline.config.keys import default, keys_of, tables_of
+from pipeline.config.tables import check_keys, rig_table, section
 from pipeline.errors import ConfigError
 
-__all__ = ["REFERENCE_MARKERS_KEYS", "REFERENCE_MARKER_KEYS", "load_reference_markers", "vector3"]
+__all__ = [
+    "CAMERA_KEYS",
+    "CAMERA_TABLES",
+    "REFERENCE_MARKERS_KEYS",
+    "REFERENCE_MARKER_KEYS",
+    "camera_table",
+    "cube_side",
+    "load_reference_markers",
+    "marker_dictionary",
+    "vector3",
+]
 
+CAMERA_KEYS = keys_of("cameras")
+"""The keys of ``[cameras]`` itself."""
+CAMERA_TABLES: dict[str, tuple[str, ...]] = {
+    name: keys_of(f"cameras.{name}") + tables_of(f"cameras.{name}") for name in tables_of("cameras")
+}
+"""The keys (and arrays of tables) of each sub-table ``[cameras.NAME]`` (of each entry of
+``[[cameras.poses]]``)."""
 REFERENCE_MARKERS_KEYS = keys_of("cameras.reference_markers") + ("markers",)
 """The keys (and the array of tables) of ``[cameras.reference_markers]``."""
 REFERENCE_MARKER_KEYS = keys_of("cameras.reference_markers.markers")
 """The keys of each entry of ``[cameras.reference_markers] markers``."""
+
+
+def _entries(value: Any) -> list[tuple[int, dict[str, Any]]]:
+    """The tables of an array of tables, numbered (a malformed entry is its reader's to name)."""
+    items = value if isinstance(value, list) else []
+    return [(i, e) for i, e in enumerate(items) if isinstance(e, dict)]
+
+
+def camera_table(params: dict[str, Any]) -> dict[str, Any]:
+    """The ``[cameras]`` table of ``params``, once it and every table under it are checked.
+
+    Raises:
+        ConfigError: The table is missing, or it or a table under it has an unknown key or
+            sub-table (the message names the table, the unknown names and the known ones).
+    """
+    cam = section(params, "cameras")
+    check_keys(cam, CAMERA_KEYS, "cameras", tables=CAMERA_TABLES)
+    for name in ("scene", "noise", "reference_markers", "realsense"):
+        if name in cam:
+            check_keys(section(params, f"cameras.{name}"), CAMERA_TABLES[name], f"cameras.{name}")
+    for i, pose in _entries(cam.get("poses")):
+        check_keys(pose, CAMERA_TABLES["poses"], f"[[cameras.poses]] #{i}")
+    for i, marker in _entries(cam.get("reference_markers", {}).get("markers")):
+        check_keys(marker, REFERENCE_MARKER_KEYS, f"[cameras.reference_markers] markers[{i}]")
+    return cam
+
+
+def cube_side(params: dict[str, Any]) -> float:
+    """The inside side of the cube ``[rig.cube] side`` [m] (0 when absent: refused by the scene)."""
+    return float(rig_table(params, "cube").get("side", 0.0))
+
+
+def marker_dictionary(params: dict[str, Any]) -> str:
+    """The ArUco dictionary of every marker, ``[rig.markers] dictionary``."""
+    return str(rig_table(params, "markers").get("dictionary", default("rig.markers", "dictionary")))
 
 
 def vector3(

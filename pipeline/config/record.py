@@ -1,0 +1,52 @@
+"""``[record]`` and the tables a recording depends on, parsed once.
+
+A recording stores the tables it depends on (:data:`PARAM_TABLES`, with ``--cameras``
+applied), and its spec hash is theirs: a recording of other parameters is never overwritten.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import TYPE_CHECKING, Any
+
+from pipeline.config.keys import default
+from pipeline.config.tables import section
+
+if TYPE_CHECKING:
+    from pipeline.record.config import RecordConfig
+
+__all__ = ["PARAM_TABLES", "camera_fps", "effective_params", "record_config"]
+
+PARAM_TABLES = ("rig", "cameras", "serial", "record")  # what a recording depends on, and records
+
+
+def effective_params(params: dict[str, Any], cameras: int | None) -> dict[str, Any]:
+    """The tables a recording depends on, with ``--cameras`` applied to ``[cameras] count``.
+
+    Raises:
+        ConfigError: ``--cameras`` is given and ``[cameras]`` is missing.
+    """
+    eff = {k: copy.deepcopy(params[k]) for k in PARAM_TABLES if k in params}
+    if cameras is not None:
+        section(eff, "cameras")["count"] = int(cameras)
+    return eff
+
+
+def record_config(params: dict[str, Any], **overrides: Any) -> RecordConfig:
+    """The :class:`RecordConfig` of ``[record]``, with non-None ``overrides`` (CLI flags).
+
+    Raises:
+        ConfigError: ``[record]`` is missing, or has an unknown key or a bad value.
+    """
+    from pipeline.record.config import RecordConfig  # the stage's package imports this one
+
+    return RecordConfig.from_table(section(params, "record"), **overrides)
+
+
+def camera_fps(params: dict[str, Any]) -> float:
+    """The cameras' frame rate ``[cameras] fps`` [Hz] (the record schedule's frame clock).
+
+    Raises:
+        ConfigError: ``[cameras]`` is missing.
+    """
+    return float(section(params, "cameras").get("fps", default("cameras", "fps")))
