@@ -15,7 +15,6 @@ READERS = {"section", "check_keys", "rig_table"}
 
 NOT_YET = {
     "pipeline/rig/instance.py",
-    "pipeline/rig/spec.py",
 }
 """Modules that still read their own tables (issue #12 item 1, to move into pipeline/config/).
 The list may only shrink: a module leaves it when its parsing moves."""
@@ -50,3 +49,38 @@ def test_only_pipeline_config_reads_raw_params_tables():
             found[rel] = sorted(used)
     assert sorted(set(found) - NOT_YET) == [], found
     assert sorted(NOT_YET - set(found)) == [], "parsed in pipeline/config/ now: drop from NOT_YET"
+
+
+SHARED = (
+    "DECLARATION",
+    "MOVED",
+    "PARTITIONS",
+    "POLICIES",
+    "DEFAULT_POLICY",
+    "ARUCO_DICTIONARIES",
+    "PARAM_TABLES",
+    "DISTORTION_MODELS",
+)
+"""Names of facts that many modules use: the keys, the partition names, the IK policies and
+the default one, the ArUco dictionaries, the tables a recording stores, the distortion models."""
+
+
+def _assigned_at_top(path) -> set[str]:
+    names = set()
+    for node in ast.parse(path.read_text()).body:
+        targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
+        names |= {t.id for t in targets if isinstance(t, ast.Name)}
+    return names
+
+
+def test_each_shared_fact_is_defined_in_one_module():
+    """Each of SHARED is assigned at the top of exactly one module (the others import it), and
+    the markers' dictionary is a key of one table only."""
+    from pipeline.config import DECLARATION
+
+    homes: dict[str, list[str]] = {name: [] for name in SHARED}
+    for path in sorted((REPO / "pipeline").rglob("*.py")):
+        for name in _assigned_at_top(path) & set(SHARED):
+            homes[name].append(path.relative_to(REPO).as_posix())
+    assert {name: len(where) for name, where in homes.items()} == dict.fromkeys(SHARED, 1), homes
+    assert [table for table, keys in DECLARATION.items() if "dictionary" in keys] == ["rig.markers"]

@@ -23,9 +23,13 @@ def motor_limits(params: dict[str, Any]) -> tuple[list[int], list[int]]:
     """The robot's motor limits [steps], ``([rig.motors] min_steps, max_steps)``, each (P,).
 
     Raises:
-        ConfigError: ``[rig]`` or ``[rig.motors]`` is missing or has an unknown key or table.
+        ConfigError: ``[rig]`` or ``[rig.motors]`` is missing, lacks a limit, or has an
+            unknown key or table.
     """
     motors = rig_table(params, "motors")
+    for key in ("min_steps", "max_steps"):
+        if key not in motors:
+            raise ConfigError(f"[rig.motors] is missing {key!r}; present: {sorted(motors)}")
     return motors["min_steps"], motors["max_steps"]
 
 

@@ -19,11 +19,12 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.config.rig import solver_from_params, spec_from_params
 from pipeline.errors import NonConvergenceError
 from pipeline.rig._shooting import Shooter
 from pipeline.rig.instance import RealityGap, gap_from_params, perturb
 from pipeline.rig.markers import marker_poses
-from pipeline.rig.spec import FingerSpec, SolverSettings, solver_from_params, spec_from_params
+from pipeline.rig.spec import FingerSpec, SolverSettings
 from pipeline.rig.state import FingerState
 from pipeline.rig.statics import Drive, StaticSolution, solve_statics
 

@@ -15,14 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import rig_table
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.rig.markers import MarkerLayout
 from pipeline.rig.motors import MotorSpec
 from pipeline.rig.rod import RodModel, TendonRoute
 
-__all__ = ["FingerSpec", "SolverSettings", "spec_from_params", "solver_from_params", "mount_frame"]
+__all__ = ["FingerSpec", "SolverSettings", "mount_frame"]
 
 
 def mount_frame(d3: object, d1: object) -> np.ndarray:
@@ -209,89 +208,13 @@ class SolverSettings:
         anchor_spacing: Spacing of the cached warm-start lattice in motor space [steps].
     """
 
-    steps: int = 24
-    tol: float = 1e-9
-    max_iter: int = 40
-    anchor_spacing: int = 100
+    steps: int = default("rig.solver", "steps")
+    tol: float = default("rig.solver", "tol")
+    max_iter: int = default("rig.solver", "max_iter")
+    anchor_spacing: int = default("rig.solver", "anchor_spacing")
 
     def __post_init__(self) -> None:
         if self.steps < 4 or not self.tol > 0 or self.max_iter < 1 or self.anchor_spacing < 1:
             raise ConfigError(
                 f"[rig.solver] needs steps >= 4, tol > 0, max_iter >= 1, anchor_spacing >= 1; got {self}"
             )
-
-
-def _get(table: dict[str, Any], key: str, where: str) -> Any:
-    if key not in table:
-        raise ConfigError(f"[{where}] is missing {key!r}; present: {sorted(table)}")
-    return table[key]
-
-
-def spec_from_params(params: dict[str, Any]) -> FingerSpec:
-    """The nominal finger from the ``[rig.cube]``, ``[rig.finger]``, ``[rig.tendons]``,
-    ``[rig.motors]``, ``[rig.markers]`` and ``[rig.instance]`` tables.
-
-    Raises:
-        ConfigError: A table or key is missing or unknown, or a value is out of range.
-    """
-    cube, fin = rig_table(params, "cube"), rig_table(params, "finger")
-    ten, mot = rig_table(params, "tendons"), rig_table(params, "motors")
-    mk, inst = rig_table(params, "markers"), rig_table(params, "instance")
-    try:
-        motors = MotorSpec(
-            steps_per_rev=int(_get(mot, "steps_per_rev", "rig.motors")),
-            microsteps=int(_get(mot, "microsteps", "rig.motors")),
-            pulley_radius=float(_get(mot, "pulley_radius", "rig.motors")),
-            min_steps=tuple(_get(mot, "min_steps", "rig.motors")),
-            max_steps=tuple(_get(mot, "max_steps", "rig.motors")),
-        )
-        markers = MarkerLayout(
-            dictionary=str(_get(mk, "dictionary", "rig.markers")),
-            ids=tuple(_get(mk, "ids", "rig.markers")),
-            stations=tuple(_get(mk, "stations", "rig.markers")),
-            size=float(_get(mk, "size", "rig.markers")),
-            standoff=float(_get(mk, "standoff", "rig.markers")),
-            faces=tuple(mk.get("faces", default("rig.markers", "faces"))),
-        )
-        segments = int(_get(inst, "stiffness_segments", "rig.instance"))
-        if segments < 1:
-            raise ConfigError(f"[rig.instance] stiffness_segments must be >= 1, got {segments}")
-        return FingerSpec(
-            length=float(_get(fin, "length", "rig.finger")),
-            radius=0.5 * float(_get(fin, "diameter", "rig.finger")),
-            young=np.full(segments, float(_get(fin, "young", "rig.finger"))),
-            poisson=float(_get(fin, "poisson", "rig.finger")),
-            density=float(_get(fin, "density", "rig.finger")),
-            gravity=float(_get(fin, "gravity", "rig.finger")),
-            mount_position=np.array(_get(fin, "mount_position", "rig.finger"), dtype=float),
-            mount_rotation=mount_frame(
-                _get(fin, "mount_d3", "rig.finger"), _get(fin, "mount_d1", "rig.finger")
-            ),
-            tendon_offsets=np.array(_get(ten, "offsets", "rig.tendons"), dtype=float),
-            tendon_ends=np.array(_get(ten, "ends", "rig.tendons"), dtype=float),
-            tendon_twist=np.array(_get(ten, "twist", "rig.tendons"), dtype=float),
-            tendon_stiffness=np.array(_get(ten, "stiffness", "rig.tendons"), dtype=float),
-            motors=motors,
-            markers=markers,
-            cube_side=float(_get(cube, "side", "rig.cube")),
-        )
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"[rig.*] tables hold a malformed value: {e}") from e
-
-
-def solver_from_params(params: dict[str, Any]) -> SolverSettings:
-    """Solver settings from ``[rig.solver]``.
-
-    Raises:
-        ConfigError: The table is missing, has an unknown key or a malformed value.
-    """
-    sol = rig_table(params, "solver")
-    try:
-        return SolverSettings(
-            steps=int(sol.get("steps", default("rig.solver", "steps"))),
-            tol=float(sol.get("tol", default("rig.solver", "tol"))),
-            max_iter=int(sol.get("max_iter", default("rig.solver", "max_iter"))),
-            anchor_spacing=int(sol.get("anchor_spacing", default("rig.solver", "anchor_spacing"))),
-        )
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"[rig.solver] holds a malformed value: {e}") from e

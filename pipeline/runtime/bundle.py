@@ -31,7 +31,7 @@ from pipeline.runtime._npz import read_npz
 from pipeline.runtime.goal import check_goal, check_goals, expand_goal
 from pipeline.runtime.model import LocalPolyModel
 from pipeline.runtime.result import BatchIKResult, IKResult, IKStatus, marker_residual_mm
-from pipeline.runtime.solver import ModelSolver
+from pipeline.runtime.solver import DEFAULT_POLICY, ModelSolver
 
 if TYPE_CHECKING:
     from pipeline.runtime.ccode.library import CSolver
@@ -62,7 +62,7 @@ class IKBundle:
         model: LocalPolyModel,
         manifest: dict[str, Any],
         *,
-        policy: str = "tree",
+        policy: str = DEFAULT_POLICY,
         c_solver: CSolver | None = None,
     ) -> None:
         self.model = model
@@ -85,7 +85,7 @@ class IKBundle:
 
     @classmethod
     def load(
-        cls, path: str | os.PathLike[str], *, policy: str = "tree", backend: str = "numpy"
+        cls, path: str | os.PathLike[str], *, policy: str = DEFAULT_POLICY, backend: str = "numpy"
     ) -> IKBundle:
         """Load and check a bundle.
 

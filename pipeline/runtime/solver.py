@@ -42,7 +42,11 @@ from pipeline.runtime.problem import IKProblem
 from pipeline.runtime.regions import RegionConstraints, region_constraints
 from pipeline.runtime.result import Solution
 
-__all__ = ["ModelSolver"]
+__all__ = ["DEFAULT_POLICY", "ModelSolver"]
+
+DEFAULT_POLICY = "tree"
+"""The region choice every solver, bundle and study uses unless told otherwise (one of
+:data:`~pipeline.runtime.higher_order.POLICIES`)."""
 
 _CACHE_MAX = 64
 
@@ -56,7 +60,9 @@ class ModelSolver:
         best_k: Regions refined by the ``"best"`` policy.
     """
 
-    def __init__(self, model: LocalPolyModel, policy: str = "tree", best_k: int = 3) -> None:
+    def __init__(
+        self, model: LocalPolyModel, policy: str = DEFAULT_POLICY, best_k: int = 3
+    ) -> None:
         if policy not in POLICIES:
             raise IKError(f"unknown region policy {policy!r}; use one of {list(POLICIES)}")
         if policy == "tree" and model.order > 1 and model.selector is None:

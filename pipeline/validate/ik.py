@@ -13,11 +13,12 @@ import time
 import numpy as np
 
 from pipeline.runtime.model import LocalPolyModel
+from pipeline.runtime.solver import DEFAULT_POLICY
 
 __all__ = ["POLICY", "solve_goals"]
 
-POLICY = "tree"
-"""Region choice for higher-order models (see ``pipeline.runtime.higher_order.POLICIES``)."""
+POLICY = DEFAULT_POLICY
+"""Region choice for higher-order models (the runtime's default, :data:`~pipeline.runtime.solver.DEFAULT_POLICY`)."""
 
 
 def solve_goals(
