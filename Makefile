@@ -37,7 +37,7 @@ $(STAMP): pyproject.toml ## Create .venv and install softik with its dev extras
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
-all: $(STAMP) $(RAW) data/shapes/default.parquet models/default.model.npz models/ik_bundle.npz reports/default/closed_loop.md ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle and its closed-loop report
+all: $(STAMP) $(RAW) data/shapes/default.parquet models/default.model.npz models/ik_bundle.npz reports/default/closed_loop.md reports/default/reality_gap.json ## Bootstrap .venv and run the whole pipeline on the virtual rig, ending in the IK bundle, its closed-loop report and the reality-gap sweep
 
 # record does nothing when the recording is up to date for its tables; touch keeps make quiet.
 # A finished recording of other [record] parameters is refused (raw data is immutable).
@@ -61,6 +61,13 @@ finger: models/finger_bundle.npz
 
 reports/default/closed_loop.md: models/ik_bundle.npz params.toml $(STAMP) ## Closed-loop evaluation of the bundle on the virtual rig
 	$(SOFTIK) evaluate $< --out $(@D) --quiet
+	@touch $@
+
+# Each [evaluate.gap] scale records, extracts, fits, exports and evaluates its own instance
+# (data/raw/gap/, data/shapes/gap/, models/gap/, reports/default/gap/); every stage of it keeps
+# its own up-to-date check.
+reports/default/reality_gap.json: params.toml $(STAMP) ## Reality gap: bundle against model-based IK over instance spreads (reality_gap.{json,png})
+	$(SOFTIK) gap --out $(@D) --quiet
 	@touch $@
 
 # fit / validate: local models and their cross-validation. `softik fit` and `softik validate`

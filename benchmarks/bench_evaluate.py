@@ -2,7 +2,8 @@
 
 1. **Closed loop** (``softik evaluate``'s evaluation, 200 held-out targets): shape and tip
    error [mm] of the bundle (local first-order models), a global fifth-order model fitted on the
-   same table, and the oracle (IK on the simulator). Target: the bundle at least as accurate as
+   same table, the model-based IK (the digital twin: the nominal simulator) and the oracle (IK
+   on the simulator). Target: the bundle at least as accurate as
    the global fifth-order model (the original study's claim), the oracle ≈ 0 (every target is
    reachable at whole steps).
 2. **Ball striking** (``softik demo strike --balls 50``): success rate, a hit being the tip

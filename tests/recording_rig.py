@@ -102,6 +102,8 @@ def tiny_params(params: dict, grid: int = 3, random: int = 2, cameras: int = 1) 
         "random": random,
         "color_format": "png",
         "depth_format": "png",
+        "sweep_min": [],  # the whole motor box
+        "home": False,  # tiny frames show no finger to home from (tests/test_homing.py homes)
     }
     return p
 

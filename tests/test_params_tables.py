@@ -28,6 +28,7 @@ from pipeline.config.validate import validate_config
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import ConfigError, SoftIKError
 from pipeline.evaluate.config import evaluate_config
+from pipeline.evaluate.gap import gap_config
 from pipeline.export import export_bundle
 from pipeline.models.fit import FitConfig
 from pipeline.record.config import RecordConfig
@@ -87,6 +88,7 @@ def _reader_of(tmp: Path) -> dict[str, Any]:
         "validate": lambda p: validate_config(p["validate"], FitConfig()),
         "export": lambda p: export_bundle(missing / "m.model.npz", missing / "b.npz", p["export"]),
         "evaluate": lambda p: evaluate_config(p["evaluate"]),
+        "evaluate.gap": lambda p: gap_config(p["evaluate"]["gap"]),
         "demo": lambda p: run_strikes(missing / "bundle.npz", missing / "strike.mcap", p),
         "demo.strike": lambda p: run_strikes(missing / "bundle.npz", missing / "strike.mcap", p),
         "compute": lambda p: cluster_from_params(p["compute"]),

@@ -94,12 +94,12 @@ def test_settled_state_equals_the_plan_and_metadata_names_the_instance(recorded,
         "robot": params["rig"]["instance"]["seed"],
         "noise": params["cameras"]["seed"],
     }
-    assert [s["positions"] for s in states[:5]] == [
-        [-1000, -1000],
-        [-1000, 0],
-        [-1000, 1000],
-        [0, 1000],
+    assert [s["positions"] for s in states[:5]] == [  # from home up to max_steps
         [0, 0],
+        [0, 500],
+        [0, 1000],
+        [500, 1000],
+        [500, 500],
     ]
     assert not any(s["moving"] for s in states)
 

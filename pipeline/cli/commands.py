@@ -10,6 +10,7 @@ from pipeline.cli import (
     export,  # noqa: F401
     extract,  # noqa: F401
     fit,  # noqa: F401
+    gap,  # noqa: F401
     import_csv,  # noqa: F401
     info,  # noqa: F401
     record,  # noqa: F401

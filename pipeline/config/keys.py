@@ -168,6 +168,7 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "rest_curvature": _k(float, "rad/m", **_NONNEG),
         "mount_tilt_deg": _k(float, "deg", **_NONNEG),
         "mount_shift": _k(float, "m", **_NONNEG),
+        "slack": _k(float, "m", 0.0, **_NONNEG),
     },
     "rig.solver": {
         "steps": _k(int, "", 24, low=1),
@@ -262,6 +263,11 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "chunk_size": _k(int, "bytes", 4 << 20, low=1024),
         "sweep_min": _k(int, "steps", (), shape=(None,)),
         "sweep_max": _k(int, "steps", (), shape=(None,)),
+        "home": _k(bool, "", True),
+        "home_step": _k(int, "steps", 100, low=1),
+        "home_resolution": _k(int, "steps", 2, low=1),
+        "home_threshold_px": _k(float, "px", 0.5, **_POS),
+        "home_tolerance": _k(int, "steps", 5, low=0),
     },
     "extract": {
         "mode": _k(str, "", "markers", choices=("markers", "centerline")),
@@ -345,6 +351,15 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "oracle_polish": _k(int, "", 20, low=0),
         "model_grid": _k(int, "", 9, low=2),
         "model_starts": _k(int, "", 2, low=1),
+    },
+    "evaluate.gap": {
+        "scales": _k(float, "", (0.0, 0.5, 1.0, 2.0), shape=(None,), low=0.0),
+        "grid": _k(int, "levels per motor", 9, low=2),
+        "random": _k(int, "samples", 0, low=0),
+        "order": _k(int, "", 1, low=1),
+        "partition": _k(str, "", "tree", choices=("grid", "kmeans", "tree")),
+        "regions": _k(int, "", 9, low=1),
+        "targets": _k(int, "", 100, low=1),
     },
     "demo": {},
     "demo.strike": {

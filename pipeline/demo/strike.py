@@ -17,9 +17,13 @@ Per ball (``softik demo strike``):
    is grown on whole shapes and is no guide for a tip-only goal.
 4. **Strike.** The command goes to the virtual motor board over its serial line, exactly as a
    controller would send it; the board reports the settled positions.
-5. **Measure.** The simulator at the board's physical positions gives the tip marker's true
+5. **Measure.** The simulator at the board's physical positions (slack included) gives the tip marker's true
    position; the miss is its distance to the ball's surface, | ‖tip − c‖ − r |, and a hit is a
    miss of at most ``hit_mm``.
+
+Before the first ball the motors are homed from the images as ``record`` homes them
+(:mod:`pipeline.record.homing`, ``[record] home``), so the bundle's commands count from the
+same taut points its recording did.
 
 Every ball's frames, detection, commands and result are written to one MCAP episode
 (:mod:`pipeline.demo.episode`).
@@ -55,6 +59,7 @@ __all__ = [
 
 STRIKE_MOTORS = 2
 """The number of motors (tendons) of the one robot the demo supports."""
+HOMING_FRAMES = 1_000_000  # frame number of homing's first look (the episode's frames count from 0)
 
 
 @dataclass(frozen=True)
@@ -242,6 +247,13 @@ def run_strikes(
             str(record.get("color_format", "jpeg")),
             int(record.get("jpeg_quality", 95)),
         )
+        if record.get("home", True):  # as record does: every command then counts from home
+            from pipeline.record.config import RecordConfig
+            from pipeline.record.homing import home as home_motors
+
+            marks = params["rig"]["markers"]
+            cfg = RecordConfig.from_table(dict(record))
+            home_motors(rig, cfg, marks["ids"], marks["dictionary"], HOMING_FRAMES)
         home = np.zeros(bundle.n_motors)
         frame_no = 0
 
@@ -292,7 +304,7 @@ def run_strikes(
                     found, goal, alpha = nan, nan, home
                 positions = move(Episode.time(k + 1, 3), k, alpha)
                 capture(Episode.time(k + 1, 4))
-                tip = finger.solve(rig.virtual_board.physical_positions()).marker(tip_id).center
+                tip = rig.solve(rig.virtual_board.physical_positions()).marker(tip_id).center
                 miss = abs(float(np.linalg.norm(tip - center)) - config.radius) * 1e3
                 hit = bool(np.isfinite(found).all() and miss <= config.hit_mm)
                 strikes.append(

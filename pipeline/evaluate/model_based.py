@@ -14,11 +14,18 @@ nominal model:
 It never sees the bundle's answer, the recorded data or the real instance; the closed loop
 then applies its command to the real (perturbed) robot, so its error there is the reality gap
 of a digital twin. On the nominal robot itself it is as good as the oracle.
+
+A robot homed from its images (:mod:`pipeline.record.homing`) counts steps from where the
+image first changed, a few steps from the stress-free taut point (the hanging finger's weight
+stretches it). The twin predicts that from its own model (:func:`twin_home`): the same search,
+with the image change read from the nominal marker centres projected through the cameras as
+designed.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -27,12 +34,56 @@ from pipeline.evaluate.oracle import OracleResult, solve_oracle
 from pipeline.evaluate.targets import shape_vector
 from pipeline.rig.finger import VirtualFinger
 
-__all__ = ["DigitalTwin", "nominal_twin"]
+__all__ = ["DigitalTwin", "nominal_twin", "twin_home"]
 
 
 def nominal_twin(finger: VirtualFinger) -> VirtualFinger:
     """The nominal design of ``finger`` (its ground truth's ``nominal`` spec), same solver settings."""
     return VirtualFinger(finger.ground_truth.nominal, finger.solver)
+
+
+def twin_home(nominal: VirtualFinger, cameras: Sequence[Any], cfg: Any) -> np.ndarray:
+    """Where image-based homing would put each motor's 0 on the nominal robot [steps], shape (P,).
+
+    :func:`pipeline.record.homing.find_taut`'s search on the nominal simulator: the motors not
+    being homed are held ``home_step`` below their taut points (slack, as at power-on), and
+    the image has changed when a marker centre's projection moved more than
+    ``home_threshold_px`` in some camera.
+
+    Args:
+        nominal: The nominal simulator (homed at its taut points).
+        cameras: Objects with ``project_truth(points (N, 3)) -> pixels (N, 2)`` (the virtual
+            cameras, posed as designed).
+        cfg: The ``[record]`` config (a :class:`pipeline.record.config.RecordConfig`).
+    """
+    from pipeline.record.homing import find_taut
+
+    ids = [int(i) for i in nominal.spec.markers.ids]
+    p = nominal.motors.count
+    rest = np.full(p, -cfg.home_step, dtype=np.int64)
+    lo = np.array(nominal.motors.min_steps)
+    rest = np.maximum(rest, lo)
+
+    def pixels(alpha: np.ndarray) -> list[np.ndarray]:
+        state = nominal.solve(alpha)
+        points = np.stack([state.marker(i).center for i in ids])  # (M, 3)
+        return [np.asarray(cam.project_truth(points)) for cam in cameras]
+
+    ref = pixels(rest)
+    found = rest.copy()
+    for i in range(p):
+
+        def changed(position: int, i: int = i) -> bool:
+            alpha = rest.copy()
+            alpha[i] = position
+            now = pixels(alpha)
+            shift = max(
+                float(np.linalg.norm(a - b, axis=1).max()) for a, b in zip(now, ref, strict=True)
+            )
+            return shift > cfg.home_threshold_px
+
+        found[i] = find_taut(changed, int(rest[i]), int(nominal.motors.max_steps[i]), cfg, i)
+    return found
 
 
 class DigitalTwin:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pipeline.config import params_hash
 from pipeline.errors import BundleError, ConfigError
 from pipeline.evaluate.closed_loop import (
     ik_method,
@@ -28,7 +29,7 @@ from pipeline.evaluate.config import evaluate_config
 from pipeline.evaluate.report import closed_loop_json, report_paths, write_report
 from pipeline.outputs import set_is_current
 
-__all__ = ["EvaluateResult", "evaluate", "table_of"]
+__all__ = ["EvaluateResult", "evaluate", "homed_fingers", "table_of"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,32 @@ def table_of(bundle_path: Path, manifest: dict[str, Any]) -> Path:
     raise ConfigError(
         f"{bundle_path}: its shape table {name!r} is not in data/shapes; pass --table"
     )
+
+
+def homed_fingers(params: dict[str, Any], table: Any) -> tuple[Any, Any]:
+    """The real robot as the table's recording homed it, and the digital twin's simulator.
+
+    When the recording homed its motors (its taut points are in the table's source), the
+    instance takes commands counted from those points, and the twin counts from where its own
+    model predicts homing lands (:func:`pipeline.evaluate.model_based.twin_home`). Otherwise
+    both count from the exact taut points.
+
+    Returns:
+        (instance, nominal) :class:`pipeline.rig.finger.VirtualFinger` objects.
+    """
+    from pipeline.evaluate.model_based import twin_home
+    from pipeline.record.config import RecordConfig
+    from pipeline.rig.camera_setup import load_cameras
+    from pipeline.rig.finger import load_finger
+
+    home = ((table.metadata.get("source") or {}).get("home") or {}).get("offsets")
+    finger = load_finger(params, home=home)
+    nominal = load_finger(params, nominal=True)
+    if home is not None:
+        cfg = RecordConfig.from_table(dict(params.get("record", {})))
+        offsets = twin_home(nominal, load_cameras(params), cfg)
+        nominal = load_finger(params, nominal=True, home=offsets)
+    return finger, nominal
 
 
 def _current(path: Path, provenance: dict[str, Any]) -> dict[str, Any] | None:
@@ -101,7 +128,6 @@ def evaluate(
         TableError: The table is unreadable.
     """
     from pipeline._io import sha256_file
-    from pipeline.rig.finger import load_finger
     from pipeline.runtime.bundle import IKBundle
     from pipeline.table import read_table
 
@@ -124,16 +150,24 @@ def evaluate(
     fit_params = dict(params.get("fit", {}))
     rig = dict(params.get("rig", {}))
     provenance = inputs_provenance(bundle_path, table_path, config, rig, fit_params)
+    provenance["record_params_sha256"] = params_hash(dict(params.get("record", {})))  # homing
     report = out_dir / "closed_loop.md"
     current = _current(out_dir / "closed_loop.json", provenance)
     if current is not None and set_is_current(
         "evaluate", out_dir, report_paths(out_dir), provenance
     ):
         return EvaluateResult(report, True, current["methods"], config.targets)
-    finger = load_finger(params)
     table = read_table(table_path)
+    finger, nominal = homed_fingers(params, table)
     result = run_closed_loop(
-        bundle, table, finger, config, fit_params, name=str(bundle_path), quiet=quiet
+        bundle,
+        table,
+        finger,
+        config,
+        fit_params,
+        nominal=nominal,
+        name=str(bundle_path),
+        quiet=quiet,
     )
     data = closed_loop_json(result, provenance)
     describe = (

@@ -99,7 +99,11 @@ def _run_batch(task: tuple[Any, ...]) -> list[SampleResult]:
 
 
 def _motor_limits(index: RecordingIndex, p: int) -> np.ndarray | None:
-    """The motors' limits [steps], shape (P, 2), from the recording's rig description, if there."""
+    """The motor box the recording swept [steps], shape (P, 2), if its metadata says.
+
+    The motors' limits from the rig description, narrowed to the plan's ``sweep_min`` /
+    ``sweep_max`` when the recording set them: a model is valid where the samples are.
+    """
     for record in index.metadata.values():
         motors = (record.get("rig") or {}).get("motors") if isinstance(record, dict) else None
         if isinstance(motors, dict) and "min_steps" in motors and "max_steps" in motors:
@@ -107,8 +111,23 @@ def _motor_limits(index: RecordingIndex, p: int) -> np.ndarray | None:
                 [np.asarray(motors["min_steps"], float), np.asarray(motors["max_steps"], float)],
                 axis=1,
             )
-            if lim.shape == (p, 2):
-                return lim
+            if lim.shape != (p, 2):
+                continue
+            plan = record.get("record") or {}
+            for col, key, pick in ((0, "sweep_min", np.maximum), (1, "sweep_max", np.minimum)):
+                sweep = np.asarray(plan.get(key) or [], float)
+                if sweep.shape == (p,):
+                    lim[:, col] = pick(lim[:, col], sweep)
+            return lim
+    return None
+
+
+def _homing(index: RecordingIndex) -> dict[str, Any] | None:
+    """The recording's homing (taut points in the board's power-on steps), if it homed."""
+    for record in index.metadata.values():
+        home = record.get("home") if isinstance(record, dict) else None
+        if isinstance(home, dict) and "offsets" in home:
+            return {"offsets": [int(v) for v in home["offsets"]]}
     return None
 
 
@@ -231,6 +250,7 @@ def _extract(
             "sha256": sha,
             "samples_planned": planned,
             "samples_lost": [int(s) for s, _ in lost],
+            "home": _homing(index),
             "spread_m": [
                 [None if not np.isfinite(v) else round(float(v), 9) for v in row] for row in spread
             ],

@@ -37,6 +37,12 @@ class RecordConfig:
         chunk_size: MCAP chunk size of the final file [bytes].
         sweep_min: Lowest position per motor [steps]; empty: the motor limits.
         sweep_max: Highest position per motor [steps]; empty: the motor limits.
+        home: Home the motors from the images before the sweep (:mod:`pipeline.record.homing`):
+            positions then count steps from each tendon's taut point.
+        home_step: Homing's coarse step up [steps].
+        home_resolution: Homing bisects down to this many steps.
+        home_threshold_px: A marker centre moving more than this [px] changes the image.
+        home_tolerance: A resumed recording is refused when a taut point moved more [steps].
     """
 
     grid: int = default("record", "grid")
@@ -54,6 +60,11 @@ class RecordConfig:
     chunk_size: int = default("record", "chunk_size")
     sweep_min: tuple[int, ...] = default("record", "sweep_min")
     sweep_max: tuple[int, ...] = default("record", "sweep_max")
+    home: bool = default("record", "home")
+    home_step: int = default("record", "home_step")
+    home_resolution: int = default("record", "home_resolution")
+    home_threshold_px: float = default("record", "home_threshold_px")
+    home_tolerance: int = default("record", "home_tolerance")
 
     def __post_init__(self) -> None:
         if self.plan not in PLANS:
@@ -98,6 +109,15 @@ class RecordConfig:
         if not 1 <= self.jpeg_quality <= 100 or self.chunk_size < 1024:
             raise ConfigError(
                 f"[record] jpeg_quality must be 1..100 and chunk_size >= 1024 bytes, got {self.jpeg_quality}, {self.chunk_size}"
+            )
+        if self.home_step < 1 or self.home_resolution < 1 or self.home_tolerance < 0:
+            raise ConfigError(
+                "[record] home_step and home_resolution must be >= 1 and home_tolerance >= 0 [steps], "
+                f"got {self.home_step}, {self.home_resolution}, {self.home_tolerance}"
+            )
+        if not self.home_threshold_px > 0:
+            raise ConfigError(
+                f"[record] home_threshold_px must be > 0 [px], got {self.home_threshold_px}"
             )
         object.__setattr__(self, "sweep_min", tuple(int(v) for v in self.sweep_min))
         object.__setattr__(self, "sweep_max", tuple(int(v) for v in self.sweep_max))

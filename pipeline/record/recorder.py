@@ -3,7 +3,10 @@
 Per sample k: log the ``start`` event and the motor command, command the motors, wait until
 they have settled (plus ``settle_time``), log the settled state, capture F frames per camera
 (colour, aligned depth, calibration), log the ``end`` event, and write the sample's segment
-(:mod:`pipeline.record.segments`). On the virtual rig every timestamp comes from the plan's
+(:mod:`pipeline.record.segments`). Before the first sample of a run, the motors are homed from
+the images (:mod:`pipeline.record.homing`, ``[record] home``): positions then count steps from
+each tendon's taut point; the found taut points, in the board's power-on steps, go into the
+metadata, and a resumed run re-homes and refuses taut points that moved. On the virtual rig every timestamp comes from the plan's
 simulation-clock schedule (:func:`pipeline.record.plan.schedule`) and only deterministic
 content is logged (the settled state, not the polls), so the same parameters and seed give a
 byte-identical file, resumed or not. A finished recording is never overwritten without
@@ -27,9 +30,11 @@ from pipeline._progress import progress_bar
 from pipeline.config import params_hash
 from pipeline.config.board import board_config
 from pipeline.config.record import camera_fps, effective_params, record_config
+from pipeline.config.rig import spec_from_params
 from pipeline.errors import OutputError, RecordingError, SoftIKError
 from pipeline.outputs import claim, os_error_line
 from pipeline.record.config import RecordConfig
+from pipeline.record.homing import check_rehomed, home
 from pipeline.record.plan import Plan, Schedule, build_plan, next_plan, schedule
 from pipeline.record.rig import Rig, check_rig_config, open_rig, refuse_playback
 from pipeline.record.segments import Parts, merge
@@ -44,6 +49,8 @@ from pipeline.rig.camera_setup import camera_count
 __all__ = ["record", "RecordResult"]
 
 _MERGE_SPACE = "the merge needs about twice the recording's size in free space"
+
+HOME_FILE = "home.json"  # the first run's homing, in the unfinished recording's folder
 
 
 @dataclass(frozen=True)
@@ -134,7 +141,9 @@ def _sample_messages(
     return msgs
 
 
-def _metadata(manifest: dict[str, Any], rig_desc: dict[str, Any]) -> dict[str, dict[str, str]]:
+def _metadata(
+    manifest: dict[str, Any], rig_desc: dict[str, Any], homing: dict[str, Any] | None = None
+) -> dict[str, dict[str, str]]:
     return metadata_record(
         manifest["spec_sha256"],
         rig_desc,
@@ -143,6 +152,7 @@ def _metadata(manifest: dict[str, Any], rig_desc: dict[str, Any]) -> dict[str, d
         _seeds(manifest),
         manifest["record"],
         [c[0] for c in manifest_channels(manifest)],
+        homing,
     )
 
 
@@ -321,6 +331,8 @@ def _record(
                     if todo and rig is None:
                         rig = rig_factory(eff, seed=seed, faults=faults)
                         rig_desc = _check_rig(parts, rig.description(), rig_desc)
+                        if cfg.home:  # homing's looks are numbered after every sample's frames
+                            _home(rig, parts, cfg, eff, samples * cfg.frames)
                     if todo:
                         clock = _Clock(_timeline(plan, cfg, eff), rig.virtual)
                     for k in todo:
@@ -337,9 +349,10 @@ def _record(
                     retried = rig.board.retried
                     rig.close()
             plan = final
-            if rig_desc is None:
+            if rig_desc is None or (cfg.home and _load_json(parts, HOME_FILE) is None):
                 raise RecordingError(
-                    f"{parts.folder} has every sample but no rig.json; pass --force to record again"
+                    f"{parts.folder} has every sample but no rig.json or {HOME_FILE}; "
+                    "pass --force to record again"
                 )
             merged = bar.task("merging", len(plan))
             merge(
@@ -347,7 +360,9 @@ def _record(
                 len(plan),
                 channels,
                 _metadata(
-                    {**manifest, "plan": {**manifest["plan"], "sha256": plan.sha256()}}, rig_desc
+                    {**manifest, "plan": {**manifest["plan"], "sha256": plan.sha256()}},
+                    rig_desc,
+                    _load_json(parts, HOME_FILE) if cfg.home else None,
                 ),
                 cfg.chunk_size,
                 lambda k: merged(),
@@ -403,9 +418,27 @@ def _grown(
     return nxt
 
 
-def _load_rig_description(parts: Parts) -> dict[str, Any] | None:
-    path = parts.folder / "rig.json"
+def _load_json(parts: Parts, name: str) -> dict[str, Any] | None:
+    path = parts.folder / name
     return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _load_rig_description(parts: Parts) -> dict[str, Any] | None:
+    return _load_json(parts, "rig.json")
+
+
+def _home(rig: Rig, parts: Parts, cfg: RecordConfig, params: dict[str, Any], first: int) -> None:
+    """Home the motors; store the taut points on the first run, check them on a resume.
+
+    Args:
+        first: Frame number of homing's first look (after every sample's frames).
+    """
+    markers = spec_from_params(params).markers
+    found = home(rig, cfg, [int(i) for i in markers.ids], markers.dictionary, first)
+    before = _load_json(parts, HOME_FILE)
+    check_rehomed(before, found, cfg.home_tolerance, str(parts.folder))
+    if before is None:
+        atomic_write_text(parts.folder / HOME_FILE, canonical_json(found.to_json()) + "\n")
 
 
 def _check_rig(parts: Parts, now: dict[str, Any], before: dict[str, Any] | None) -> dict[str, Any]:

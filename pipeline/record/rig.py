@@ -4,8 +4,9 @@ simulated world between them.
 On a real cube the motors move the robot and the cameras see it. On the virtual rig the same
 host driver moves the virtual board's motors over a pseudo-terminal; before frames are captured
 the simulated finger is solved at the motors' *physical* positions (what the board's motion
-produced, not what was commanded) and handed to the virtual cameras, whose noise is seeded by
-frame number, so frame n is the same whether or not the recording was resumed.
+produced, not what was commanded, in the board's power-on steps, minus the instance's taut
+points: the simulator counts from taut tendons) and handed to the virtual cameras, whose noise
+is seeded by frame number, so frame n is the same whether or not the recording was resumed.
 """
 
 from __future__ import annotations
@@ -115,6 +116,29 @@ class Rig:
                 self.virtual_board.close()
 
 
+def _physics(finger: Any) -> Callable[[np.ndarray], Any]:
+    """The finger's state at the board's physical positions [steps] (power-on counts), shape (P,).
+
+    A tendon is slack until its motor passes the instance's taut point, so the simulator (which
+    counts from taut tendons) is solved at ``positions - taut``. The board enforces the motor
+    limits in its own counts, not the simulator: its limits are widened by the taut points.
+    """
+    from dataclasses import replace
+
+    from pipeline.rig.finger import VirtualFinger
+
+    taut = finger.ground_truth.taut_steps()  # (P,) power-on steps
+    m = finger.motors
+    room = int(np.max(np.abs(taut))) + (max(m.max_steps) - min(m.min_steps))
+    wide = replace(
+        m,
+        min_steps=tuple(v - room for v in m.min_steps),
+        max_steps=tuple(v + room for v in m.max_steps),
+    )
+    physical = VirtualFinger(finger.spec.with_(motors=wide), finger.solver, finger.ground_truth)
+    return lambda positions: physical.solve(np.asarray(positions, dtype=np.int64) - taut)
+
+
 def refuse_playback(params: dict[str, Any]) -> None:
     """Refuse RealSense recordings as cameras: their frames cannot follow the motors.
 
@@ -204,6 +228,6 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
         cameras,
         config,
         virtual_board,
-        solve=finger.solve if finger is not None else None,
+        solve=_physics(finger) if finger is not None else None,
         show=lambda state: show_finger(cameras, state),
     )

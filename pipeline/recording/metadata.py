@@ -30,7 +30,17 @@ __all__ = [
     "planned_samples",
 ]
 
-JSON_FIELDS = ("rig", "params", "plan", "seed", "record", "depth_scales", "serials", "topics")
+JSON_FIELDS = (
+    "rig",
+    "params",
+    "plan",
+    "seed",
+    "record",
+    "depth_scales",
+    "serials",
+    "topics",
+    "home",
+)
 
 
 def metadata_record(
@@ -41,6 +51,7 @@ def metadata_record(
     seed: dict[str, Any],
     record: dict[str, Any],
     topics: Sequence[str],
+    home: dict[str, Any] | None = None,
 ) -> dict[str, dict[str, str]]:
     """The metadata records of a recording, by name (one: ``softik.recording``).
 
@@ -52,8 +63,10 @@ def metadata_record(
         seed: Robot and sensor-noise seeds actually used.
         record: The record stage's settings.
         topics: Every channel's topic, in registration order.
+        home: What homing found (taut points in the board's power-on steps), if it homed.
     """
     cams = rig["cameras"]
+    extra = {"home": canonical_json(home)} if home is not None else {}
     return {
         METADATA_NAME: {
             "layout_version": str(LAYOUT_VERSION),
@@ -67,6 +80,7 @@ def metadata_record(
             "depth_scales": canonical_json({c["name"]: c["depth_scale"] for c in cams}),
             "serials": canonical_json({c["name"]: c["serial"] for c in cams}),
             "topics": canonical_json(list(topics)),
+            **extra,
         }
     }
 

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 from pipeline.config.rig import solver_from_params, spec_from_params
-from pipeline.errors import NonConvergenceError
+from pipeline.errors import ConfigError, NonConvergenceError
 from pipeline.rig._shooting import Shooter
-from pipeline.rig.instance import RealityGap, gap_from_params, perturb
+from pipeline.rig.instance import RealityGap, gap_from_params, perturb, taut_steps
 from pipeline.rig.markers import marker_poses
 from pipeline.rig.spec import FingerSpec, SolverSettings
 from pipeline.rig.state import FingerState
@@ -40,12 +40,20 @@ class GroundTruth:
         nominal: The robot as designed.
         actual: The robot as simulated (nominal plus the reality gap).
         gap: The perturbation magnitudes the instance was drawn with.
+        taut: Where each tendon turns taut, in the board's power-on steps, shape (P,): the
+            initial slack homing must find (``()`` for none). The simulator's α counts from
+            these points (α = 0: every tendon just taut).
     """
 
     seed: int | None
     nominal: FingerSpec
     actual: FingerSpec
     gap: RealityGap | None
+    taut: tuple[int, ...] = ()
+
+    def taut_steps(self) -> np.ndarray:
+        """:attr:`taut` as an int64 array, shape (P,) (zeros when there is no slack)."""
+        return np.array(self.taut or (0,) * self.actual.motors.count, dtype=np.int64)
 
 
 def _orthonormal(rotations: np.ndarray) -> np.ndarray:
@@ -61,6 +69,9 @@ class VirtualFinger:
         spec: The robot to simulate.
         solver: Discretisation and tolerances.
         truth: Ground truth to expose (defaults to ``spec`` as both nominal and actual).
+        home: Where the commands' 0 is, in steps from the taut points [steps], shape (P,):
+            a robot homed a few steps off its taut points (as image-based homing leaves it)
+            takes command α at the simulator's α + ``home``. Default 0 (homed exactly).
     """
 
     def __init__(
@@ -68,8 +79,15 @@ class VirtualFinger:
         spec: FingerSpec,
         solver: SolverSettings | None = None,
         truth: GroundTruth | None = None,
+        home: object = None,
     ):
         self.spec = spec
+        p = spec.motors.count
+        self.home = np.zeros(p) if home is None else np.asarray(home, dtype=float).reshape(p)
+        if np.any(self.home != np.rint(self.home)):
+            raise ConfigError(
+                f"a finger's home offset must be whole steps, got {self.home.tolist()}"
+            )
         self.solver = solver or SolverSettings()
         self._truth = truth or GroundTruth(seed=None, nominal=spec, actual=spec, gap=None)
         self.motors = spec.motors
@@ -151,7 +169,7 @@ class VirtualFinger:
             NonConvergenceError: The static problem did not converge (carries alpha and residual).
         """
         steps = self.motors.check(alpha).astype(float)
-        return self._state(steps, self._equilibrium(steps))
+        return self._state(steps, self._equilibrium(steps + self.home))
 
     def mount_load(self, alpha: object) -> np.ndarray:
         """Force [N] and moment [N m] the finger exerts on its mount at ``alpha``, cube frame, shape (6,).
@@ -159,7 +177,8 @@ class VirtualFinger:
         Args:
             alpha: Motor positions [steps], shape (P,).
         """
-        return self._equilibrium(self.motors.check(alpha).astype(float)).base_load.copy()
+        steps = self.motors.check(alpha).astype(float) + self.home
+        return self._equilibrium(steps).base_load.copy()
 
     def _equilibrium(self, steps: np.ndarray) -> StaticSolution:
         """The static solution at valid motor positions, started from its lattice anchor."""
@@ -187,7 +206,10 @@ class VirtualFinger:
 
 
 def load_finger(
-    params: dict[str, Any], seed: int | None = None, nominal: bool = False
+    params: dict[str, Any],
+    seed: int | None = None,
+    nominal: bool = False,
+    home: object = None,
 ) -> VirtualFinger:
     """The virtual finger described by the ``[rig.*]`` tables of params.toml.
 
@@ -195,6 +217,9 @@ def load_finger(
         params: Parsed params.toml.
         seed: Robot instance; None picks ``[rig.instance] seed`` (the robot ``record`` drives).
         nominal: Simulate the nominal design, without the reality gap (tests and evaluation).
+        home: Where homing put each motor's 0, in the board's power-on steps, shape (P,) (a
+            recording's homing offsets); the finger then takes commands counted from there.
+            None: homed exactly at the instance's taut points.
 
     Raises:
         ConfigError: A ``[rig.*]`` table is missing or malformed.
@@ -203,11 +228,13 @@ def load_finger(
     gap = gap_from_params(params)
     solver = solver_from_params(params)
     if nominal:
-        return VirtualFinger(
-            spec, solver, GroundTruth(seed=None, nominal=spec, actual=spec, gap=None)
-        )
+        truth = GroundTruth(seed=None, nominal=spec, actual=spec, gap=None)
+        return VirtualFinger(spec, solver, truth, home)
     chosen = gap.seed if seed is None else int(seed)
     actual = perturb(spec, gap, chosen)
-    return VirtualFinger(
-        actual, solver, GroundTruth(seed=chosen, nominal=spec, actual=actual, gap=gap)
+    taut = taut_steps(spec, gap, chosen)
+    truth = GroundTruth(
+        seed=chosen, nominal=spec, actual=actual, gap=gap, taut=tuple(int(v) for v in taut)
     )
+    offset = None if home is None else np.asarray(home, dtype=float).reshape(-1) - taut
+    return VirtualFinger(actual, solver, truth, offset)

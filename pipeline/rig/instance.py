@@ -4,8 +4,11 @@ A cast silicone finger is never its drawing. A seeded instance multiplies Young'
 each segment by 1 + U(−a, a) (uneven curing and mixing), shifts each tendon channel by
 U(−b, b) in d1 and d2 (mould tolerance), gives the stress-free finger a constant curvature
 with components U(−c, c) about d1 and d2 (it warps as it cures), and tilts and shifts the mount
-by a small rotation vector with components U(−θ, θ) and an offset U(−e, e) (assembly). The
-pipeline never reads these values: only tests and evaluation do, through
+by a small rotation vector with components U(−θ, θ) and an offset U(−e, e) (assembly). Each
+tendon also starts with an unknown slack U(0, l) of pull (however it was tied), drawn from its
+own stream so the other draws do not depend on it: at power-on a motor sits that many steps
+below its taut point, which homing (:mod:`pipeline.record.homing`) finds. The pipeline never
+reads these values: only tests and evaluation do, through
 :attr:`pipeline.rig.finger.VirtualFinger.ground_truth`. Draws come from
 ``numpy.random.default_rng(seed)`` in a fixed order, so a seed names one robot.
 """
@@ -21,7 +24,7 @@ from pipeline.config import rig_table
 from pipeline.errors import ConfigError
 from pipeline.rig.spec import FingerSpec
 
-__all__ = ["RealityGap", "gap_from_params", "perturb", "rotation_vector"]
+__all__ = ["RealityGap", "gap_from_params", "perturb", "rotation_vector", "taut_steps"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ class RealityGap:
         rest_curvature: Half-range of each rest-curvature component [rad/m].
         mount_tilt: Half-range of each component of the mount's rotation vector [rad].
         mount_shift: Half-range of each component of the mount's offset [m].
+        slack: Largest initial slack of each tendon at power-on [m] (drawn U(0, slack)).
     """
 
     seed: int
@@ -43,9 +47,18 @@ class RealityGap:
     rest_curvature: float
     mount_tilt: float
     mount_shift: float
+    slack: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("stiffness", "tendon_offset", "rest_curvature", "mount_tilt", "mount_shift"):
+        names = (
+            "stiffness",
+            "tendon_offset",
+            "rest_curvature",
+            "mount_tilt",
+            "mount_shift",
+            "slack",
+        )
+        for name in names:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(
@@ -72,6 +85,7 @@ def gap_from_params(params: dict[str, Any]) -> RealityGap:
             rest_curvature=float(t["rest_curvature"]),
             mount_tilt=np.deg2rad(float(t["mount_tilt_deg"])),
             mount_shift=float(t["mount_shift"]),
+            slack=float(t["slack"]),
         )
     except KeyError as e:
         raise ConfigError(f"[rig.instance] is missing {e.args[0]!r}; present: {sorted(t)}") from e
@@ -87,6 +101,17 @@ def rotation_vector(w: np.ndarray) -> np.ndarray:
     k = np.asarray(w, dtype=float) / angle
     kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
     return np.eye(3) + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
+
+
+def taut_steps(nominal: FingerSpec, gap: RealityGap, seed: int) -> np.ndarray:
+    """Where each tendon of instance ``seed`` turns taut, in the board's power-on steps, shape (P,).
+
+    The initial slack U(0, ``gap.slack``) per tendon, in whole motor steps (rounded): at
+    power-on the motors stand at 0, this many steps below the points homing looks for.
+    """
+    rng = np.random.default_rng([seed, 0x51AC])  # own stream: the other draws do not move
+    slack = rng.uniform(0.0, gap.slack, nominal.motors.count)  # (P,) [m]
+    return np.rint(slack / nominal.motors.metres_per_step).astype(np.int64)
 
 
 def perturb(nominal: FingerSpec, gap: RealityGap, seed: int) -> FingerSpec:

@@ -53,6 +53,7 @@ class CubeBoard:
         self.resets = 0
         self._buf = bytearray()
         self._positions = np.zeros(config.n_motors, dtype=np.int64)
+        self._zero = np.zeros(config.n_motors, dtype=np.int64)  # board position of our 0 [steps]
 
     def _line(self, deadline: float) -> str | None:
         """The next non-empty line before ``deadline``, without its line end; None on timeout."""
@@ -134,7 +135,7 @@ class CubeBoard:
             ProtocolError: The board kept answering ``0`` (could not parse), or something else.
         """
         steps = self.config.check_limits(alpha)
-        self._command({"position": [int(v) for v in steps]}, [steps])
+        self._command({"position": [int(v) for v in steps + self._zero]}, [steps])
 
     def move_path(self, waypoints: np.ndarray) -> None:
         """Visit waypoints in turn, stopping at each, in one command (``3M_path`` only).
@@ -153,7 +154,7 @@ class CubeBoard:
                 f"{variant} has no path command and would drive every motor to 0"
             )
         steps = [self.config.check_limits(w) for w in np.atleast_2d(waypoints)]
-        self._command({"path": [[int(v) for v in s] for s in steps]}, steps)
+        self._command({"path": [[int(v) for v in s + self._zero] for s in steps]}, steps)
 
     def _command(self, message: dict, targets: list[np.ndarray]) -> None:
         """Send a move and wait for its ``1``; re-send after a ``0`` (nothing was executed)."""
@@ -192,6 +193,15 @@ class CubeBoard:
     def wait_settled(self) -> np.ndarray:
         """The positions reached by the last move [steps], shape (P,) (``move_to`` already waited)."""
         return self._positions.copy()
+
+    def set_zero(self) -> None:
+        """Make the motors' current positions read 0 (homing); nothing moves.
+
+        The learning-cube protocol has no command to set the board's counters, so the host
+        keeps the offset and adds it to every position it sends, as the seed system's host did.
+        """
+        self._zero = self._zero + self._positions
+        self._positions = np.zeros_like(self._positions)
 
     def stop(self) -> None:
         """The learning-cube protocol has no stop command; moves end on arrival."""

@@ -104,6 +104,17 @@ class SoftikBoard:
         self._call(P.Kind.MOVE_TO, P.pack_positions(steps))
         self._target = steps
 
+    def set_zero(self) -> None:
+        """Make the motors' current positions read 0 (homing); nothing moves.
+
+        ``configure`` sets the board's counters to its ``position`` fields
+        (docs/serial-protocol.md; the sketch calls AccelStepper's ``setCurrentPosition``), so
+        this re-sends the configuration with every position 0.
+        """
+        self._known = np.zeros(self.config.n_motors, dtype=np.int64)
+        self._target = self._known
+        self._configure()
+
     def state(self) -> P.BoardState:
         """Current positions [steps] and whether the motors are moving."""
         return P.unpack_state(self._call(P.Kind.STATE))

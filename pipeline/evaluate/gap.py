@@ -1,0 +1,271 @@
+"""The reality gap, swept: data-driven IK against a digital twin as the instance drifts from its design.
+
+For each scale c of ``[evaluate.gap] scales``, every ``[rig.instance]`` half-range of the
+manufacturing deviations (stiffness, tendon offsets, rest curvature, mount tilt and shift) is
+multiplied by c, with the same seed, so c = 0 is the nominal design itself and c = 2 a robot
+twice as far from its drawing as the default one. The tendons' initial slack is not a
+deviation from the design but how the robot was switched on, and homing removes it; it keeps
+its default at every scale (at zero slack the motors would power on at their taut points,
+where homing's reference image is already the start of the motion). Each scale then runs the chain a lab would run on that robot:
+
+1. ``record`` a coarser plan (``grid`` levels per motor plus ``random`` samples, homed from the
+   images) into ``data/raw/gap/``;
+2. ``extract`` it into ``data/shapes/gap/``;
+3. ``fit`` one model of ``order``, ``partition`` and ``regions`` (sized to that plan) and
+   ``export`` it into ``models/gap/``;
+4. the closed loop (:func:`pipeline.evaluate.stage.evaluate`, ``targets`` held-out targets)
+   into ``reports/.../gap/scale-c/``.
+
+``reality_gap.json`` gathers, per scale, the tip and shape error statistics of the bundle, the
+model-based IK (the digital twin: the nominal simulator) and the oracle; ``reality_gap.png``
+draws their medians and 95th percentiles against the scale. Every stage keeps its own
+up-to-date check, so a second run only re-reads; recordings are named by the hash of what they
+depend on, so a changed parameter records anew instead of overwriting.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline._io import atomic_write_bytes, atomic_write_text, canonical_json
+from pipeline._progress import progress_bar
+from pipeline.config import from_table, params_hash
+from pipeline.config.keys import default
+from pipeline.errors import ConfigError
+
+__all__ = [
+    "GAP_METHODS",
+    "INSTANCE_SPREADS",
+    "GapConfig",
+    "GapResult",
+    "gap_config",
+    "gap_markdown_rows",
+    "gap_png",
+    "reality_gap",
+    "scaled_params",
+]
+
+GAP_METHODS = ("bundle", "model_based", "oracle")
+INSTANCE_SPREADS = (
+    "stiffness_spread",
+    "offset_spread",
+    "rest_curvature",
+    "mount_tilt_deg",
+    "mount_shift",
+)
+"""The ``[rig.instance]`` half-ranges a gap scale multiplies (seed, segments and slack stay)."""
+
+
+@dataclass(frozen=True)
+class GapConfig:
+    """The ``[evaluate.gap]`` table.
+
+    Attributes:
+        scales: Factors on every ``[rig.instance]`` half-range, each >= 0, increasing.
+        grid: Levels per motor of each scale's recording plan (>= 2).
+        random: Random samples after the grid.
+        order: Polynomial order of the fitted local models.
+        partition: ``"grid"``, ``"kmeans"`` or ``"tree"``.
+        regions: Number of regions (the plan must support it: a first-order tree leaf needs
+            P + 1 samples).
+        targets: Held-out closed-loop targets per scale.
+    """
+
+    scales: tuple[float, ...] = default("evaluate.gap", "scales")
+    grid: int = default("evaluate.gap", "grid")
+    random: int = default("evaluate.gap", "random")
+    order: int = default("evaluate.gap", "order")
+    partition: str = default("evaluate.gap", "partition")
+    regions: int = default("evaluate.gap", "regions")
+    targets: int = default("evaluate.gap", "targets")
+
+    def __post_init__(self) -> None:
+        scales = tuple(float(v) for v in self.scales)
+        if not scales or any(not (np.isfinite(v) and v >= 0) for v in scales):
+            raise ConfigError(f"[evaluate.gap] scales must be finite and >= 0, got {list(scales)}")
+        if any(b <= a for a, b in zip(scales, scales[1:], strict=False)):
+            raise ConfigError(f"[evaluate.gap] scales must increase, got {list(scales)}")
+        object.__setattr__(self, "scales", scales)
+        if self.grid < 2 or self.random < 0 or self.targets < 1:
+            raise ConfigError(
+                "[evaluate.gap] needs grid >= 2, random >= 0 and targets >= 1; "
+                f"got {self.grid}, {self.random}, {self.targets}"
+            )
+        if self.order < 1 or self.regions < 1:
+            raise ConfigError(
+                f"[evaluate.gap] order and regions must be >= 1, got {self.order}, {self.regions}"
+            )
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready values."""
+        d = asdict(self)
+        d["scales"] = list(self.scales)
+        return d
+
+
+def gap_config(table: dict[str, Any]) -> GapConfig:
+    """A :class:`GapConfig` from the ``[evaluate.gap]`` table.
+
+    Raises:
+        ConfigError: Unknown keys or bad values.
+    """
+    return from_table(GapConfig, table, "evaluate.gap")
+
+
+def scaled_params(params: dict[str, Any], scale: float, cfg: GapConfig) -> dict[str, Any]:
+    """``params`` for one scale: instance half-ranges times ``scale``, the gap's plan and targets."""
+    p = copy.deepcopy(params)
+    instance = p["rig"]["instance"]
+    for key in INSTANCE_SPREADS:
+        instance[key] = float(instance[key]) * scale
+    p["record"] = {**p.get("record", {}), "grid": cfg.grid, "random": cfg.random}
+    p["evaluate"] = {k: v for k, v in p.get("evaluate", {}).items() if k != "gap"}
+    p["evaluate"]["targets"] = cfg.targets
+    return p
+
+
+@dataclass(frozen=True)
+class GapResult:
+    """What :func:`reality_gap` wrote.
+
+    Attributes:
+        json: ``reality_gap.json``.
+        png: ``reality_gap.png``.
+        rows: Per scale: ``scale`` and ``methods`` (bundle, model_based, oracle: tip_mm and
+            shape_mm statistics), as in the JSON.
+    """
+
+    json: Path
+    png: Path
+    rows: list[dict[str, Any]]
+
+
+def _scale_name(scale: float) -> str:
+    return f"scale-{scale:g}"
+
+
+def _chain(
+    params: dict[str, Any], scale: float, cfg: GapConfig, root: Path, out: Path, quiet: bool
+) -> dict[str, Any]:
+    """Record, extract, fit, export and evaluate one scale; its row."""
+    from pipeline.evaluate.stage import evaluate
+    from pipeline.export import export_bundle
+    from pipeline.extract.cli_support import run_from_params
+    from pipeline.models.artifact import config_from_params, fit_file
+    from pipeline.record import record
+    from pipeline.record.recorder import effective_params
+
+    p = scaled_params(params, scale, cfg)
+    name = _scale_name(scale)
+    raw = (
+        root / "data" / "raw" / "gap" / f"{name}-{params_hash(effective_params(p, None))[:12]}.mcap"
+    )
+    table = root / "data" / "shapes" / "gap" / f"{name}.parquet"
+    model = root / "models" / "gap" / f"{name}.model.npz"
+    bundle = root / "models" / "gap" / f"{name}.bundle.npz"
+    for path in (raw, table, model):
+        path.parent.mkdir(parents=True, exist_ok=True)
+    record(p, raw, quiet=quiet)
+    run_from_params(raw, table, p, quiet=True)
+    fit = dict(p.get("fit", {}))
+    choice = {"order": cfg.order, "partition": cfg.partition, "regions": cfg.regions}
+    fit_file(table, model, config_from_params(fit, **choice), fit)
+    export_bundle(model, bundle, dict(p.get("export", {})), fit)
+    result = evaluate(bundle, out / "gap" / name, p, table_path=table, quiet=quiet)
+    methods = {m: {k: result.methods[m][k] for k in ("tip_mm", "shape_mm")} for m in GAP_METHODS}
+    for m in GAP_METHODS:
+        methods[m]["label"] = result.methods[m]["label"]
+    return {"scale": scale, "report": f"gap/{name}/closed_loop.md", "methods": methods}
+
+
+def reality_gap(
+    params: dict[str, Any],
+    out_dir: str | Path,
+    *,
+    root: str | Path = ".",
+    quiet: bool = True,
+) -> GapResult:
+    """Run the chain at every scale and write ``reality_gap.{json,png}`` into ``out_dir``.
+
+    Args:
+        params: Parsed params.toml (``[evaluate.gap]`` sets the sweep).
+        out_dir: Report folder, e.g. ``reports/default``.
+        root: The checkout whose ``data/`` and ``models/`` receive each scale's files.
+        quiet: No progress bars.
+
+    Raises:
+        ConfigError: Bad ``[evaluate.gap]`` or other params.
+        SoftIKError: A stage of the chain failed (its own message says which and why).
+    """
+    cfg = gap_config(dict((params.get("evaluate") or {}).get("gap") or {}))
+    out, root = Path(out_dir), Path(root)
+    rows = []
+    with progress_bar(quiet) as bar:
+        step = bar.task("reality gap", len(cfg.scales))
+        for scale in cfg.scales:
+            rows.append(_chain(params, scale, cfg, root, out, quiet))
+            step()
+    data = {
+        "schema": "softik.reality_gap",
+        "schema_version": 1,
+        "config": cfg.to_json(),
+        "instance": {k: params["rig"]["instance"][k] for k in ("seed", *INSTANCE_SPREADS, "slack")},
+        "rows": rows,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    png, js = out / "reality_gap.png", out / "reality_gap.json"
+    atomic_write_bytes(png, gap_png(data))
+    atomic_write_text(js, canonical_json(data) + "\n")
+    return GapResult(js, png, rows)
+
+
+def gap_png(data: dict[str, Any]) -> bytes:
+    """Median (solid) and 95th-percentile (dashed) tip and shape errors against the scale, PNG bytes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = data["rows"]
+    scales = [r["scale"] for r in rows]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    for ax, key, title in zip(
+        axes, ("tip_mm", "shape_mm"), ("tip error", "shape error"), strict=True
+    ):
+        for i, m in enumerate(GAP_METHODS):
+            colour = f"C{i}"
+            label = rows[0]["methods"][m]["label"]
+            med = [r["methods"][m][key]["median"] for r in rows]
+            p95 = [r["methods"][m][key]["p95"] for r in rows]
+            ax.plot(scales, med, "o-", color=colour, label=f"{label}: median")
+            ax.plot(scales, p95, "s--", color=colour, alpha=0.6, label="95th percentile")
+        ax.set_xlabel("instance spread (x the [rig.instance] half-ranges)")
+        ax.set_ylabel(f"{title} [mm]")
+        ax.set_xticks(scales)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="upper left")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def gap_markdown_rows(rows: list[dict[str, Any]]) -> list[str]:
+    """A markdown table of median / p95 tip error per method and scale."""
+    lines = [
+        "| scale | " + " | ".join(f"{m} tip median / p95 [mm]" for m in GAP_METHODS) + " |",
+        "| ---: | " + " | ".join("---:" for _ in GAP_METHODS) + " |",
+    ]
+    for r in rows:
+        cells = [
+            f"{r['methods'][m]['tip_mm']['median']:.3f} / {r['methods'][m]['tip_mm']['p95']:.3f}"
+            for m in GAP_METHODS
+        ]
+        lines.append(f"| {r['scale']:g} | " + " | ".join(cells) + " |")
+    return lines
