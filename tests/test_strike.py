@@ -85,8 +85,12 @@ def test_a_strike_on_a_reachable_ball_hits_and_is_recorded(rig, tmp_path):
     result = run_strikes(rig.bundle, out, load_params(rig.params), balls=1, seed=1)
     (s,) = result.strikes
     assert s.hit and s.miss_mm <= 5.0 and s.detection_error_mm < 0.5
-    reached = rig.finger.solve(s.alpha).marker(5).center
-    np.testing.assert_allclose(reached, s.tip)  # the tip is where the board's positions put it
+    # the tip is where the board's positions put it: homing left the counters' 0 this far
+    # from the stress-free taut points (within the 5 steps homing promises)
+    error = np.array(result.home) - rig.finger.ground_truth.taut_steps()
+    assert np.all(np.abs(error) <= 5)
+    reached = rig.finger.solve(s.alpha + error).marker(5).center
+    np.testing.assert_allclose(reached, s.tip)
     with open(out, "rb") as fh:
         reader = make_reader(fh)
         topics = [c.topic for _, c, _ in reader.iter_messages()]

@@ -128,11 +128,14 @@ class StrikeRun:
         strikes: One per ball.
         out: The MCAP episode written.
         hit_mm: The hit threshold [mm].
+        home: The taut points homing found, in the board's power-on steps, shape (P,)
+            (``()`` when ``[record] home`` is off): every command counted from them.
     """
 
     strikes: tuple[Strike, ...]
     out: Path
     hit_mm: float
+    home: tuple[int, ...] = ()
 
     @property
     def success_rate(self) -> float:
@@ -247,13 +250,15 @@ def run_strikes(
             str(record.get("color_format", "jpeg")),
             int(record.get("jpeg_quality", 95)),
         )
+        homed: tuple[int, ...] = ()
         if record.get("home", True):  # as record does: every command then counts from home
             from pipeline.record.config import RecordConfig
             from pipeline.record.homing import home as home_motors
 
             marks = params["rig"]["markers"]
             cfg = RecordConfig.from_table(dict(record))
-            home_motors(rig, cfg, marks["ids"], marks["dictionary"], HOMING_FRAMES)
+            homing = home_motors(rig, cfg, marks["ids"], marks["dictionary"], HOMING_FRAMES)
+            homed = tuple(int(v) for v in homing.offsets)
         home = np.zeros(bundle.n_motors)
         frame_no = 0
 
@@ -319,11 +324,12 @@ def run_strikes(
                 for scene in scenes:
                     scene.set_ball(None)
                 step()
-        run = StrikeRun(tuple(strikes), Path(out), config.hit_mm)
+        run = StrikeRun(tuple(strikes), Path(out), config.hit_mm, homed)
         episode.write(out, {
             "config": asdict(config), "balls": balls, "bundle": Path(bundle_path).name,
             "bundle_sha256": sha256_file(bundle_path), "summary": run.summary(),
             "robot_seed": finger.ground_truth.seed, "cameras": len(rig.cameras),
+            "home": list(homed),
         })  # fmt: skip
         return run
     finally:
