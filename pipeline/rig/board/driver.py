@@ -108,7 +108,7 @@ class SoftikBoard:
         """Make the motors' current positions read 0 (homing); nothing moves.
 
         ``configure`` sets the board's counters to its ``position`` fields
-        (docs/serial-protocol.md; the sketch calls AccelStepper's ``setCurrentPosition``), so
+        (docs/serial-protocol.md; the sketch sets each axis's ``pos`` from it), so
         this re-sends the configuration with every position 0.
         """
         self._known = np.zeros(self.config.n_motors, dtype=np.int64)
