@@ -76,7 +76,8 @@ def test_resumed_recording_refuses_taut_points_that_moved(tmp_path):
 
 def test_learning_cube_board_counts_from_the_zero_it_was_set_to(params):
     """The JSON protocol has no counter command: the host adds the zero it set to every position."""
-    p = {**params, "serial": {**params["serial"], "protocol": "learning-cube"}}
+    serial = {k: v for k, v in params["serial"].items() if k not in ("max_speed", "acceleration")}
+    p = {**params, "serial": {**serial, "protocol": "learning-cube"}}  # its sketch's own speeds
     config = board_config(p)
     with VirtualBoard(2, protocol="learning-cube", time_scale=500.0, boot_delay=0.1) as vb:
         board = open_board(config, vb.path)
