@@ -50,7 +50,7 @@ __all__ = [
     "write_set",
 ]
 
-WRITERS = ("record", "extract", "import-csv", "fit", "export", "validate", "evaluate")
+WRITERS = ("record", "extract", "import-csv", "fit", "export", "validate", "evaluate", "gap")
 """The stages that write pipeline outputs."""
 
 FOREIGN = "foreign"
@@ -61,7 +61,11 @@ DAMAGED = "damaged"
 
 _MAGIC = ((b"PAR1", "parquet"), (b"PK\x03\x04", "npz"))  # MCAP's: pipeline.recording.layout
 _SUFFIX_FORMAT = {".mcap": "mcap", ".parquet": "parquet", ".npz": "npz", ".json": "json"}
-_JSON_SCHEMAS = {"softik.selected": "validate", "softik.closed_loop": "evaluate"}
+_JSON_SCHEMAS = {
+    "softik.selected": "validate",
+    "softik.closed_loop": "evaluate",
+    "softik.reality_gap": "gap",
+}
 _SET_SCHEMA = "softik.outputs"
 
 

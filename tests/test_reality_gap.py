@@ -58,3 +58,33 @@ def test_gap_plot_is_a_deterministic_png():
     ]
     a, b = gap_png({"rows": rows}), gap_png({"rows": rows})
     assert a[:8] == b"\x89PNG\r\n\x1a\n" and a == b
+
+
+def _fake_chain(params, scale, cfg, root, out, quiet, workers=None):
+    """A scale's row without its chain: which process ran it, and with how many extract workers."""
+    import os
+    import time
+
+    time.sleep(0.3 if scale == cfg.scales[0] else 0.0)  # the first scale finishes last
+    s = {"mean": scale, "median": scale, "p95": scale, "max": scale}
+    methods = {m: {"label": m, "tip_mm": s, "shape_mm": s} for m in GAP_METHODS}
+    return {"scale": scale, "pid": os.getpid(), "workers": workers, "methods": methods}
+
+
+def test_scales_run_side_by_side_and_come_back_in_scale_order(tmp_path, monkeypatch, params_file):
+    """With two workers each scale runs in a worker process, extraction inline; rows keep the scale order."""
+    import json
+    import os
+
+    from pipeline.evaluate import gap
+
+    monkeypatch.setattr(gap, "_chain", _fake_chain)  # forked workers inherit it
+    params = load_params(params_file)
+    params["compute"] = {**params.get("compute", {}), "workers": 2}
+    result = gap.reality_gap(params, tmp_path / "reports", root=tmp_path)
+    scales = list(gap_config(params["evaluate"]["gap"]).scales)
+    assert [r["scale"] for r in result.rows] == scales
+    assert {r["workers"] for r in result.rows} == {1}
+    pids = {r["pid"] for r in result.rows}
+    assert len(pids) == 2 and os.getpid() not in pids
+    assert json.loads(result.json.read_text())["rows"] == result.rows

@@ -11,14 +11,16 @@ where homing's reference image is already the start of the motion). Each scale t
 1. ``record`` a coarser plan (``grid`` levels per motor plus ``random`` samples, homed from the
    images) into ``data/raw/gap/``;
 2. ``extract`` it into ``data/shapes/gap/``;
-3. ``fit`` one model of ``order``, ``partition`` and ``regions`` (sized to that plan) and
-   ``export`` it into ``models/gap/``;
+3. ``fit`` one model of ``order``, ``partition`` and ``regions`` (sized to that plan), fitted
+   to ``target`` (the samples, or by default a thin-plate spline through them, as validate
+   selects for the default bundle), and ``export`` it into ``models/gap/``;
 4. the closed loop (:func:`pipeline.evaluate.stage.evaluate`, ``targets`` held-out targets)
    into ``reports/.../gap/scale-c/``.
 
 ``reality_gap.json`` gathers, per scale, the tip and shape error statistics of the bundle, the
 model-based IK (the digital twin: the nominal simulator) and the oracle; ``reality_gap.png``
-draws their medians and 95th percentiles against the scale. Every stage keeps its own
+draws their medians and 95th percentiles against the scale. The scales are independent
+robots, so they run side by side on the ``[compute] workers`` processes. Every stage keeps its own
 up-to-date check, so a second run only re-reads; recordings are named by the hash of what they
 depend on, so a changed parameter records anew instead of overwriting.
 """
@@ -33,11 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from pipeline._io import atomic_write_bytes, atomic_write_text, canonical_json
+from pipeline._io import canonical_json
 from pipeline._progress import progress_bar
+from pipeline.compute import map_tasks, resolve_workers
 from pipeline.config import from_table, params_hash
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
+from pipeline.outputs import write_set
 
 __all__ = [
     "GAP_METHODS",
@@ -74,6 +78,9 @@ class GapConfig:
         partition: ``"grid"``, ``"kmeans"`` or ``"tree"``.
         regions: Number of regions (the plan must support it: a first-order tree leaf needs
             P + 1 samples).
+        target: What the regions are fitted to: ``"samples"``, or ``"spline"`` (a thin-plate
+            spline's predictions on a dense grid, :mod:`pipeline.models.distil`), as validate
+            may select for the default bundle.
         targets: Held-out closed-loop targets per scale.
     """
 
@@ -83,6 +90,7 @@ class GapConfig:
     order: int = default("evaluate.gap", "order")
     partition: str = default("evaluate.gap", "partition")
     regions: int = default("evaluate.gap", "regions")
+    target: str = default("evaluate.gap", "target")
     targets: int = default("evaluate.gap", "targets")
 
     def __post_init__(self) -> None:
@@ -96,6 +104,10 @@ class GapConfig:
             raise ConfigError(
                 "[evaluate.gap] needs grid >= 2, random >= 0 and targets >= 1; "
                 f"got {self.grid}, {self.random}, {self.targets}"
+            )
+        if self.target not in ("samples", "spline"):
+            raise ConfigError(
+                f'[evaluate.gap] target must be "samples" or "spline", got {self.target!r}'
             )
         if self.order < 1 or self.regions < 1:
             raise ConfigError(
@@ -146,19 +158,37 @@ class GapResult:
     rows: list[dict[str, Any]]
 
 
-def _scale_name(scale: float) -> str:
-    return f"scale-{scale:g}"
-
-
-def _chain(
-    params: dict[str, Any], scale: float, cfg: GapConfig, root: Path, out: Path, quiet: bool
-) -> dict[str, Any]:
-    """Record, extract, fit, export and evaluate one scale; its row."""
+def _stages() -> tuple[Any, ...]:
+    """The stage functions of the chain (imported here: they import the simulator and OpenCV)."""
     from pipeline.evaluate.stage import evaluate
     from pipeline.export import export_bundle
     from pipeline.extract.cli_support import run_from_params
     from pipeline.models.artifact import config_from_params, fit_file
     from pipeline.record import record
+
+    return evaluate, export_bundle, run_from_params, config_from_params, fit_file, record
+
+
+def _scale_name(scale: float) -> str:
+    return f"scale-{scale:g}"
+
+
+def _chain(
+    params: dict[str, Any],
+    scale: float,
+    cfg: GapConfig,
+    root: Path,
+    out: Path,
+    quiet: bool,
+    workers: int | None = None,
+) -> dict[str, Any]:
+    """Record, extract, fit, export and evaluate one scale; its row.
+
+    Args:
+        workers: Extraction's worker processes (None: ``[compute] workers``); 1 when the
+            scales themselves run in parallel.
+    """
+    evaluate, export_bundle, run_from_params, config_from_params, fit_file, record = _stages()
     from pipeline.record.recorder import effective_params
 
     p = scaled_params(params, scale, cfg)
@@ -172,9 +202,14 @@ def _chain(
     for path in (raw, table, model):
         path.parent.mkdir(parents=True, exist_ok=True)
     record(p, raw, quiet=quiet)
-    run_from_params(raw, table, p, quiet=True)
+    run_from_params(raw, table, p, workers=workers, quiet=True)
     fit = dict(p.get("fit", {}))
-    choice = {"order": cfg.order, "partition": cfg.partition, "regions": cfg.regions}
+    choice = {
+        "order": cfg.order,
+        "partition": cfg.partition,
+        "regions": cfg.regions,
+        "target": cfg.target,
+    }
     fit_file(table, model, config_from_params(fit, **choice), fit)
     export_bundle(model, bundle, dict(p.get("export", {})), fit)
     result = evaluate(bundle, out / "gap" / name, p, table_path=table, quiet=quiet)
@@ -182,6 +217,11 @@ def _chain(
     for m in GAP_METHODS:
         methods[m]["label"] = result.methods[m]["label"]
     return {"scale": scale, "report": f"gap/{name}/closed_loop.md", "methods": methods}
+
+
+def _scale_task(task: tuple[Any, ...]) -> dict[str, Any]:
+    """:func:`_chain` of one ``(params, scale, cfg, root, out, quiet, workers)`` task (picklable)."""
+    return _chain(*task)
 
 
 def reality_gap(
@@ -197,7 +237,11 @@ def reality_gap(
         params: Parsed params.toml (``[evaluate.gap]`` sets the sweep).
         out_dir: Report folder, e.g. ``reports/default``.
         root: The checkout whose ``data/`` and ``models/`` receive each scale's files.
-        quiet: No progress bars.
+        quiet: No progress bars (each scale's own bars only when the scales run one by one).
+
+    The scales are independent robots, so they run on ``[compute] workers`` processes (one
+    per core by default), each scale's stages in order in one process; the rows come back in
+    scale order whatever the scheduling.
 
     Raises:
         ConfigError: Bad ``[evaluate.gap]`` or other params.
@@ -205,12 +249,14 @@ def reality_gap(
     """
     cfg = gap_config(dict((params.get("evaluate") or {}).get("gap") or {}))
     out, root = Path(out_dir), Path(root)
-    rows = []
+    compute = params.get("compute") or {}
+    workers = min(resolve_workers(int(compute.get("workers", 0))), len(cfg.scales))
+    inner = 1 if workers > 1 else None  # one process per scale: no pool inside a pool
+    tasks = [(params, scale, cfg, root, out, quiet or workers > 1, inner) for scale in cfg.scales]
+    _stages()  # imported once, before the workers fork
     with progress_bar(quiet) as bar:
-        step = bar.task("reality gap", len(cfg.scales))
-        for scale in cfg.scales:
-            rows.append(_chain(params, scale, cfg, root, out, quiet))
-            step()
+        done = bar.counter("reality gap (scales)", total=len(tasks))
+        rows = map_tasks(_scale_task, tasks, workers, lambda n: done(n, len(tasks)))
     data = {
         "schema": "softik.reality_gap",
         "schema_version": 1,
@@ -220,8 +266,8 @@ def reality_gap(
     }
     out.mkdir(parents=True, exist_ok=True)
     png, js = out / "reality_gap.png", out / "reality_gap.json"
-    atomic_write_bytes(png, gap_png(data))
-    atomic_write_text(js, canonical_json(data) + "\n")
+    files = {png: gap_png(data), js: (canonical_json(data) + "\n").encode("utf-8")}
+    write_set("gap", out, files, {"config": data["config"], "instance": data["instance"]})
     return GapResult(js, png, rows)
 
 
