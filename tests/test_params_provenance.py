@@ -1,15 +1,17 @@
-"""Recorded parameters and their hashes are those the code before a change recorded.
+"""Recorded parameters and their hashes are those a fixed commit's code recorded.
 
-tests/data/provenance_43780f0.json was written by tests/data/write_provenance.py with main's
-code at 43780f0 for tests/data/params_43780f0.toml: the params.toml after the ArUco dictionary
-became one parameter ([rig.markers] dictionary; the copies in [cameras] and [extract.detect]
-removed), which 43780f0's code reads with the same meaning since its defaults for the removed
-copies were that value. It holds the hash of the parameters each stage records, and a tiny
-recording's metadata and file hash. Unchanged parameters must give the same bytes, so
-recordings, tables, models and bundles made before stay up to date. (The previous fixture,
-from fc50c3a for that commit's params.toml, had the same fit, validate and export hashes; its
-extract and record hashes differ only by the removed copies. A params file from before the
-move is refused in one line: tests/test_aruco_dictionary.py.)
+tests/data/provenance_e9e52bf.json was written by tests/data/write_provenance.py with the code
+of e9e52bf (homing, #16) for tests/data/params_e9e52bf.toml, that commit's params.toml. It
+holds the hash of the parameters each stage records, and a tiny recording's metadata and file
+hash. Unchanged parameters must give the same bytes, so recordings, tables, models and bundles
+made before stay up to date.
+
+It replaced the fixture main wrote at 43780f0, deliberately: homing records something new.
+Extract's, fit's, validate's and export's hashes are the same in both; a recording's
+``record`` settings gained ``home``, ``home_step``, ``home_resolution``,
+``home_threshold_px`` and ``home_tolerance``, its parameters ``[rig.instance] slack``, and the
+tiny plan's ``[record]`` table ``home = false`` (its frames show no finger to home from), so
+the tiny recording's params hash, spec hash and bytes changed (docs/params.md, "Homing").
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ from pipeline.recording import read_metadata
 from pipeline.validate.run import _provenance
 from tests.conftest import REPO
 
-BEFORE = json.loads((REPO / "tests" / "data" / "provenance_43780f0.json").read_text())
-PARAMS = REPO / "tests" / "data" / "params_43780f0.toml"
+BEFORE = json.loads((REPO / "tests" / "data" / "provenance_e9e52bf.json").read_text())
+PARAMS = REPO / "tests" / "data" / "params_e9e52bf.toml"
 
 
 def test_each_stage_records_the_same_params_hash_as_before():

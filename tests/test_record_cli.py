@@ -150,9 +150,9 @@ def test_cli_sobol_recording_resumes_after_a_kill(small_params, tmp_path, capsys
             if json.loads(m.data)["event"] == "start"
         ]
     meta = read_metadata(out)
-    board = load_params(sobol)["rig"]["motors"]
-    want = build_plan(
-        np.array(board["min_steps"]), np.array(board["max_steps"]), 19, 1, 0, "sobol", 6
-    )
+    p = load_params(sobol)
+    board, rec = p["rig"]["motors"], p["record"]
+    lo = np.array(rec["sweep_min"] or board["min_steps"])  # from home, [0, 0], by default
+    want = build_plan(lo, np.array(board["max_steps"]), 19, 1, 0, "sobol", 6)
     assert [s["alpha"] for s in starts] == want.alpha.tolist()
     assert meta["plan"]["kind"] == "sobol" and meta["plan"]["sha256"] == want.sha256()

@@ -45,6 +45,7 @@ import numpy as np
 from pipeline._io import sha256_file
 from pipeline._progress import progress_bar
 from pipeline.config.keys import default
+from pipeline.config.record import record_config
 from pipeline.errors import CameraError, ConfigError
 from pipeline.evaluate.targets import check_bundle_matches
 
@@ -251,13 +252,12 @@ def run_strikes(
             int(record.get("jpeg_quality", 95)),
         )
         homed: tuple[int, ...] = ()
-        if record.get("home", True):  # as record does: every command then counts from home
-            from pipeline.record.config import RecordConfig
+        cfg = record_config(params)
+        if cfg.home:  # as record does: every command then counts from home
             from pipeline.record.homing import home as home_motors
 
-            marks = params["rig"]["markers"]
-            cfg = RecordConfig.from_table(dict(record))
-            homing = home_motors(rig, cfg, marks["ids"], marks["dictionary"], HOMING_FRAMES)
+            marks = finger.spec.markers
+            homing = home_motors(rig, cfg, list(marks.ids), marks.dictionary, HOMING_FRAMES)
             homed = tuple(int(v) for v in homing.offsets)
         home = np.zeros(bundle.n_motors)
         frame_no = 0

@@ -66,7 +66,7 @@ class _Eyes:
         from pipeline.extract.detect import DetectConfig, MarkerDetector
 
         self.rig, self.cfg, self.ids = rig, cfg, frozenset(ids)
-        self.detect = MarkerDetector(DetectConfig(dictionary=dictionary))
+        self.detect = MarkerDetector(DetectConfig(), dictionary)
         self.frame, self.looks = first, 0
 
     def __call__(self, alpha: np.ndarray) -> list[dict[int, np.ndarray]]:
