@@ -146,13 +146,16 @@ def test_adaptive_recording_killed_inside_a_round_resumes_to_the_uninterrupted_f
 ):
     """SIGKILL after the first placed sample; the resumed run re-derives the placement from the
     segments' camera data and ends byte-identical to an uninterrupted recording."""
-    whole = record(_adaptive_params(params_file), tmp_path / "whole.mcap", cameras=2, quiet=True)
+    params = _adaptive_params(params_file)
+    whole = record(params, tmp_path / "whole.mcap", cameras=2, quiet=True)
     assert whole.samples == 11 and whole.recorded == 11
     meta = read_metadata(whole.out)["plan"]
     assert meta["kind"] == "adaptive" and meta["first_batch"] == 7 and meta["budget"] == 10
     samples = index_recording(whole.out).samples
     assert [s.split for s in samples] == ["grid"] * 10 + ["random"]
-    first = build_plan(np.array([-1000] * 2), np.array([1000] * 2), 0, 1, 0, "adaptive", 10, 7)
+    lo = np.array(params["record"]["sweep_min"])  # from home, [0, 0], by default
+    hi = np.array(params["rig"]["motors"]["max_steps"])
+    first = build_plan(lo, hi, 0, 1, 0, "adaptive", 10, 7)
     assert [list(s.alpha) for s in samples[:7]] == first.alpha.tolist()
 
     out = tmp_path / "killed.mcap"
