@@ -111,10 +111,11 @@ def _paper_claim(
     params: dict, bundle: Path, table: Path | None, targets: int, global_mm: float, tmp: Path
 ) -> None:
     """Print the seed paper's claim: 40 first-order regions against one fifth-order model."""
+    from pipeline.config.fit import config_from_params
     from pipeline.evaluate import evaluate
     from pipeline.evaluate.stage import table_of
     from pipeline.export import export_bundle
-    from pipeline.models.artifact import config_from_params, fit_file
+    from pipeline.models.artifact import fit_file
     from pipeline.runtime.bundle import IKBundle
 
     table = table or table_of(bundle, IKBundle.load(bundle).manifest)

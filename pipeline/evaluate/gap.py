@@ -160,10 +160,11 @@ class GapResult:
 
 def _stages() -> tuple[Any, ...]:
     """The stage functions of the chain (imported here: they import the simulator and OpenCV)."""
+    from pipeline.config.fit import config_from_params
     from pipeline.evaluate.stage import evaluate
     from pipeline.export import export_bundle
     from pipeline.extract.cli_support import run_from_params
-    from pipeline.models.artifact import config_from_params, fit_file
+    from pipeline.models.artifact import fit_file
     from pipeline.record import record
 
     return evaluate, export_bundle, run_from_params, config_from_params, fit_file, record
