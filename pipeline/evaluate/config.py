@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from pipeline.config import check_keys, from_table
+from pipeline.config import from_table
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 
@@ -71,8 +71,5 @@ def evaluate_config(table: dict[str, Any], **overrides: Any) -> EvaluateConfig:
     Raises:
         ConfigError: Unknown keys or bad values.
     """
-    from dataclasses import fields
-
-    check_keys(table, (f.name for f in fields(EvaluateConfig)), "evaluate", tables=("gap",))
     own = {k: v for k, v in table.items() if k != "gap"}  # [evaluate.gap]: pipeline.evaluate.gap
     return from_table(EvaluateConfig, own, "evaluate", **overrides)
