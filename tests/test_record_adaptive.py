@@ -15,7 +15,7 @@ from pipeline.models.fit import FitData
 from pipeline.record import record
 from pipeline.record.adaptive import cv_errors, place
 from pipeline.record.config import RecordConfig
-from pipeline.record.plan import build_plan, next_plan, round_sizes
+from pipeline.record.plan import build_plan, next_plan, round_sizes, sweep_box
 from pipeline.recording import read_metadata
 from pipeline.recording.index import index_recording
 
@@ -153,8 +153,8 @@ def test_adaptive_recording_killed_inside_a_round_resumes_to_the_uninterrupted_f
     assert meta["kind"] == "adaptive" and meta["first_batch"] == 7 and meta["budget"] == 10
     samples = index_recording(whole.out).samples
     assert [s.split for s in samples] == ["grid"] * 10 + ["random"]
-    lo = np.array(params["record"]["sweep_min"])  # from home, [0, 0], by default
-    hi = np.array(params["rig"]["motors"]["max_steps"])
+    rec, motors = params["record"], params["rig"]["motors"]
+    lo, hi = sweep_box(motors["min_steps"], motors["max_steps"], rec["sweep_min"], (), rec["home"])
     first = build_plan(lo, hi, 0, 1, 0, "adaptive", 10, 7)
     assert [list(s.alpha) for s in samples[:7]] == first.alpha.tolist()
 

@@ -16,7 +16,7 @@ from mcap.reader import make_reader
 
 from pipeline.cli import run
 from pipeline.config import load_params
-from pipeline.record.plan import build_plan
+from pipeline.record.plan import build_plan, sweep_box
 from pipeline.recording import decode_image, message_counts, read_metadata
 
 
@@ -152,7 +152,7 @@ def test_cli_sobol_recording_resumes_after_a_kill(small_params, tmp_path, capsys
     meta = read_metadata(out)
     p = load_params(sobol)
     board, rec = p["rig"]["motors"], p["record"]
-    lo = np.array(rec["sweep_min"] or board["min_steps"])  # from home, [0, 0], by default
-    want = build_plan(lo, np.array(board["max_steps"]), 19, 1, 0, "sobol", 6)
+    lo, hi = sweep_box(board["min_steps"], board["max_steps"], rec["sweep_min"], (), rec["home"])
+    want = build_plan(lo, hi, 19, 1, 0, "sobol", 6)  # from home by default
     assert [s["alpha"] for s in starts] == want.alpha.tolist()
     assert meta["plan"]["kind"] == "sobol" and meta["plan"]["sha256"] == want.sha256()

@@ -168,7 +168,7 @@ DECLARATION: dict[str, dict[str, Key]] = {
         "rest_curvature": _k(float, "rad/m", **_NONNEG),
         "mount_tilt_deg": _k(float, "deg", **_NONNEG),
         "mount_shift": _k(float, "m", **_NONNEG),
-        "slack": _k(float, "m", 0.0, **_NONNEG),
+        "slack": _k(float, "m", 0.003, **_NONNEG),
     },
     "rig.solver": {
         "steps": _k(int, "", 24, low=1),

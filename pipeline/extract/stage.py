@@ -36,6 +36,7 @@ from pipeline.extract.tasks import (
     register_task,
 )
 from pipeline.outputs import claim
+from pipeline.record.plan import sweep_box
 from pipeline.recording import source
 from pipeline.recording.index import RecordingIndex, index_recording
 from pipeline.table import make_table, read_metadata, read_table, write_table
@@ -101,8 +102,9 @@ def _run_batch(task: tuple[Any, ...]) -> list[SampleResult]:
 def _motor_limits(index: RecordingIndex, p: int) -> np.ndarray | None:
     """The motor box the recording swept [steps], shape (P, 2), if its metadata says.
 
-    The motors' limits from the rig description, narrowed to the plan's ``sweep_min`` /
-    ``sweep_max`` when the recording set them: a model is valid where the samples are.
+    The motors' limits from the rig description, narrowed to the box the plan swept
+    (:func:`pipeline.record.plan.sweep_box`: ``sweep_min`` / ``sweep_max``, from home when the
+    recording homed): a model is valid where the samples are.
     """
     for record in index.metadata.values():
         motors = (record.get("rig") or {}).get("motors") if isinstance(record, dict) else None
@@ -114,10 +116,12 @@ def _motor_limits(index: RecordingIndex, p: int) -> np.ndarray | None:
             if lim.shape != (p, 2):
                 continue
             plan = record.get("record") or {}
-            for col, key, pick in ((0, "sweep_min", np.maximum), (1, "sweep_max", np.minimum)):
-                sweep = np.asarray(plan.get(key) or [], float)
-                if sweep.shape == (p,):
-                    lim[:, col] = pick(lim[:, col], sweep)
+            lo, hi = sweep_box(
+                lim[:, 0].astype(int), lim[:, 1].astype(int), plan.get("sweep_min") or (),
+                plan.get("sweep_max") or (), bool(plan.get("home", False)),
+            )  # fmt: skip
+            if lo.shape == hi.shape == (p,):
+                lim[:, 0], lim[:, 1] = np.maximum(lim[:, 0], lo), np.minimum(lim[:, 1], hi)
             return lim
     return None
 

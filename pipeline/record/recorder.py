@@ -35,7 +35,7 @@ from pipeline.errors import OutputError, RecordingError, SoftIKError
 from pipeline.outputs import claim, os_error_line
 from pipeline.record.config import RecordConfig
 from pipeline.record.homing import check_rehomed, home
-from pipeline.record.plan import Plan, Schedule, build_plan, next_plan, schedule
+from pipeline.record.plan import Plan, Schedule, build_plan, next_plan, schedule, sweep_box
 from pipeline.record.rig import Rig, check_rig_config, open_rig, refuse_playback
 from pipeline.record.segments import Parts, merge
 from pipeline.recording import layout
@@ -207,8 +207,7 @@ def record(
     refuse_playback(eff)
     cfg = record_config(eff, grid=grid, random=random)
     board = check_rig_config(eff)
-    lo = np.array(cfg.sweep_min) if cfg.sweep_min else board.min_steps
-    hi = np.array(cfg.sweep_max) if cfg.sweep_max else board.max_steps
+    lo, hi = sweep_box(board.min_steps, board.max_steps, cfg.sweep_min, cfg.sweep_max, cfg.home)
     adaptive = cfg.plan == "adaptive"
     first = cfg.first_batch_size if adaptive else None
     plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed, cfg.plan, cfg.budget, first)

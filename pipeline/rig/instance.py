@@ -85,7 +85,7 @@ def gap_from_params(params: dict[str, Any]) -> RealityGap:
             rest_curvature=float(t["rest_curvature"]),
             mount_tilt=np.deg2rad(float(t["mount_tilt_deg"])),
             mount_shift=float(t["mount_shift"]),
-            slack=float(t.get("slack", default("rig.instance", "slack"))),  # 0: taut at power-on
+            slack=float(t.get("slack", default("rig.instance", "slack"))),
         )
     except KeyError as e:
         raise ConfigError(f"[rig.instance] is missing {e.args[0]!r}; present: {sorted(t)}") from e
