@@ -122,8 +122,6 @@ def test_c_solver_answers_as_the_numpy_runtime(solvers, name):
     boxes = ik.model.partition.boxes
     total = 0
     for kind, batches in goal_sets(ik).items():
-        if kind == "few":  # numpy's normal equations are not exact there: the next test
-            continue
         for g, w in batches:
             ref = ik.solve_batch(g, w)
             alpha, obj, region, res, codes = c.solve_batch(g, _weights_rows(g, w))
@@ -147,6 +145,38 @@ def test_c_solver_answers_as_the_numpy_runtime(solvers, name):
                 res[same], ref.residual_mm[same], rtol=0, atol=1e-6, equal_nan=True
             )
     assert total >= 2000
+
+
+TINY_OBJ = 1e-18
+"""Objectives [m²] below 1e-9 compare at this absolute: the rounding of ½‖e‖² formed about
+a reference shape, with residuals of a few µm."""
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_numpy_runtime_is_exact_on_ill_conditioned_goals(bundles, name):
+    """On goals of P or P + 1 coordinates (κ up to 10⁷) numpy's objective, single and batch, is BVLS-in-every-region's within 1e-9 (1e-18 m² when tiny); same region: α within 1e-6 steps."""
+    from tests.reference_ik import bvls_regions
+
+    ik = IKBundle.load(bundles[name])
+    J, off = ik._solver.J, ik._solver.c
+    lo, hi = ik.model.partition.boxes[..., 0], ik.model.partition.boxes[..., 1]
+    count = 0
+    for g, w in goal_sets(ik)["few"]:
+        batch = ik.solve_batch(g, w)
+        for i in range(len(g)):
+            seen = ~np.isnan(g[i])
+            x, obj, r, _ = bvls_regions(J, off, lo, hi, np.where(seen, g[i], 0.0), 1.0 * seen)
+            tol = max(OBJ_REL * obj, TINY_OBJ)
+            one = ik.solve(g[i])
+            for alpha, objective, region in (
+                (batch.alpha[i], batch.objective[i], batch.region[i]),
+                (one.alpha, one.objective, one.region),
+            ):
+                assert abs(objective - obj) <= tol, (i, objective, obj)
+                if region == r:
+                    assert np.abs(alpha - x).max() <= 1e-6, (i, alpha, x)
+            count += 1
+    assert count == 240
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))

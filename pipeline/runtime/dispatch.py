@@ -77,13 +77,13 @@ def build_problem(
     terms = (H, M, k, cwc, wc, lo, hi)
     kernel, data = "active_set", None
     if p == 2:
-        data = plane_data(*terms)
+        data = plane_data(*terms, lsq=(J, c, w))
         kernel = "plane" if data is not None else kernel
     if data is None:
-        data = screen_terms(*terms)
+        data = screen_terms(*terms, lsq=(J, c, w))
         kernel = "screen" if data is not None else kernel
     if data is None and p <= ENUMERATE_MAX_P:
-        kernel, data = "faces", face_terms(H, M, k, lo, hi)
+        kernel, data = "faces", face_terms(J, c, w, lo, hi)
     box = IKProblem(J, c, lo, hi, w, H, M, k, cwc, wc, kernel, data, None, bool(np.all(w == 1)))
     if polytope is None:
         return box

@@ -33,7 +33,6 @@ from pipeline.runtime.kernels import (
     PlaneTerms,
     PlaneWork,
     box_qp_2,
-    face_operators,
     plane_terms,
     solve_box_qp,
     solve_plane,
@@ -41,7 +40,14 @@ from pipeline.runtime.kernels import (
 )
 from pipeline.runtime.problem import IKProblem
 from pipeline.runtime.result import Solution
-from pipeline.runtime.screen import Screen, screen_batch, screen_one, screen_regions, screen_terms
+from pipeline.runtime.screen import (
+    Screen,
+    face_polish,
+    screen_batch,
+    screen_one,
+    screen_regions,
+    screen_terms,
+)
 
 __all__ = [
     "Faces",
@@ -71,33 +77,59 @@ _PLANE_SCRATCH = 8 * 2**20
 
 @dataclass(frozen=True, eq=False)
 class Faces:
-    """Every face's candidate as an affine map of the goal (the ``faces`` kernel).
+    """Every face's candidate as an affine map of the goal (the ``faces`` kernel), formed
+    about the box centres and a reference shape from the weighted Jacobian's SVD
+    (:class:`~pipeline.runtime.screen.FacePolish`), so that no condition number is squared.
 
     Attributes:
-        a: Offsets, shape (R, K, P).
-        G: Gains on the goal, shape (R, K, P, N): face k's minimiser is a_rk + G_rk g.
+        ref: Reference shape [m], shape (N,).
+        a: Offsets [steps], shape (R, K, P).
+        G: Gains on the goal [steps/m], shape (R, K, P, N): face k's minimiser is
+            a_rk + G_rk (g − ref).
+        mid: Box centres [steps], shape (R, P).
+        k: JᵀW d_r, d_r the centre shape − ref, shape (R, P).
+        dwd: ½ d_rᵀW d_r [m²], shape (R,).
+        wd: W d_r [m], shape (R, N); with y = α − mid and g' = g − ref a candidate's objective
+            − ½g'ᵀWg' is ½yᵀHy + yᵀ(k − JᵀW g') + dwd − g'ᵀwd.
     """
 
+    ref: np.ndarray
     a: np.ndarray
     G: np.ndarray
+    mid: np.ndarray
+    k: np.ndarray
+    dwd: np.ndarray
+    wd: np.ndarray
 
 
 def face_terms(
-    H: np.ndarray, M: np.ndarray, k: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    J: np.ndarray, c: np.ndarray, weights: np.ndarray, lo: np.ndarray, hi: np.ndarray
 ) -> Faces:
-    """Each face's minimiser as an affine map of the goal: α = a + G g (f = k − M g)."""
-    X, v = face_operators(H, lo, hi)  # (R, K, P, P), (R, K, P)
-    a = v - np.einsum("rkpq,rkq->rkp", X, k[:, None] + np.einsum("rpq,rkq->rkp", H, v))
-    out = Faces(np.ascontiguousarray(a), np.ascontiguousarray(X @ M[:, None]))
-    for arr in (out.a, out.G):
+    """Each face's minimiser as an affine map of the goal, α = a + G (g − ref)."""
+    fp = face_polish(J, c, weights, lo, hi)
+    mid = 0.5 * (lo + hi)
+    d = np.einsum("rnp,rp->rn", J, mid) + c - fp.ref  # (R, N)
+    wd = d * weights
+    out = Faces(
+        fp.ref,
+        fp.offset,
+        np.ascontiguousarray(fp.gain[:, fp.free_set]),
+        mid,
+        np.einsum("rnp,rn->rp", J, wd),
+        0.5 * np.einsum("rn,rn->r", wd, d),
+        wd,
+    )
+    for arr in vars(out).values():
         arr.setflags(write=False)
     return out
 
 
-def plane_data(*terms: np.ndarray) -> tuple[PlaneTerms, Screen] | None:
+def plane_data(
+    *terms: np.ndarray, lsq: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+) -> tuple[PlaneTerms, Screen] | None:
     """The ``plane`` kernel's data (its closed form, and the screen for region optima)."""
     plane = plane_terms(*terms)
-    return None if plane is None else (plane, screen_terms(*terms))
+    return None if plane is None else (plane, screen_terms(*terms, lsq=lsq))
 
 
 # --- the other kernels -------------------------------------------------------------------
@@ -125,16 +157,21 @@ def _plane_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarra
 def _face_candidates(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each region's best face candidate: alpha (B, R, P) and objective − ½gᵀWg (B, R)."""
     fc: Faces = pb.data
-    alpha = fc.a + np.einsum("rkpn,bn->brkp", fc.G, g)  # (B, R, K, P)
+    gr = g - fc.ref  # (B, N)
+    alpha = fc.a + np.einsum("rkpn,bn->brkp", fc.G, gr)  # (B, R, K, P)
     tol = 1e-9 * (pb.hi - pb.lo)[:, None, :]  # (R, 1, P)
     feasible = np.all(
         (alpha >= pb.lo[:, None, :] - tol) & (alpha <= pb.hi[:, None, :] + tol), axis=-1
     )
-    f = pb.k - np.einsum("rpn,bn->brp", pb.M, g)  # (B, R, P)
-    # ½ αᵀHα + fᵀα + ½ cᵀWc − gᵀWc (the common ½ gᵀWg is left out)
-    ha = np.einsum("rpq,brkq->brkp", pb.H, alpha)
-    val = np.einsum("brkp,brkp->brk", alpha, 0.5 * ha + f[:, :, None, :])
-    val += (0.5 * pb.cwc - g @ pb.wc.T)[:, :, None]
+    y = alpha - fc.mid[:, None]
+    f = fc.k - np.einsum("rpn,bn->brp", pb.M, gr)  # (B, R, P)
+    # ½ yᵀHy + fᵀy + ½ dᵀWd − g'ᵀWd (the common ½ g'ᵀWg' is left out, then put back)
+    hy = np.einsum("rpq,brkq->brkp", pb.H, y)
+    val = np.einsum("brkp,brkp->brk", y, 0.5 * hy + f[:, :, None, :])
+    common = 0.5 * np.einsum("bn,bn->b", gr, gr * pb.weights) - 0.5 * np.einsum(
+        "bn,bn->b", g, g * pb.weights
+    )
+    val += (fc.dwd - gr @ fc.wd.T + common[:, None])[:, :, None]
     val = np.where(feasible, val, np.inf)  # (B, R, K)
     k = np.argmin(val, axis=2)  # (B, R)
     best = np.take_along_axis(alpha, k[:, :, None, None], axis=2)[:, :, 0]  # (B, R, P)

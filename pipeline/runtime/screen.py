@@ -31,12 +31,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.runtime.kernels import ENUMERATE_MAX_P, solve_box_qp, unconstrained_faces
+from pipeline.runtime.kernels import ENUMERATE_MAX_P, faces, solve_box_qp, unconstrained_faces
 from pipeline.runtime.kernels.plane import _GEMM_SINGLE  # batches: one OpenBLAS thread
 from pipeline.runtime.problem import IKProblem
 from pipeline.runtime.result import Solution
 
-__all__ = ["Screen", "screen_terms", "screen_one", "screen_batch", "screen_regions"]
+__all__ = [
+    "FacePolish",
+    "Screen",
+    "face_polish",
+    "screen_terms",
+    "screen_one",
+    "screen_batch",
+    "screen_regions",
+]
 
 _FEASIBLE = 1.0 + 1e-9
 """A face's minimiser counts as inside its box within 1e-9 of the half-width."""
@@ -77,6 +85,115 @@ class Screen:
     maps: np.ndarray | None
     mid: np.ndarray
     half: np.ndarray
+    polish: FacePolish | None = None
+    ref: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class FacePolish:
+    """Each face's least-squares minimiser as a stable affine map of the goal.
+
+    For region r and face k (free motors F, the others at v_k), α = offset[r, k] +
+    gain[r, free_set[k]] @ (g − ref), gain = E_F (W^½J_F)⁺W^½ from the SVD of the weighted
+    free columns (zero rows on the fixed motors), offset = v_k on the fixed motors and
+    mid_F − gain ((d_r − ref) + J_r (v_k − mid)) on the free ones, d_r = J_r mid_r + c_r the
+    shape at the box centre.
+
+    Attributes:
+        ref: Reference shape [m], shape (N,): the mean of the regions' centre shapes.
+        gain: shape (R, 2^P, P, N) [steps/m], one per set of free motors.
+        offset: shape (R, K, P) [steps], K = 3^P faces in the order of
+            :func:`~pipeline.runtime.kernels.boxqp.faces`.
+        free_set: Face → its set of free motors (bit i set: motor i free), shape (K,).
+        lo, hi: Region bounds [steps], shape (R, P).
+        tol: 1e-9 of each box's width [steps], shape (R, P).
+        needed: Per region, whether its κ(W^½J_r) exceeds :data:`_POLISH_KAPPA`, shape (R,);
+            ``needed_at`` the same as a tuple of Python bools (the single-goal path).
+    """
+
+    ref: np.ndarray
+    gain: np.ndarray
+    offset: np.ndarray
+    free_set: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    tol: np.ndarray
+    needed: np.ndarray
+    needed_at: tuple[bool, ...]
+
+
+_POLISH_KAPPA = 1e3
+"""Regions of a weighted Jacobian better conditioned than this are not polished: the screen's
+own α is then within about 1e-10 steps (measured: 1e-8 steps at κ 7·10⁴, growing as κ)."""
+
+
+def face_polish(
+    J: np.ndarray, c: np.ndarray, weights: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> FacePolish:
+    """The :class:`FacePolish` of regions J (R, N, P), c (R, N), weights (N,), box lo, hi (R, P)."""
+    r, n, p = J.shape
+    fc = faces(p).astype(np.int64)  # (K, P)
+    free = fc == 0
+    bits = (free * (1 << np.arange(p))).sum(axis=1)  # (K,)
+    mid = 0.5 * (lo + hi)
+    d = np.einsum("rnp,rp->rn", J, mid) + c  # (R, N): shape at the centre
+    ref = d.mean(axis=0)
+    sw = np.sqrt(weights)
+    jw = J * sw[:, None]  # (R, N, P)
+    gain = np.zeros((r, 1 << p, p, n))
+    for m in range(1 << p):
+        cols = [i for i in range(p) if m >> i & 1]
+        if cols:
+            gain[:, m, cols] = np.linalg.pinv(jw[:, :, cols]) * sw  # (R, |F|, N)
+    v = np.where(fc < 0, lo[:, None], np.where(fc > 0, hi[:, None], mid[:, None]))  # (R, K, P)
+    shift = (d - ref)[:, None] + np.einsum("rnp,rkp->rkn", J, v - mid[:, None])  # (R, K, N)
+    g = gain[:, bits]  # (R, K, P, N)
+    offset = v - np.einsum("rkpn,rkn->rkp", g, shift)
+    sv = np.linalg.svd(jw, compute_uv=False)  # (R, P), descending
+    needed = ~(sv[:, -1] * _POLISH_KAPPA > sv[:, 0])
+    out = FacePolish(
+        ref, gain, offset, bits, lo.copy(), hi.copy(), 1e-9 * (hi - lo), needed,
+        tuple(needed.tolist()),
+    )  # fmt: skip
+    for a in vars(out).values():
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return out
+
+
+def _polish(fp: FacePolish, region: np.ndarray, alpha: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The winners' α (B, P) in their regions (B,) solved again on their faces where the
+    region is ill-conditioned, for goals (B, N)."""
+    rows = np.flatnonzero(fp.needed[region])
+    if not rows.size:
+        return alpha
+    region, g, alpha, whole = region[rows], g[rows], alpha[rows], alpha
+    lo, hi, tol = fp.lo[region], fp.hi[region], fp.tol[region]
+    code = np.where(alpha <= lo + tol, 1, np.where(alpha >= hi - tol, 2, 0))  # (B, P)
+    p = alpha.shape[1]
+    k = code @ (3 ** np.arange(p - 1, -1, -1))  # (B,): index in faces(p)
+    polished = fp.offset[region, k] + np.einsum(
+        "bpn,bn->bp", fp.gain[region, fp.free_set[k]], g - fp.ref
+    )
+    ok = np.all((polished >= lo - tol) & (polished <= hi + tol), axis=1)
+    whole = whole.copy()
+    whole[rows] = np.where(ok[:, None], np.minimum(np.maximum(polished, lo), hi), alpha)
+    return whole
+
+
+def _polish_one(fp: FacePolish, r: int, alpha: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """:func:`_polish` for one goal: α (P,) in region r, goal (N,)."""
+    lo, hi, tol = fp.lo[r], fp.hi[r], fp.tol[r]
+    k = 0
+    for a, lo_i, hi_i, t in zip(
+        alpha.tolist(), lo.tolist(), hi.tolist(), tol.tolist(), strict=True
+    ):
+        k = 3 * k + (1 if a <= lo_i + t else 2 if a >= hi_i - t else 0)
+    polished = fp.gain[r, fp.free_set[k]] @ (g - fp.ref)
+    polished += fp.offset[r, k]
+    if np.all(polished >= lo - tol) and np.all(polished <= hi + tol):
+        return np.minimum(np.maximum(polished, lo), hi)
+    return alpha
 
 
 def _positive_definite(H: np.ndarray) -> bool:
@@ -92,38 +209,62 @@ def screen_terms(
     wc: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
+    lsq: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> Screen | None:
-    """The ``screen`` kernel's terms; None when some H is not safely positive definite."""
+    """The ``screen`` kernel's terms; None when some H is not safely positive definite.
+
+    ``lsq``: (J (R, N, P), c (R, N), weights (N,)) to polish the winners on their faces
+    (:class:`FacePolish`, P ≤ 5); None: no polish (region optima only).
+    """
     if not _positive_definite(H):
         return None
     r, p, n = M.shape
-    hinv = np.linalg.inv(H)
-    gu, ou = hinv @ M, -np.einsum("rpq,rq->rp", hinv, k)  # u = ou + gu g: (R, P, N), (R, P)
-    lt = np.swapaxes(np.linalg.cholesky(H), 1, 2) / np.sqrt(2.0)  # (R, P, P)
-    gv, ov = lt @ gu, np.einsum("rpq,rq->rp", lt, ou)
+    mid, half = 0.5 * (lo + hi), np.where(hi > lo, 0.5 * (hi - lo), 1.0)
+    polish, jw, ref = None, None, None
+    if lsq is None:  # about α = 0 and g = 0, from H
+        hinv = np.linalg.inv(H)
+        gu, ou = hinv @ M, -np.einsum("rpq,rq->rp", hinv, k)  # u = ou + gu g: (R, P, N), (R, P)
+        lt = np.swapaxes(np.linalg.cholesky(H), 1, 2) / np.sqrt(2.0)  # (R, P, P)
+        gv, ov = lt @ gu, np.einsum("rpq,rq->rp", lt, ou)
+        gw, ow = -wc, 0.5 * cwc
+        hinv_diag = np.diagonal(hinv, axis1=1, axis2=2)
+    else:  # about the box centres and the reference shape, from the weighted J's SVD and QR
+        J, c, w = lsq
+        polish = face_polish(J, c, w, lo, hi)
+        ref, sw = polish.ref, np.sqrt(w)
+        jw = J * sw[:, None]  # (R, N, P)
+        dr = np.einsum("rnp,rp->rn", J, mid) + c - ref  # (R, N): centre shape − ref
+        gu = polish.gain[:, (1 << p) - 1]  # (W^½J)⁺W^½, (R, P, N)
+        ou = mid - np.einsum("rpn,rn->rp", gu, dr)  # u = ou + gu (g − ref)
+        q, upper = np.linalg.qr(jw)  # (R, N, P), (R, P, P)
+        gv = np.swapaxes(q, 1, 2) * sw / np.sqrt(2.0)  # Lᵀ(u − mid)/√2 = gv (g − ref − dr)
+        ov = -np.einsum("rpn,rn->rp", gv, dr)
+        gw, ow = -(dr * w), 0.5 * np.einsum("rn,rn->r", dr * w, dr)
+        hinv_diag = np.sum(np.linalg.inv(upper) ** 2, axis=2)  # (H⁻¹)_ii, H⁻¹ = R⁻¹R⁻ᵀ
 
     def axis_major(a: np.ndarray) -> np.ndarray:  # (R, P, ...) → (P·R, ...), row i·R + r
         return np.swapaxes(a, 0, 1).reshape(p * r, *a.shape[2:])
 
-    gain = np.concatenate([axis_major(gu), axis_major(gv), -wc]).T
-    offset = np.concatenate([axis_major(ou), axis_major(ov), 0.5 * cwc])
-    mid, half = 0.5 * (lo + hi), np.where(hi > lo, 0.5 * (hi - lo), 1.0)
+    gain = np.concatenate([axis_major(gu), axis_major(gv), gw]).T
+    offset = np.concatenate([axis_major(ou), axis_major(ov), ow])
     maps = None
     if p <= ENUMERATE_MAX_P:
-        faces = unconstrained_faces(H, lo, hi)  # (R, K, 2P, P + 1)
-        faces[:, :, :p, p] -= mid[:, None]
-        faces[:, :, :p] /= half[:, None, :, None]  # t = (α − mid) / half
-        kk = faces.shape[1]
-        maps = faces.reshape(r, kk, 2, p, p + 1).transpose(0, 4, 2, 3, 1).reshape(r, p + 1, -1)
+        fm = unconstrained_faces(H, lo, hi, jw)  # (R, K, 2P, P + 1)
+        fm[:, :, :p, p] -= mid[:, None]
+        fm[:, :, :p] /= half[:, None, :, None]  # t = (α − mid) / half
+        kk = fm.shape[1]
+        maps = fm.reshape(r, kk, 2, p, p + 1).transpose(0, 4, 2, 3, 1).reshape(r, p + 1, -1)
     out = Screen(
         np.ascontiguousarray(gain),
         offset,
         axis_major(lo).copy(),
         axis_major(hi).copy(),
-        axis_major(0.5 / np.diagonal(hinv, axis1=1, axis2=2)).copy(),
+        axis_major(0.5 / hinv_diag).copy(),
         np.ascontiguousarray(maps) if maps is not None else None,
         mid,
         half,
+        polish if maps is not None else None,
+        ref,
     )
     for a in vars(out).values():
         if isinstance(a, np.ndarray):
@@ -136,6 +277,8 @@ def _bounds(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """For goals (…, N): u axis-major (…, PR), φ (…, R), the bound's gap (…, R; zero exactly
     when u lies in its box) and the lower bound φ + gap (…, R)."""
+    if sc.ref is not None:
+        g = g - sc.ref
     if g.ndim == 1:
         z = g @ sc.gain
     else:
@@ -277,6 +420,8 @@ def screen_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarra
             win = int(value.argmin())
             t = solved.get(win)
         alpha = u[win::r].copy() if t is None else _alpha(sc, win, t)
+    if sc.polish is not None and sc.polish.needed_at[win]:
+        alpha = _polish_one(sc.polish, win, alpha, g)
     resid = pb.J[win] @ alpha
     resid += pb.c[win]
     resid -= g
@@ -320,6 +465,8 @@ def screen_batch(pb: IKProblem, g: np.ndarray) -> Solution:
     alpha = u[rows, :, region]  # (B, P): right where u lies in the winning box
     face = np.flatnonzero(gap[rows, region] > 0.0)  # the others were solved on a face
     alpha[face] = _alpha(sc, region[face], t[face, region[face]])
+    if sc.polish is not None:
+        alpha = _polish(sc.polish, region, alpha, g)
     return pb.solution(g, alpha, region)
 
 
@@ -329,4 +476,7 @@ def screen_regions(pb: IKProblem, sc: Screen, g: np.ndarray) -> tuple[np.ndarray
     u, phi, _, _ = _bounds(sc, g, r, p)
     every = np.arange(r)
     t, e = _exact(pb, sc, every, u.reshape(p, r).T)
+    if sc.ref is not None:  # φ is then relative to ½(g − ref)ᵀW(g − ref)
+        gr = g - sc.ref
+        phi = phi + 0.5 * float(gr @ (pb.weights * gr)) - 0.5 * float(g @ (pb.weights * g))
     return _alpha(sc, every, t), phi + e

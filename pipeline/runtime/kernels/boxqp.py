@@ -103,12 +103,17 @@ def face_operators(H: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.nd
     return X, v
 
 
-def unconstrained_faces(H: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def unconstrained_faces(
+    H: np.ndarray, lo: np.ndarray, hi: np.ndarray, a: np.ndarray | None = None
+) -> np.ndarray:
     """Each face's minimiser and scaled excess as affine maps of the unconstrained minimiser.
 
     Args:
         H: Positive-definite Hessians, shape (M, P, P).
         lo, hi: Bounds, shape (M, P).
+        a: Least-squares factors with H = aᵀa, shape (M, N, P), or None. Given, the maps come
+            from the pseudo-inverses of a's columns (Π's free rows a_F⁺a) and its QR (Lᵀ = R)
+            rather than from H, whose condition number is a's squared.
 
     Returns:
         Maps, shape (M, K, 2P, P + 1): for u the unconstrained minimiser and u1 = (u, 1),
@@ -116,10 +121,23 @@ def unconstrained_faces(H: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nda
         rows), so ½(x − u)ᵀH(x − u) is the sum of squares of the last P entries.
     """
     m, p = lo.shape
-    X, v = face_operators(H, lo, hi)
-    pi = X @ H[:, None]  # (M, K, P, P)
+    if a is None:
+        X, v = face_operators(H, lo, hi)
+        pi = X @ H[:, None]  # (M, K, P, P)
+        upper = np.swapaxes(np.linalg.cholesky(H), 1, 2)
+    else:
+        fc = faces(p)
+        v = np.where(fc < 0, lo[:, None, :], np.where(fc > 0, hi[:, None, :], 0.0))
+        pi = np.zeros((m, len(fc), p, p))
+        free = fc == 0  # (K, P)
+        for mask in np.unique(free, axis=0):
+            if mask.any():
+                rows = np.zeros((m, p, p))
+                rows[:, mask] = np.linalg.pinv(a[:, :, mask]) @ a  # (M, |F|, P)
+                pi[:, np.all(free == mask, axis=1)] = rows[:, None]
+        upper = np.linalg.qr(a, mode="r")  # (M, P, P)
     beta = v - np.einsum("mkpq,mkq->mkp", pi, v)
-    lt = np.swapaxes(np.linalg.cholesky(H), 1, 2)[:, None] / np.sqrt(2.0)  # (M, 1, P, P)
+    lt = upper[:, None] / np.sqrt(2.0)  # (M, 1, P, P)
     eye = np.eye(p)
     excess = lt @ (pi - eye)  # x − u = (Π − I) u + β
     out = np.empty((m, pi.shape[1], 2 * p, p + 1))
