@@ -364,6 +364,28 @@ def test_batch_matches_single_solves_for_polytope_and_higher_order(bundles, name
         )
 
 
+@pytest.mark.parametrize("policy", ["tree", "best", "first_order"])
+def test_higher_order_batch_of_partial_goals_matches_single_solves(bundles, policy):
+    """solve_batch on a higher-order bundle, with tip-only, mixed-mask and whole goals, answers
+    as solve goal by goal under every region policy (the refinement vectorised over goals)."""
+    path, model = bundles["cubic"]
+    ik = IKBundle.load(path, policy=policy)
+    rng = np.random.default_rng(8)
+    goals = model.predict(rng.uniform(model.lower, model.upper, (24, 2))) + rng.normal(
+        scale=0.002, size=(24, 9)
+    )
+    goals[::3, :6] = np.nan  # tip only
+    goals[1::3, 3:6] = np.nan  # the middle marker left out
+    goals[5] += 0.05  # one goal far out of reach
+    batch = ik.solve_batch(goals)
+    for i in range(24):
+        one = ik.solve(goals[i])
+        assert one.region == batch.region[i], i
+        assert one.objective == pytest.approx(batch.objective[i], rel=1e-9, abs=1e-18), i
+        np.testing.assert_allclose(one.alpha, batch.alpha[i], atol=1e-6)
+        assert one.status.value == batch.status[i]
+
+
 @pytest.mark.parametrize("order, share", [(2, 1.0), (3, 1.0), (5, 0.97)])
 def test_higher_order_matches_least_squares_in_the_same_region(tmp_path, finger_data, order, share):
     """Tree-selected higher-order solves reach scipy least_squares (trf, box) from the region's

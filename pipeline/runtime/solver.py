@@ -130,7 +130,7 @@ class ModelSolver:
         return self._higher(goal, weights)
 
     def solve_many(self, goals: np.ndarray, weights: np.ndarray | None) -> Solution:
-        """Checked goals (B, N) with weights (B, N) (None: all ones); vectorised where the model allows."""
+        """Checked goals (B, N) with weights (B, N) (None: all ones); vectorised but for polytope higher orders."""
         if weights is not None and np.all(weights == weights[0]):
             weights = None if np.all(weights[0] == 1.0) else weights
             if weights is not None and self.model.order == 1:
@@ -158,9 +158,51 @@ class ModelSolver:
                 a0 = first_order_start(self.problem(None), regions, g)
                 parts.append((sel, refine_batch(self.terms, regions, g, w, a0)))
             if rest.size:
-                parts.append((rest, self._loop(goals[rest], weights[rest])))
+                parts.append((rest, self._ranked_batch(goals[rest], weights[rest], "best")))
             return _scatter(goals.shape[0], parts)
+        if self._polytope is None and self.policy in ("best", "first_order"):
+            return self._ranked_batch(goals, weights, self.policy)
         return self._loop(goals, weights)
+
+    def _ranked_batch(self, goals: np.ndarray, weights: np.ndarray | None, policy: str) -> Solution:
+        """The ``"best"`` or ``"first_order"`` policy on box regions for B goals (B, N).
+
+        Each goal's candidate regions are ranked by their first-order optima (one screen per
+        goal, grouped by weight pattern); the refinement of every candidate rank then runs
+        vectorised over the goals, from the region's centre and its first-order start, as
+        :meth:`refine_in` does for one goal, keeping the first strictly better answer.
+        """
+        b = goals.shape[0]
+        k = 1 if policy == "first_order" else min(self.best_k, self.model.n_regions)
+        if weights is None:
+            rows, inverse = np.ones((1, goals.shape[1])), np.zeros(b, dtype=np.int64)
+        else:
+            rows, inverse = np.unique(weights, axis=0, return_inverse=True)
+            inverse = inverse.ravel()
+        cand = np.empty((b, k), dtype=np.int64)
+        starts = np.empty((k, b, self.model.partition.n_motors))
+        for j, w in enumerate(rows):
+            sel = np.flatnonzero(inverse == j)
+            pb = self.problem(None if weights is None else w)
+            for i in sel:
+                _, lin_obj = region_optima(pb, goals[i])
+                cand[i] = np.argsort(lin_obj, kind="stable")[:k]
+            for c in range(k):
+                starts[c, sel] = first_order_start(pb, cand[sel, c], goals[sel])
+        best = None
+        for c in range(k):
+            sol = refine_batch(self.terms, cand[:, c], goals, weights, starts[c])
+            if best is None:
+                best = sol
+                continue
+            better = sol.objective < best.objective
+            best = Solution(
+                *(
+                    np.where(better.reshape(-1, *[1] * (a.ndim - 1)), a, old)
+                    for a, old in zip(sol.fields(), best.fields(), strict=True)
+                )
+            )
+        return best
 
     def _loop(self, goals: np.ndarray, weights: np.ndarray | None) -> Solution:
         return Solution.stack(
