@@ -13,11 +13,9 @@ from tests.conftest import REPO
 
 READERS = {"section", "check_keys", "rig_table"}
 
-NOT_YET = {
-    "pipeline/rig/instance.py",
-}
-"""Modules that still read their own tables (issue #12 item 1, to move into pipeline/config/).
-The list may only shrink: a module leaves it when its parsing moves."""
+NOT_YET: set[str] = set()
+"""Modules that still read their own tables (to move into pipeline/config/). Empty since
+``[rig.instance]`` moved to :func:`pipeline.config.rig.gap_from_params`; it may only shrink."""
 
 
 def _readers_used(path) -> set[str]:

@@ -23,7 +23,7 @@ from pipeline.config.cameras import load_reference_markers
 from pipeline.config.compute import cluster_from_params
 from pipeline.config.extract import settings_from_params
 from pipeline.config.fit import config_from_params
-from pipeline.config.rig import solver_from_params, spec_from_params
+from pipeline.config.rig import gap_from_params, solver_from_params, spec_from_params
 from pipeline.config.validate import validate_config
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import ConfigError, SoftIKError
@@ -33,7 +33,6 @@ from pipeline.export import export_bundle
 from pipeline.models.fit import FitConfig
 from pipeline.record.config import RecordConfig
 from pipeline.rig.camera_setup import load_cameras, load_noise, load_scene
-from pipeline.rig.instance import gap_from_params
 
 KEY, TABLE = "misspelt_key", "misspelt_table"
 

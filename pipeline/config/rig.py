@@ -2,8 +2,9 @@
 
 :func:`spec_from_params` reads the nominal finger (``[rig.cube]``, ``[rig.finger]``,
 ``[rig.tendons]``, ``[rig.motors]``, ``[rig.markers]``, ``[rig.instance]``) into a
-:class:`~pipeline.rig.spec.FingerSpec`, :func:`solver_from_params` the discretisation into a
-:class:`~pipeline.rig.spec.SolverSettings`. Every read goes through
+:class:`~pipeline.rig.spec.FingerSpec`, :func:`gap_from_params` the reality gap of
+``[rig.instance]`` into a :class:`~pipeline.rig.instance.RealityGap`, :func:`solver_from_params`
+the discretisation into a :class:`~pipeline.rig.spec.SolverSettings`. Every read goes through
 :func:`~pipeline.config.tables.rig_table`, which checks the whole rig description; the motor
 limits come from :func:`~pipeline.config.board.motor_limits`, the one reader of
 ``[rig.motors] min_steps`` and ``max_steps`` (the board's limits are the same numbers).
@@ -19,11 +20,12 @@ from pipeline.config.board import motor_limits
 from pipeline.config.keys import default
 from pipeline.config.tables import rig_table
 from pipeline.errors import ConfigError
+from pipeline.rig.instance import RealityGap
 from pipeline.rig.markers import MarkerLayout
 from pipeline.rig.motors import MotorSpec
 from pipeline.rig.spec import FingerSpec, SolverSettings, mount_frame
 
-__all__ = ["solver_from_params", "spec_from_params"]
+__all__ = ["gap_from_params", "solver_from_params", "spec_from_params"]
 
 
 def _get(table: dict[str, Any], key: str, where: str) -> Any:
@@ -83,6 +85,29 @@ def spec_from_params(params: dict[str, Any]) -> FingerSpec:
         )
     except (TypeError, ValueError) as e:
         raise ConfigError(f"[rig.*] tables hold a malformed value: {e}") from e
+
+
+def gap_from_params(params: dict[str, Any]) -> RealityGap:
+    """The reality gap from ``[rig.instance]``.
+
+    Raises:
+        ConfigError: The table is missing, has an unknown key, or lacks or mangles a value.
+    """
+    t = rig_table(params, "instance")
+    try:
+        return RealityGap(
+            seed=int(t["seed"]),
+            stiffness=float(t["stiffness_spread"]),
+            tendon_offset=float(t["offset_spread"]),
+            rest_curvature=float(t["rest_curvature"]),
+            mount_tilt=np.deg2rad(float(t["mount_tilt_deg"])),
+            mount_shift=float(t["mount_shift"]),
+            slack=float(t.get("slack", default("rig.instance", "slack"))),
+        )
+    except KeyError as e:
+        raise ConfigError(f"[rig.instance] is missing {e.args[0]!r}; present: {sorted(t)}") from e
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"[rig.instance] holds a malformed value: {e}") from e
 
 
 def solver_from_params(params: dict[str, Any]) -> SolverSettings:

@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config.rig import solver_from_params, spec_from_params
+from pipeline.config.rig import gap_from_params, solver_from_params, spec_from_params
 from pipeline.errors import ConfigError, NonConvergenceError
 from pipeline.rig._shooting import Shooter
-from pipeline.rig.instance import RealityGap, gap_from_params, perturb, taut_steps
+from pipeline.rig.instance import RealityGap, perturb, taut_steps
 from pipeline.rig.markers import marker_poses
 from pipeline.rig.spec import FingerSpec, SolverSettings
 from pipeline.rig.state import FingerState

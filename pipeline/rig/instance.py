@@ -10,21 +10,19 @@ own stream so the other draws do not depend on it: at power-on a motor sits that
 below its taut point, which homing (:mod:`pipeline.record.homing`) finds. The pipeline never
 reads these values: only tests and evaluation do, through
 :attr:`pipeline.rig.finger.VirtualFinger.ground_truth`. Draws come from
-``numpy.random.default_rng(seed)`` in a fixed order, so a seed names one robot.
+``numpy.random.default_rng(seed)`` in a fixed order, so a seed names one robot. The magnitudes
+come from ``[rig.instance]``, read by :func:`pipeline.config.rig.gap_from_params`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 
-from pipeline.config import default, rig_table
 from pipeline.errors import ConfigError
 from pipeline.rig.spec import FingerSpec
 
-__all__ = ["RealityGap", "gap_from_params", "perturb", "rotation_vector", "taut_steps"]
+__all__ = ["RealityGap", "perturb", "rotation_vector", "taut_steps"]
 
 
 @dataclass(frozen=True)
@@ -68,29 +66,6 @@ class RealityGap:
             raise ConfigError(
                 f"[rig.instance] stiffness_spread must be < 1 (a modulus stays positive), got {self.stiffness}"
             )
-
-
-def gap_from_params(params: dict[str, Any]) -> RealityGap:
-    """The reality gap from ``[rig.instance]``.
-
-    Raises:
-        ConfigError: The table is missing, has an unknown key, or lacks or mangles a value.
-    """
-    t = rig_table(params, "instance")
-    try:
-        return RealityGap(
-            seed=int(t["seed"]),
-            stiffness=float(t["stiffness_spread"]),
-            tendon_offset=float(t["offset_spread"]),
-            rest_curvature=float(t["rest_curvature"]),
-            mount_tilt=np.deg2rad(float(t["mount_tilt_deg"])),
-            mount_shift=float(t["mount_shift"]),
-            slack=float(t.get("slack", default("rig.instance", "slack"))),
-        )
-    except KeyError as e:
-        raise ConfigError(f"[rig.instance] is missing {e.args[0]!r}; present: {sorted(t)}") from e
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"[rig.instance] holds a malformed value: {e}") from e
 
 
 def rotation_vector(w: np.ndarray) -> np.ndarray:
