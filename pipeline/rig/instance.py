@@ -17,6 +17,7 @@ come from ``[rig.instance]``, read by :func:`pipeline.config.rig.gap_from_params
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 
 from pipeline.errors import ConfigError
