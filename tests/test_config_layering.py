@@ -53,13 +53,14 @@ SHARED = (
     "DECLARATION",
     "MOVED",
     "PARTITIONS",
+    "BOX_PARTITIONS",
     "POLICIES",
     "DEFAULT_POLICY",
     "ARUCO_DICTIONARIES",
     "PARAM_TABLES",
     "DISTORTION_MODELS",
 )
-"""Names of facts that many modules use: the keys, the partition names, the IK policies and
+"""Names of facts that many modules use: the keys, the partition names and the box-region ones, the IK policies and
 the default one, the ArUco dictionaries, the tables a recording stores, the distortion models."""
 
 

@@ -43,6 +43,7 @@ from pipeline.evaluate.oracle import solve_oracle
 from pipeline.evaluate.targets import Targets, check_bundle_matches, draw_targets, shape_vector
 from pipeline.rig.finger import VirtualFinger
 from pipeline.runtime.bundle import IKBundle
+from pipeline.runtime.partition import BOX_PARTITIONS
 from pipeline.table import ShapeTable
 
 __all__ = [
@@ -59,7 +60,6 @@ __all__ = [
 
 METHODS = ("bundle", "global", "model_based", "oracle")
 STAGE_VERSION = 4  # bump when the evaluation or its report changes, so old reports are redone
-_BOX_PARTITIONS = ("grid", "tree")
 
 
 def model_label(manifest: dict[str, Any]) -> str:
@@ -75,7 +75,7 @@ def ik_method(manifest: dict[str, Any]) -> str:
     """How the runtime solves IK for a bundle with this manifest (see :mod:`pipeline.runtime.dispatch`)."""
     if manifest.get("order") != 1:
         return "projected Levenberg-Marquardt from a first-order start"
-    if manifest.get("partition") in _BOX_PARTITIONS or manifest.get("regions") == 1:
+    if manifest.get("partition") in BOX_PARTITIONS or manifest.get("regions") == 1:
         return "an exact box-constrained QP per region"
     return "exact branch and bound over the k-means cells"
 

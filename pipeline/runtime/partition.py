@@ -27,10 +27,13 @@ import numpy as np
 
 from pipeline.runtime._tree import walk_tree
 
-__all__ = ["PARTITIONS", "Partition", "normalise", "voronoi_cells"]
+__all__ = ["BOX_PARTITIONS", "PARTITIONS", "Partition", "normalise", "voronoi_cells"]
 
 PARTITIONS = ("grid", "kmeans", "tree")
 """The partition kinds, the one list of them (fit, validate and params.toml use it)."""
+
+BOX_PARTITIONS = ("grid", "tree")
+"""The kinds whose regions are axis-aligned boxes (exact box QPs, the C solver, spline targets)."""
 
 
 def normalise(alpha: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -47,7 +47,7 @@ from pipeline.models import (
 from pipeline.models.distil import distil_data
 from pipeline.models.fit import TARGETS
 from pipeline.models.partitions import grid_shape_for
-from pipeline.runtime.partition import Partition
+from pipeline.runtime.partition import BOX_PARTITIONS, Partition
 from pipeline.validate.ik import solve_goals
 from pipeline.validate.metrics import forward_errors, ik_errors
 from pipeline.validate.peers import PEERS, check_peer_sizes, score_peer
@@ -132,7 +132,7 @@ class StudyConfig:
         return (
             "spline" in self.targets
             and 1 in self.orders
-            and any(p in ("grid", "tree") for p in self.partitions)
+            and any(p in BOX_PARTITIONS for p in self.partitions)
         )
 
 
@@ -371,7 +371,7 @@ def run_study(
                 _PeerTask(k, peer, train, data.alpha[test], data.shapes[test], config.fit.seed)
             )
         for partition in config.partitions:
-            spline = config.spline_target and partition in ("grid", "tree")
+            spline = config.spline_target and partition in BOX_PARTITIONS
             tasks.append(
                 _Task(
                     fold=k,

@@ -32,6 +32,7 @@ from pipeline._io import sha256_file
 from pipeline.errors import BundleError, CSolverError
 from pipeline.runtime._npz import read_npz
 from pipeline.runtime.model import LocalPolyModel
+from pipeline.runtime.partition import BOX_PARTITIONS
 
 __all__ = [
     "HEADER",
@@ -188,7 +189,7 @@ def _check_exportable(model: LocalPolyModel, path: object) -> None:
             f"{path}: the C solver is exact only for first-order bundles; this one has order "
             f"{model.order} (export a model fitted with --order 1)"
         )
-    if model.partition.kind not in ("grid", "tree"):
+    if model.partition.kind not in BOX_PARTITIONS:
         raise CSolverError(
             f"{path}: the C solver needs box regions (grid or tree); this bundle's partition is "
             f"{model.partition.kind!r} (fit with --partition tree or grid)"
