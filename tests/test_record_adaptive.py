@@ -10,12 +10,13 @@ from recording_rig import record_and_kill
 
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.config.record import sweep_box
 from pipeline.errors import ConfigError
 from pipeline.models.fit import FitData
 from pipeline.record import record
 from pipeline.record.adaptive import cv_errors, place
 from pipeline.record.config import RecordConfig
-from pipeline.record.plan import build_plan, next_plan, round_sizes, sweep_box
+from pipeline.record.plan import build_plan, next_plan, round_sizes
 from pipeline.recording import read_metadata
 from pipeline.recording.index import index_recording
 

@@ -16,7 +16,8 @@ from mcap.reader import make_reader
 
 from pipeline.cli import run
 from pipeline.config import load_params
-from pipeline.record.plan import build_plan, sweep_box
+from pipeline.config.record import sweep_box
+from pipeline.record.plan import build_plan
 from pipeline.recording import decode_image, message_counts, read_metadata
 
 

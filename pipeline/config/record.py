@@ -7,7 +7,10 @@ applied), and its spec hash is theirs: a recording of other parameters is never 
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from pipeline.config.keys import default
 from pipeline.config.tables import section
@@ -50,3 +53,25 @@ def camera_fps(params: dict[str, Any]) -> float:
         ConfigError: ``[cameras]`` is missing.
     """
     return float(section(params, "cameras").get("fps", default("cameras", "fps")))
+
+
+def sweep_box(
+    min_steps: Sequence[int],
+    max_steps: Sequence[int],
+    sweep_min: Sequence[int] = (),
+    sweep_max: Sequence[int] = (),
+    home: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The box a plan sweeps [steps], each shape (P,): ``[record] sweep_min`` .. ``sweep_max``.
+
+    An empty ``sweep_max`` is the motors' upper limits. An empty ``sweep_min`` is home (0, each
+    tendon just taut) when the motors are homed, since below home a tendon is slack and the
+    shape says nothing about its motor, and the motors' lower limits otherwise.
+    """
+    lo = np.asarray(min_steps, dtype=np.int64)
+    if sweep_min:
+        lo = np.asarray(sweep_min, dtype=np.int64)
+    elif home:
+        lo = np.maximum(lo, 0)
+    hi = np.asarray(sweep_max if sweep_max else max_steps, dtype=np.int64)
+    return lo, hi

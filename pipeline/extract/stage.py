@@ -26,6 +26,7 @@ import numpy as np
 
 from pipeline.compute import map_tasks
 from pipeline.config import params_hash
+from pipeline.config.record import sweep_box
 from pipeline.errors import ExtractError, TableError
 from pipeline.extract.registration import CameraRegistration
 from pipeline.extract.tasks import (
@@ -36,7 +37,6 @@ from pipeline.extract.tasks import (
     register_task,
 )
 from pipeline.outputs import claim
-from pipeline.record.plan import sweep_box
 from pipeline.recording import source
 from pipeline.recording.index import RecordingIndex, index_recording
 from pipeline.table import make_table, read_metadata, read_table, write_table
@@ -103,7 +103,7 @@ def _motor_limits(index: RecordingIndex, p: int) -> np.ndarray | None:
     """The motor box the recording swept [steps], shape (P, 2), if its metadata says.
 
     The motors' limits from the rig description, narrowed to the box the plan swept
-    (:func:`pipeline.record.plan.sweep_box`: ``sweep_min`` / ``sweep_max``, from home when the
+    (:func:`pipeline.config.record.sweep_box`: ``sweep_min`` / ``sweep_max``, from home when the
     recording homed): a model is valid where the samples are.
     """
     for record in index.metadata.values():

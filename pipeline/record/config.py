@@ -36,7 +36,7 @@ class RecordConfig:
         depth_format: ``"png"`` (16-bit, lossless) or ``"raw"`` (RawImage 16UC1).
         chunk_size: MCAP chunk size of the final file [bytes].
         sweep_min: Lowest position per motor [steps]; empty: home (0) when ``home``, else the
-            motor limits (:func:`pipeline.record.plan.sweep_box`).
+            motor limits (:func:`pipeline.config.record.sweep_box`).
         sweep_max: Highest position per motor [steps]; empty: the motor limits.
         home: Home the motors from the images before the sweep (:mod:`pipeline.record.homing`):
             positions then count steps from each tendon's taut point.

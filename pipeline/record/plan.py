@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -190,28 +190,6 @@ def sobol_points(lo: np.ndarray, hi: np.ndarray, n: int, seed: int) -> np.ndarra
         u = sampler.random(n)
     span = (hi - lo + 1).astype(np.float64)
     return np.minimum(lo + np.floor(u * span).astype(np.int64), hi)
-
-
-def sweep_box(
-    min_steps: Sequence[int],
-    max_steps: Sequence[int],
-    sweep_min: Sequence[int] = (),
-    sweep_max: Sequence[int] = (),
-    home: bool = False,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The box a plan sweeps [steps], each shape (P,): ``[record] sweep_min`` .. ``sweep_max``.
-
-    An empty ``sweep_max`` is the motors' upper limits. An empty ``sweep_min`` is home (0, each
-    tendon just taut) when the motors are homed, since below home a tendon is slack and the
-    shape says nothing about its motor, and the motors' lower limits otherwise.
-    """
-    lo = np.asarray(min_steps, dtype=np.int64)
-    if sweep_min:
-        lo = np.asarray(sweep_min, dtype=np.int64)
-    elif home:
-        lo = np.maximum(lo, 0)
-    hi = np.asarray(sweep_max if sweep_max else max_steps, dtype=np.int64)
-    return lo, hi
 
 
 def build_plan(

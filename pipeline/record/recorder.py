@@ -29,13 +29,13 @@ from pipeline._io import atomic_write_text, canonical_json
 from pipeline._progress import progress_bar
 from pipeline.config import params_hash
 from pipeline.config.board import board_config
-from pipeline.config.record import camera_fps, effective_params, record_config
+from pipeline.config.record import camera_fps, effective_params, record_config, sweep_box
 from pipeline.config.rig import spec_from_params
 from pipeline.errors import OutputError, RecordingError, SoftIKError
 from pipeline.outputs import claim, os_error_line
 from pipeline.record.config import RecordConfig
 from pipeline.record.homing import check_rehomed, home
-from pipeline.record.plan import Plan, Schedule, build_plan, next_plan, schedule, sweep_box
+from pipeline.record.plan import Plan, Schedule, build_plan, next_plan, schedule
 from pipeline.record.rig import Rig, check_rig_config, open_rig, refuse_playback
 from pipeline.record.segments import Parts, merge
 from pipeline.recording import layout
