@@ -4,6 +4,7 @@ Ground truth enters here on purpose (and only here and in tests): targets and er
 the simulator, never from the models' own predictions.
 """
 
+from pipeline.config.evaluate import EvaluateConfig, evaluate_config
 from pipeline.evaluate.closed_loop import (
     METHODS,
     ClosedLoop,
@@ -14,7 +15,6 @@ from pipeline.evaluate.closed_loop import (
     run_closed_loop,
     stats,
 )
-from pipeline.evaluate.config import EvaluateConfig, evaluate_config
 from pipeline.evaluate.oracle import OracleResult, solve_oracle
 from pipeline.evaluate.stage import EvaluateResult, evaluate
 from pipeline.evaluate.targets import Targets, check_bundle_matches, draw_targets, shape_vector

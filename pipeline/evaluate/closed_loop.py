@@ -36,8 +36,8 @@ import numpy as np
 from pipeline._io import sha256_file
 from pipeline._progress import progress_bar
 from pipeline.config import params_hash
+from pipeline.config.evaluate import EvaluateConfig
 from pipeline.errors import BundleError, NonConvergenceError
-from pipeline.evaluate.config import EvaluateConfig
 from pipeline.evaluate.model_based import DigitalTwin, nominal_twin
 from pipeline.evaluate.oracle import solve_oracle
 from pipeline.evaluate.targets import Targets, check_bundle_matches, draw_targets, shape_vector

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.config import params_hash
+from pipeline.config.evaluate import evaluate_config
 from pipeline.errors import BundleError, ConfigError
 from pipeline.evaluate.closed_loop import (
     ik_method,
@@ -25,7 +26,6 @@ from pipeline.evaluate.closed_loop import (
     model_label,
     run_closed_loop,
 )
-from pipeline.evaluate.config import evaluate_config
 from pipeline.evaluate.report import closed_loop_json, report_paths, write_report
 from pipeline.outputs import set_is_current
 

@@ -1,4 +1,4 @@
-"""The ``[evaluate]`` params table: how the closed-loop evaluation draws targets and searches.
+"""``[evaluate]``: how the closed-loop evaluation draws targets and searches, parsed once.
 
 Held-out targets are motor commands drawn uniformly (whole steps, within the motor limits) with
 their own seed, so they are independent of the sampling plan the model was fitted on; the
@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from pipeline.config import from_table
 from pipeline.config.keys import default
+from pipeline.config.tables import from_table
 from pipeline.errors import ConfigError
 
 __all__ = ["EvaluateConfig", "evaluate_config"]
