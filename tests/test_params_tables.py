@@ -21,14 +21,13 @@ from pipeline.config import TABLES, check_keys, from_table, load_params
 from pipeline.config.board import board_config
 from pipeline.config.cameras import load_reference_markers
 from pipeline.config.compute import cluster_from_params
-from pipeline.config.evaluate import evaluate_config
+from pipeline.config.evaluate import evaluate_config, gap_config
 from pipeline.config.extract import settings_from_params
 from pipeline.config.fit import config_from_params
 from pipeline.config.rig import gap_from_params, solver_from_params, spec_from_params
 from pipeline.config.validate import validate_config
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import ConfigError, SoftIKError
-from pipeline.evaluate.gap import gap_config
 from pipeline.export import export_bundle
 from pipeline.models.fit import FitConfig
 from pipeline.record.config import RecordConfig

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from pipeline.config import load_params
+from pipeline.config.evaluate import gap_config
 from pipeline.errors import ConfigError
-from pipeline.evaluate.gap import GAP_METHODS, INSTANCE_SPREADS, gap_config, gap_png, scaled_params
+from pipeline.evaluate.gap import GAP_METHODS, INSTANCE_SPREADS, gap_png, scaled_params
 from pipeline.rig.finger import load_finger
 
 

@@ -8,13 +8,16 @@ oracle's settings bound its search on the simulator (see :mod:`pipeline.evaluate
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.config.keys import default
 from pipeline.config.tables import from_table
 from pipeline.errors import ConfigError
 
-__all__ = ["EvaluateConfig", "evaluate_config"]
+if TYPE_CHECKING:
+    from pipeline.evaluate.gap import GapConfig
+
+__all__ = ["EvaluateConfig", "evaluate_config", "gap_config"]
 
 
 @dataclass(frozen=True)
@@ -71,5 +74,16 @@ def evaluate_config(table: dict[str, Any], **overrides: Any) -> EvaluateConfig:
     Raises:
         ConfigError: Unknown keys or bad values.
     """
-    own = {k: v for k, v in table.items() if k != "gap"}  # [evaluate.gap]: pipeline.evaluate.gap
+    own = {k: v for k, v in table.items() if k != "gap"}  # [evaluate.gap]: gap_config
     return from_table(EvaluateConfig, own, "evaluate", **overrides)
+
+
+def gap_config(table: dict[str, Any]) -> GapConfig:
+    """A :class:`~pipeline.evaluate.gap.GapConfig` from the ``[evaluate.gap]`` table.
+
+    Raises:
+        ConfigError: Unknown keys or bad values.
+    """
+    from pipeline.evaluate.gap import GapConfig  # the sweep's module imports this one
+
+    return from_table(GapConfig, table, "evaluate.gap")

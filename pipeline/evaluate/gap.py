@@ -38,7 +38,8 @@ import numpy as np
 from pipeline._io import canonical_json
 from pipeline._progress import progress_bar
 from pipeline.compute import map_tasks, resolve_workers
-from pipeline.config import from_table, params_hash
+from pipeline.config import params_hash
+from pipeline.config.evaluate import gap_config
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.outputs import write_set
@@ -48,7 +49,6 @@ __all__ = [
     "INSTANCE_SPREADS",
     "GapConfig",
     "GapResult",
-    "gap_config",
     "gap_markdown_rows",
     "gap_png",
     "reality_gap",
@@ -119,15 +119,6 @@ class GapConfig:
         d = asdict(self)
         d["scales"] = list(self.scales)
         return d
-
-
-def gap_config(table: dict[str, Any]) -> GapConfig:
-    """A :class:`GapConfig` from the ``[evaluate.gap]`` table.
-
-    Raises:
-        ConfigError: Unknown keys or bad values.
-    """
-    return from_table(GapConfig, table, "evaluate.gap")
 
 
 def scaled_params(params: dict[str, Any], scale: float, cfg: GapConfig) -> dict[str, Any]:
