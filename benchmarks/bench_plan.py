@@ -95,6 +95,8 @@ def exported_model(data: FitData):  # noqa: ANN201
 def measure(params: dict, plan: dict, folder: Path, name: str, truth: tuple) -> dict:
     """Record and extract one plan; the exported model's forward error on the held-out truth."""
     p = copy.deepcopy(params)
+    for key in ("plan", "grid", "budget", "first_batch", "rounds"):  # the params file's own plan
+        p["record"].pop(key, None)
     p["record"].update(plan)
     out, table_path = folder / f"{name}.mcap", folder / f"{name}.parquet"
     t0 = time.perf_counter()
@@ -129,7 +131,7 @@ def draw(results: dict, png: Path) -> None:
             n = [r[plan]["samples"] for r in rows]
             ax.plot(n, [r[plan]["mean"] for r in rows], style, label=f"{plan} (mean)")
             ax.plot(n, [r[plan]["p95"] for r in rows], style, alpha=0.35, label=f"{plan} (p95)")
-        p = "2" if robot == "two" else "3"
+        p = rows[0]["grid"]["alpha"].shape[1]
         ax.set(title=f"P = {p}", xlabel="samples", ylabel="forward error on held-out truth [mm]")
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
