@@ -126,7 +126,7 @@ def draw(results: dict, png: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(results), figsize=(5.2 * len(results), 4.0), squeeze=False)
-    for ax, (robot, rows) in zip(axes[0], results.items(), strict=True):
+    for ax, (_robot, rows) in zip(axes[0], results.items(), strict=True):
         for plan, style in (("grid", "o-"), ("adaptive", "s-")):
             n = [r[plan]["samples"] for r in rows]
             ax.plot(n, [r[plan]["mean"] for r in rows], style, label=f"{plan} (mean)")
