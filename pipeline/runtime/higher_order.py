@@ -299,13 +299,10 @@ def refine_batch(
             ),
             np.repeat([MU0, MU0_NEAR], b),
         )
-        second = both.objective[b:] < both.objective[:b]
-        return Solution(
-            *(
-                np.where(second.reshape(-1, *[1] * (a.ndim - 1)), a[b:], a[:b])
-                for a in both.fields()
-            )
+        first, second = (
+            Solution(*(a[s] for a in both.fields())) for s in (slice(b), slice(b, None))
         )
+        return first.or_better(second)
     centre = 0.5 * (terms.zlo[region] + terms.zhi[region])
     return _refine_batch(terms, region, goals, weights, centre, np.full(goals.shape[0], MU0))
 

@@ -99,6 +99,16 @@ class Solution:
         """The arrays in field order (for concatenating chunks)."""
         return self.alpha, self.region, self.residual, self.objective, self.converged
 
+    def or_better(self, other: Solution) -> Solution:
+        """Per goal, ``other``'s row where its objective is strictly lower, else this one's."""
+        take = other.objective < self.objective
+        return Solution(
+            *(
+                np.where(take.reshape(-1, *[1] * (a.ndim - 1)), b, a)
+                for a, b in zip(self.fields(), other.fields(), strict=True)
+            )
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class IKResult:

@@ -189,19 +189,9 @@ class ModelSolver:
                 cand[i] = np.argsort(lin_obj, kind="stable")[:k]
             for c in range(k):
                 starts[c, sel] = first_order_start(pb, cand[sel, c], goals[sel])
-        best = None
-        for c in range(k):
-            sol = refine_batch(self.terms, cand[:, c], goals, weights, starts[c])
-            if best is None:
-                best = sol
-                continue
-            better = sol.objective < best.objective
-            best = Solution(
-                *(
-                    np.where(better.reshape(-1, *[1] * (a.ndim - 1)), a, old)
-                    for a, old in zip(sol.fields(), best.fields(), strict=True)
-                )
-            )
+        best = refine_batch(self.terms, cand[:, 0], goals, weights, starts[0])
+        for c in range(1, k):
+            best = best.or_better(refine_batch(self.terms, cand[:, c], goals, weights, starts[c]))
         return best
 
     def _loop(self, goals: np.ndarray, weights: np.ndarray | None) -> Solution:
