@@ -98,3 +98,43 @@ def test_cli_refuses_an_unknown_plan_with_one_line(params_file, tmp_path, capsys
         "error: [record] plan = \"latin\": expected one of ['grid', 'sobol', 'adaptive']"
     ]
     assert not out.exists() and not out.with_name(out.name + ".parts").exists()
+
+
+@pytest.mark.parametrize("plan", [{}, {"plan": "sobol", "budget": 8}])
+def test_rounds_on_a_grid_or_sobol_plan_is_refused_unless_it_is_the_default(plan):
+    """rounds applies to plan = "adaptive" only: another value on a grid or Sobol plan is one
+    ConfigError line naming the key, the value and the plan it needs; the default passes."""
+    with pytest.raises(ConfigError) as e:
+        RecordConfig.from_table({**plan, "rounds": 3})
+    kind = plan.get("plan", "grid")
+    assert str(e.value) == (
+        f'[record] rounds is used by plan = "adaptive" only, not "{kind}"; '
+        'remove rounds = 3 or set plan = "adaptive"'
+    )
+    assert RecordConfig.from_table({**plan, "rounds": 2}).rounds == 2  # the declared default
+    assert RecordConfig.from_table({"plan": "adaptive", "budget": 8, "rounds": 3}).rounds == 3
+
+
+def test_cli_refuses_rounds_on_the_shipped_grid_plan_in_one_line(params_file, tmp_path, capsys):
+    """`softik record` with rounds = 3 on the shipped grid plan exits 1 with one line, writing nothing."""
+    text = params_file.read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("\nplan_seed = 0\n", "\nplan_seed = 0\nrounds = 3\n", 1))
+    out = tmp_path / "x.mcap"
+    assert run(["--params", str(bad), "record", "--out", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        'error: [record] rounds is used by plan = "adaptive" only, not "grid"; '
+        'remove rounds = 3 or set plan = "adaptive"'
+    ]
+    assert not out.exists() and not out.with_name(out.name + ".parts").exists()
+
+
+@pytest.mark.parametrize("name", ["params.toml", "params-three.toml"])
+def test_the_shipped_record_tables_are_valid_plans(name):
+    """The shipped files' [record] tables (grid and Sobol plans) build their RecordConfig."""
+    from pipeline.config.params import load
+    from tests.conftest import REPO
+
+    cfg = load(REPO / name).record_config()
+    assert cfg.plan in ("grid", "sobol") and cfg.first_batch is None

@@ -26,9 +26,10 @@ class RecordConfig:
         budget: Design samples of a ``plan = "sobol"`` or ``"adaptive"`` (>= 1); None (absent)
             for a grid.
         first_batch: Space-filling samples an adaptive plan records before its first fit;
-            None: half the budget, rounded up. ``plan = "adaptive"`` only.
+            None: half the budget, rounded up. ``plan = "adaptive"`` only (refused otherwise).
         rounds: Placements of an adaptive plan after its first batch (each one extracts,
-            fits and places an equal share of the rest of the budget).
+            fits and places an equal share of the rest of the budget). ``plan = "adaptive"``
+            only: another value than the default is refused with a grid or Sobol plan.
         frames: Frames captured per camera per sample.
         settle_time: Wait after the motors arrive, before the first frame [s].
         color_format: ``"jpeg"``, ``"png"`` or ``"raw"`` (RawImage rgb8).
@@ -82,8 +83,13 @@ class RecordConfig:
             )
         if self.plan != "adaptive" and self.first_batch is not None:
             raise ConfigError(
-                f'[record] first_batch is used by plan = "adaptive" only; remove first_batch = '
-                f'{self.first_batch!r} or set plan = "adaptive"'
+                f'[record] first_batch is used by plan = "adaptive" only, not "{self.plan}"; '
+                f'remove first_batch = {self.first_batch!r} or set plan = "adaptive"'
+            )
+        if self.plan != "adaptive" and self.rounds != default("record", "rounds"):
+            raise ConfigError(
+                f'[record] rounds is used by plan = "adaptive" only, not "{self.plan}"; '
+                f'remove rounds = {self.rounds!r} or set plan = "adaptive"'
             )
         if self.plan == "adaptive":
             first = self.first_batch_size
