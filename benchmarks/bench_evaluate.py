@@ -31,28 +31,28 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from pipeline.config import load_params  # noqa: E402
+from pipeline.config.params import Params  # noqa: E402
 
 QUICK = "--quick" in sys.argv
 
 
 def _truth_bundle(params: dict, root: Path) -> tuple[Path, Path]:
     """A 40-region first-order bundle on a noise-free simulator grid, in ``root``."""
-    from pipeline.config.fit import config_from_params
     from pipeline.evaluate.truth_table import grid_commands, truth_table
     from pipeline.export import export_bundle
     from pipeline.models.artifact import fit_file
     from pipeline.rig import load_finger
     from pipeline.table import write_table
 
-    finger = load_finger(params)
+    finger = load_finger(Params.of(params).rig)
     table = root / "data" / "shapes" / "truth.parquet"
     table.parent.mkdir(parents=True)
     write_table(table, truth_table(finger, grid_commands(finger, (21, 21))))
     model = root / "models" / "truth.model.npz"
-    fit = dict(params.get("fit", {}))
-    fit_file(table, model, config_from_params(fit, order=1, partition="tree", regions=40), fit)
+    p = Params.of(params)
+    fit_file(table, model, p.fit_config(order=1, partition="tree", regions=40), p.fit)
     bundle = root / "models" / "ik_bundle.npz"
-    export_bundle(model, bundle, dict(params.get("export", {})))
+    export_bundle(model, bundle, p.export)
     return bundle, table
 
 
@@ -70,7 +70,7 @@ def closed_loop(params: dict, name: str, bundle: Path, table: Path | None, tmp: 
 
     targets = 40 if QUICK else int(params.get("evaluate", {}).get("targets", 200))
     t0 = time.perf_counter()
-    result = evaluate(bundle, tmp / "report", params, table_path=table, targets=targets)
+    result = evaluate(bundle, tmp / "report", Params.of(params), table_path=table, targets=targets)
     elapsed = time.perf_counter() - t0
     print(f"closed loop, {name}: {result.targets} targets in {elapsed:.0f} s")
     print(
@@ -97,7 +97,7 @@ def _measurement_error_mm(params: dict, table_path: Path) -> float:
     from pipeline.table import read_table
 
     table = read_table(table_path)
-    finger, _ = homed_fingers(params, table)
+    finger, _ = homed_fingers(Params.of(params), table)
     ids = [int(i) for i in table.marker_ids]
     shapes = np.asarray(table.shapes)
     d = [
@@ -111,7 +111,6 @@ def _paper_claim(
     params: dict, bundle: Path, table: Path | None, targets: int, global_mm: float, tmp: Path
 ) -> None:
     """Print the seed paper's claim: 40 first-order regions against one fifth-order model."""
-    from pipeline.config.fit import config_from_params
     from pipeline.evaluate import evaluate
     from pipeline.evaluate.stage import table_of
     from pipeline.export import export_bundle
@@ -119,11 +118,11 @@ def _paper_claim(
     from pipeline.runtime.bundle import IKBundle
 
     table = table or table_of(bundle, IKBundle.load(bundle).manifest)
-    fit = dict(params.get("fit", {}))
+    p = Params.of(params)
     model, b40 = tmp / "claim40.model.npz", tmp / "claim40_bundle.npz"
-    fit_file(table, model, config_from_params(fit, order=1, partition="tree", regions=40), fit)
-    export_bundle(model, b40, dict(params.get("export", {})), fit)
-    result = evaluate(b40, tmp / "claim40", params, table_path=table, targets=targets)
+    fit_file(table, model, p.fit_config(order=1, partition="tree", regions=40), p.fit)
+    export_bundle(model, b40, p.export, p.fit)
+    result = evaluate(b40, tmp / "claim40", Params.of(params), table_path=table, targets=targets)
     m40 = result.methods["bundle"]["shape_mm"]["mean"]
     noise = _measurement_error_mm(params, table)
     verdict = "holds" if m40 - global_mm <= noise else "does not hold"
@@ -141,7 +140,7 @@ def strike(params: dict, name: str, bundle: Path, tmp: Path) -> None:
 
     balls = 10 if QUICK else 50
     t0 = time.perf_counter()
-    run = run_strikes(bundle, tmp / "strike.mcap", params, balls)
+    run = run_strikes(bundle, tmp / "strike.mcap", Params.of(params), balls)
     elapsed = time.perf_counter() - t0
     m = run.summary()
     print(f"ball striking, {name}: {balls} balls in {elapsed:.0f} s")

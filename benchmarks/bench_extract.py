@@ -27,6 +27,7 @@ sys.path.insert(0, str(REPO))
 
 from pipeline.config import load_params  # noqa: E402
 from pipeline.config.extract import recorded_params  # noqa: E402
+from pipeline.config.params import Params  # noqa: E402
 from pipeline.extract.cli_support import run_from_params  # noqa: E402
 from pipeline.recording.index import index_recording  # noqa: E402
 from pipeline.table import read_table  # noqa: E402
@@ -64,7 +65,7 @@ def main(recording: Path = RECORDING) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.parquet"
         t0, c0 = time.perf_counter(), _cpu_s()
-        summary = run_from_params(recording, out, params, quiet=True)
+        summary = run_from_params(recording, out, Params.of(params), quiet=True)
         wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
         table = read_table(out)
     peak = _peak_mb()
@@ -82,7 +83,7 @@ def main(recording: Path = RECORDING) -> None:
         ),
         {},
     )
-    finger = load_finger(rp, seed=seeds.get("robot"))
+    finger = load_finger(Params.of(rp).rig, seed=seeds.get("robot"))
     ids = list(table.marker_ids)
     truth = []
     for a in table.alpha:
@@ -110,7 +111,7 @@ def main(recording: Path = RECORDING) -> None:
         + ", ".join(f"{i}: {np.nanmedian(err[:, j]):.3f}" for j, i in enumerate(ids))
     )
     print(f"marker observations missing: {int((~seen).sum())} of {seen.size}")
-    cams = load_cameras(rp)
+    cams = load_cameras(Params.of(rp).cameras)
     for reg, cam in zip(summary.registrations, cams, strict=False):
         dp = float(np.linalg.norm(reg.position - cam.pose.position)) * 1e3
         da = _angle_deg(reg.rotation, cam.pose.rotation)

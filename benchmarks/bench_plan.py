@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.evaluate.targets import shape_vector
 from pipeline.extract.cli_support import run_from_params
 from pipeline.models.fit import FitConfig, FitData, fit_model
@@ -64,7 +65,7 @@ def robot_params(robot: str, base: str) -> dict:
 
 def held_out(params: dict, n: int) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """The plans' own random samples [steps] (n, P), their true shapes [m] (n, 3M), marker ids."""
-    finger = load_finger(params)
+    finger = load_finger(Params.of(params).rig)
     lo = np.asarray(finger.motors.min_steps, np.int64)
     hi = np.asarray(finger.motors.max_steps, np.int64)
     alpha = random_points(lo, hi, n, int(params["record"].get("plan_seed", 0)))
@@ -100,9 +101,9 @@ def measure(params: dict, plan: dict, folder: Path, name: str, truth: tuple) -> 
     p["record"].update(plan)
     out, table_path = folder / f"{name}.mcap", folder / f"{name}.parquet"
     t0 = time.perf_counter()
-    r = record(p, out, quiet=True)
+    r = record(Params.of(p), out, quiet=True)
     t1 = time.perf_counter()
-    run_from_params(out, table_path, p, quiet=True)
+    run_from_params(out, table_path, Params.of(p), quiet=True)
     table = read_table(table_path)
     model, pick = exported_model(FitData.from_table(table))
     alpha, shapes, _ = truth

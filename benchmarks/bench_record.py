@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.record import record
 from pipeline.recording import message_counts
 
@@ -26,7 +27,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(dir="data" if Path("data").is_dir() else None) as tmp:
         out = Path(tmp) / "bench.mcap"
         t0 = time.perf_counter()
-        r = record(params, out, grid=args.grid, random=args.random, quiet=True)
+        r = record(Params.of(params), out, grid=args.grid, random=args.random, quiet=True)
         wall = time.perf_counter() - t0
         counts = message_counts(out)
     mb = r.size / 1e6

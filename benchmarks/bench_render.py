@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.rig.camera_setup import load_cameras, show_finger
 from pipeline.rig.finger import load_finger
 
@@ -39,13 +40,13 @@ def _median_ms(cam, states) -> tuple[float, float, float]:
 def main() -> None:
     cv2.setNumThreads(1)
     params = load_params(REPO / "params.toml")
-    finger = load_finger(params)
+    finger = load_finger(Params.of(params).rig)
     states = [finger.solve(a) for a in ([300, 0], [900, 0], [0, 700], [-500, 500])]
     for noise in (True, False):
         p = copy.deepcopy(params)
         p["cameras"]["noise"]["enabled"] = noise
         t0 = time.perf_counter()
-        cam = load_cameras(p, count=1)[0]
+        cam = load_cameras(Params.of(p).replace("cameras", count=1).cameras)[0]
         setup = time.perf_counter() - t0
         show_finger([cam], states[0])
         cam.capture()  # warm-up (noise banks)

@@ -16,6 +16,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from pipeline.config import load_params  # noqa: E402
+from pipeline.config.params import Params
 from pipeline.rig.finger import VirtualFinger, load_finger  # noqa: E402
 from pipeline.rig.shape_plot import plot_shapes  # noqa: E402
 from pipeline.rig.spec import SolverSettings  # noqa: E402
@@ -49,16 +50,16 @@ def _sweep(finger: VirtualFinger, grid: list[tuple[int, int]]) -> np.ndarray:
 def main() -> None:
     params = load_params(PARAMS)
     t0 = time.perf_counter()
-    finger = load_finger(params)
+    finger = load_finger(Params.of(params).rig)
     finger.solve([0, 0])
     first = time.perf_counter() - t0
     lo, hi = finger.motors.min_steps, finger.motors.max_steps
 
-    fresh = load_finger(params)
+    fresh = load_finger(Params.of(params).rig)
     t0 = time.perf_counter()
     fresh.solve([0, 0])
     cold_rest = time.perf_counter() - t0
-    fresh = load_finger(params)
+    fresh = load_finger(Params.of(params).rig)
     t0 = time.perf_counter()
     fresh.solve([hi[0], lo[1]])
     cold_far = time.perf_counter() - t0

@@ -27,7 +27,8 @@ from typing import Any
 
 from pipeline._io import sha256_file
 from pipeline.config import params_hash
-from pipeline.config.export import ExportConfig, export_config
+from pipeline.config.export import ExportConfig
+from pipeline.config.fit import FitTable
 from pipeline.errors import BundleError, ConfigError
 from pipeline.outputs import claim
 from pipeline.runtime._npz import read_npz, write_npz
@@ -126,11 +127,10 @@ def read_selection(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def _model_source(
-    source: Path, out: Path, fit_params: dict[str, Any]
+    source: Path, out: Path, fit: FitTable
 ) -> tuple[Path, dict[str, Any], dict[str, Any]]:
     """The model file to export, the source's provenance, and the validation figures."""
     if source.suffix == ".json":
-        from pipeline.config.fit import config_from_params
         from pipeline.models.artifact import fit_file
 
         sel = read_selection(source)
@@ -145,9 +145,9 @@ def _model_source(
         cfg = dict(sel["config"])
         if cfg.get("grid_shape") is not None:
             cfg["grid_shape"] = tuple(cfg["grid_shape"])
-        config = config_from_params({k: v for k, v in fit_params.items() if k not in cfg}, **cfg)
+        config = fit.config(**cfg)  # the selection's choice, with [fit]'s shared settings
         model_path = out.parent / f"{out.stem}.model.npz"
-        fit_file(sel["table"], model_path, config, fit_params)
+        fit_file(sel["table"], model_path, config, fit)
         prov = {"kind": "selection", "name": source.name, "sha256": sha256_file(source)}
         return model_path, prov, sel["validation"]
     if not source.is_file():
@@ -160,35 +160,37 @@ def _model_source(
 def export_bundle(
     source: str | os.PathLike[str],
     out: str | os.PathLike[str],
-    export_params: dict[str, Any] | None = None,
-    fit_params: dict[str, Any] | None = None,
+    export: ExportConfig | None = None,
+    fit: FitTable | None = None,
 ) -> ExportResult:
     """Export the model named by ``source`` into the bundle ``out``.
 
     Args:
         source: ``models/selected.json`` or a ``models/NAME.model.npz``.
         out: The bundle to write, e.g. ``models/ik_bundle.npz``.
-        export_params: The ``[export]`` params table (``reach_tolerance_mm``).
-        fit_params: The ``[fit]`` params table (used when fitting a selection).
+        export: How to export (``Params.export``: ``[export]``, which the bundle records);
+            None: every default.
+        fit: The ``[fit]`` settings (``Params.fit``), used when fitting a selection; None:
+            every default.
 
     Raises:
         BundleError: The model file is missing, tampered or of an unknown version.
         ConfigError: Bad ``selected.json`` or unknown ``[export]`` keys.
     """
     source, out = Path(source), Path(out)
-    config = export_config(export_params)
+    config = export if export is not None else ExportConfig()
     with claim(out, "export"):
-        return _export(source, out, config, dict(fit_params or {}))
+        return _export(source, out, config, fit if fit is not None else FitTable())
 
 
 def _export(
     source: Path,
     out: Path,
     config: ExportConfig,
-    fit_params: dict[str, Any],
+    fit: FitTable,
 ) -> ExportResult:
     """:func:`export_bundle` while holding ``out``."""
-    model_path, source_prov, validation = _model_source(source, out, fit_params)
+    model_path, source_prov, validation = _model_source(source, out, fit)
     model, model_manifest = LocalPolyModel.load(model_path)
     arrays, fields = model.to_arrays()
     provenance = {

@@ -184,7 +184,7 @@ def _combined(*hashes: str) -> str:
     return hashlib.sha256("".join(hashes).encode("ascii")).hexdigest()
 
 
-def _up_to_date(out: Path, source_sha256: str, params: dict[str, str]) -> ShapeTable | None:
+def _up_to_date(out: Path, source_sha256: str, recorded: dict[str, str]) -> ShapeTable | None:
     """The table at ``out`` if it holds exactly this import, else None."""
     if not out.is_file():
         return None
@@ -192,7 +192,7 @@ def _up_to_date(out: Path, source_sha256: str, params: dict[str, str]) -> ShapeT
         meta = read_metadata(out)
         if (meta.get("source") or {}).get("sha256") != source_sha256 or meta.get(
             "params"
-        ) != params:
+        ) != recorded:
             return None
         return read_table(out)
     except TableError:

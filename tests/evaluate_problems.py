@@ -18,7 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.config import load_params
-from pipeline.config.fit import config_from_params
+from pipeline.config.export import export_config
+from pipeline.config.fit import config_from_params, fit_table
+from pipeline.config.params import Params
 from pipeline.evaluate.truth_table import grid_commands, truth_table
 from pipeline.export import export_bundle
 from pipeline.models.artifact import fit_file
@@ -55,7 +57,7 @@ def small_rig() -> SmallRig:
     assert (solver["anchor_spacing"], solver["steps"]) == (200, 12), (
         "params.toml's [rig.solver] lines changed"
     )
-    finger = load_finger(params)
+    finger = load_finger(Params.of(params).rig)
     table = root / "data" / "shapes" / "truth.parquet"
     table.parent.mkdir(parents=True)
     write_table(table, truth_table(finger, grid_commands(finger, (11, 11))))
@@ -66,8 +68,8 @@ def small_rig() -> SmallRig:
         table,
         model,
         config_from_params(fit_params, order=1, partition="tree", regions=16),
-        fit_params,
+        fit_table(fit_params),
     )
     bundle = root / "models" / "ik_bundle.npz"
-    export_bundle(model, bundle, dict(params.get("export", {})))
+    export_bundle(model, bundle, export_config(params.get("export", {})))
     return SmallRig(root, params_path, table, bundle, finger)

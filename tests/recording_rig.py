@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.config.board import board_config
+from pipeline.config.params import Params
 from pipeline.record.rig import Rig
 from pipeline.rig.board import Faults, VirtualBoard, open_board
 
@@ -109,26 +109,26 @@ def tiny_params(params: dict, grid: int = 3, random: int = 2, cameras: int = 1) 
 
 
 def tiny_rig(
-    params: dict,
+    params: Params,
     seed: int | None = None,
     faults: Faults | None = None,
     cameras_out: list | None = None,
 ) -> Rig:
     """The virtual board and TinyCameras, wired like ``open_rig``; the 'finger' is the motor positions."""
-    config = board_config(params)
+    config = params.board
     vb = VirtualBoard(
         config.n_motors,
         protocol=config.protocol,
         max_speed=config.max_speed,
         acceleration=config.acceleration,
-        time_scale=params["serial"]["virtual"]["time_scale"],
+        time_scale=params.table("serial.virtual")["time_scale"],
         boot_delay=0.5,
         faults=faults,
         cube_firmware=config.cube_firmware,
     )
     vb.start()
     board = open_board(config, vb.path)
-    cams = [TinyCamera(i, seed or 0) for i in range(params["cameras"]["count"])]
+    cams = [TinyCamera(i, seed or 0) for i in range(params.table("cameras")["count"])]
     if cameras_out is not None:
         cameras_out.extend(cams)
 

@@ -16,6 +16,7 @@ from pipeline.cameras.aruco import ARUCO_DICTIONARIES, aruco_dictionary
 from pipeline.cli import run
 from pipeline.config import load_params
 from pipeline.config.extract import settings_from_params
+from pipeline.config.params import Params
 from pipeline.errors import ConfigError
 from pipeline.extract.detect import MarkerDetector
 from pipeline.rig.camera_setup import load_cameras
@@ -44,7 +45,7 @@ def test_the_renderer_and_extract_both_read_rig_markers_dictionary(params):
     detector, built from the extraction settings, decodes the reference markers; a 4x4
     detector finds none of them."""
     params["rig"]["markers"]["dictionary"] = "DICT_5X5_50"
-    camera = load_cameras(params, count=1)[0]
+    camera = load_cameras(Params.of(params).replace("cameras", count=1).cameras)[0]
     assert camera.scene.dictionary == "DICT_5X5_50"
     color = camera.capture().color
     _, _, settings, _ = settings_from_params(params)

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import serial
 
+from pipeline.config.board import serial_config
 from pipeline.errors import BoardTimeoutError, ConfigError, ProtocolError
 from pipeline.rig.board import BoardConfig, Faults, VirtualBoard, open_board
 from pipeline.rig.board._arduinojson import JsonBuffer, as_int, parse
@@ -244,7 +245,7 @@ def test_cube_board_refuses_what_the_firmware_cannot_do():
         )
     assert _config("2M").max_speed.tolist() == [300, 300]
     table = {"protocol": "learning-cube", "cube_firmware": "3M_path"}
-    assert BoardConfig.from_params(table, [0] * 3, [9] * 3).acceleration.tolist() == [150] * 3
+    assert serial_config(table, [0] * 3, [9] * 3).acceleration.tolist() == [150] * 3
     with _board("2M") as vb:
         board = open_board(_config("2M"), vb.path)
         with pytest.raises(

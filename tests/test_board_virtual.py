@@ -7,6 +7,7 @@ import os
 import numpy as np
 import pytest
 
+from pipeline.config.board import serial_config
 from pipeline.errors import BoardTimeoutError, MotorLimitError, SerialError
 from pipeline.rig.board import BoardConfig, Faults, VirtualBoard, open_board
 
@@ -177,4 +178,4 @@ def test_baud_follows_the_protocol_unless_given():
     assert _config(protocol="learning-cube").baud == 9600
     assert _config(protocol="learning-cube", baud=57600).baud == 57600
     table = {"protocol": "learning-cube"}
-    assert BoardConfig.from_params(table, *LIMITS).baud == 9600
+    assert serial_config(table, *LIMITS).baud == 9600

@@ -9,6 +9,7 @@ import pytest
 from pipeline.cameras.camera import Camera
 from pipeline.config import load_params
 from pipeline.config.cameras import load_reference_markers
+from pipeline.config.params import Params
 from pipeline.errors import CameraError, ConfigError
 from pipeline.rig.camera_setup import load_cameras
 
@@ -20,7 +21,7 @@ def params(params_file):
 
 def test_default_configuration_gives_two_registrable_cameras(params) -> None:
     """The default params give 2 cameras, each seeing at least the required reference markers."""
-    cams = load_cameras(params)
+    cams = load_cameras(Params.of(params).cameras)
     assert len(cams) == 2 and all(isinstance(c, Camera) for c in cams)
     refs = load_reference_markers(params)
     for cam in cams:
@@ -42,7 +43,7 @@ def test_camera_seeing_no_reference_marker_is_refused(params) -> None:
     ]  # straight down at the bare floor
     params["cameras"]["poses"][0]["up"] = [0.0, 1.0, 0.0]
     with pytest.raises(ConfigError, match=r"virtual-0.*sees 0 reference marker.*aim it"):
-        load_cameras(params)
+        load_cameras(Params.of(params).cameras)
 
 
 def test_resolution_realsense_does_not_offer_is_refused(params) -> None:
@@ -51,7 +52,7 @@ def test_resolution_realsense_does_not_offer_is_refused(params) -> None:
     with pytest.raises(
         ConfigError, match=r"641x480 is not a RealSense stream; use one of .*640x480"
     ):
-        load_cameras(params)
+        load_cameras(Params.of(params).cameras)
 
 
 @pytest.mark.parametrize(
@@ -72,14 +73,14 @@ def test_bad_setting_gets_clear_error(params, path, value, message) -> None:
         table = table[key]
     table[path[-1]] = value
     with pytest.raises(ConfigError, match=message):
-        load_cameras(params)
+        load_cameras(Params.of(params).cameras)
 
 
 def test_camera_outside_cube_is_refused(params) -> None:
     """A camera placed outside the cube is refused."""
     params["cameras"]["poses"][1]["position"] = [0.05, -0.5, 0.25]
     with pytest.raises(ConfigError, match="inside the cube"):
-        load_cameras(params)
+        load_cameras(Params.of(params).cameras)
 
 
 def test_realsense_backend_without_pyrealsense2_names_install_command(params, monkeypatch) -> None:
@@ -87,15 +88,17 @@ def test_realsense_backend_without_pyrealsense2_names_install_command(params, mo
     monkeypatch.setitem(__import__("sys").modules, "pyrealsense2", None)
     params["cameras"]["backend"] = "realsense"
     with pytest.raises(CameraError, match=r"pip install 'softik\[realsense\]'"):
-        load_cameras(params)
+        load_cameras(Params.of(params).cameras)
 
 
 def test_clock_stamps_virtual_frames(params) -> None:
     """Frames carry the given clock's time and increasing frame numbers; by default frame / fps."""
     times = iter([1.25, 1.5])
-    cam = load_cameras(params, count=1, clock=lambda: next(times))[0]
+    cam = load_cameras(
+        Params.of(params).replace("cameras", count=1).cameras, clock=lambda: next(times)
+    )[0]
     a, b = cam.capture(), cam.capture()
     assert (a.timestamp, b.timestamp, a.frame_number, b.frame_number) == (1.25, 1.5, 0, 1)
-    plain = load_cameras(params, count=1)[0]
+    plain = load_cameras(Params.of(params).replace("cameras", count=1).cameras)[0]
     plain.seek(30)
     assert plain.capture().timestamp == 30 / params["cameras"]["fps"]

@@ -10,6 +10,7 @@ from evaluate_problems import small_rig
 
 from pipeline.cli import run
 from pipeline.config.fit import config_from_params
+from pipeline.config.params import Params
 from pipeline.errors import BundleError, ConfigError
 from pipeline.evaluate import (
     EvaluateConfig,
@@ -197,7 +198,7 @@ def test_bundle_of_another_robot_is_refused(rig, tmp_path):
         evaluate(
             tmp_path / "other.npz",
             tmp_path / "r",
-            load_params(rig.params),
+            Params.of(load_params(rig.params)),
             table_path=tmp_path / "other.parquet",
         )
 
@@ -211,10 +212,15 @@ def test_table_the_bundle_was_not_fitted_on_is_refused(rig, tmp_path):
     write_table(tmp_path / "sub.parquet", table.subset(np.arange(60)))
     with pytest.raises(BundleError, match="was not fitted on"):
         evaluate(
-            rig.bundle, tmp_path / "r", load_params(rig.params), table_path=tmp_path / "sub.parquet"
+            rig.bundle,
+            tmp_path / "r",
+            Params.of(load_params(rig.params)),
+            table_path=tmp_path / "sub.parquet",
         )
     with pytest.raises(ConfigError, match="unknown keys"):
-        evaluate(rig.bundle, tmp_path / "r", {**load_params(rig.params), "evaluate": {"n": 3}})
+        evaluate(
+            rig.bundle, tmp_path / "r", Params.of({**load_params(rig.params), "evaluate": {"n": 3}})
+        )
 
 
 def test_truth_table_adds_seeded_noise(rig):

@@ -83,3 +83,117 @@ def test_each_shared_fact_is_defined_in_one_module():
             homes[name].append(path.relative_to(REPO).as_posix())
     assert {name: len(where) for name, where in homes.items()} == dict.fromkeys(SHARED, 1), homes
     assert [table for table, keys in DECLARATION.items() if "dictionary" in keys] == ["rig.markers"]
+
+
+PARSERS = {
+    "board_config",
+    "camera_config",
+    "camera_count",
+    "camera_table",
+    "cluster_from_params",
+    "compute_config",
+    "config_from_params",
+    "effective_params",
+    "evaluate_config",
+    "export_config",
+    "gap_config",
+    "gap_from_params",
+    "load_params",
+    "load_reference_markers",
+    "motor_limits",
+    "record_config",
+    "rig_config",
+    "serial_config",
+    "settings_from_params",
+    "solver_from_params",
+    "spec_from_params",
+    "strike_config",
+    "validate_config",
+}
+"""The functions of :mod:`pipeline.config` that turn raw tables into typed configs: only the
+config package builds them (through :class:`pipeline.config.Params`) and the CLI calls them."""
+
+RAW = {"dict", "Dict", "Mapping", "MutableMapping", "Any"}
+"""Annotations of a raw parsed file (or of one of its tables)."""
+
+EDGES = ("pipeline/config/", "pipeline/cli/")
+"""Where the file is read and parsed: the config package and the command line."""
+
+FORMAT_FIELDS = {("pipeline/table.py", "make_table", "params")}
+"""Parameters named after a field of a file format, not the parsed file: a shape table's
+recorded ``params``."""
+
+TABLES_NOT_YET: set[tuple[str, str, str]] = set()
+"""(module, function, parameter) that still take a raw params table; empty, and may only stay so."""
+PARSERS_NOT_YET: set[tuple[str, str]] = set()
+"""(module, parser) still called below the edge; empty, and may only stay so."""
+
+
+def _raw_annotation(node: ast.expr | None) -> bool:
+    """True for no annotation or one naming a raw mapping (``dict[str, Any]``, ``Mapping``)."""
+    if node is None:
+        return True
+    names = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+    names |= {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):  # "dict[str, Any]"
+        names |= set(node.value.replace("[", " ").replace("]", " ").replace("|", " ").split())
+    return bool(names & RAW)
+
+
+def raw_params_uses(
+    rel: str, source: str
+) -> tuple[set[tuple[str, str, str]], set[tuple[str, str]]]:
+    """In one module: the (module, function, parameter) taking a raw params mapping (a
+    parameter named ``params`` or ``*_params`` left unannotated or annotated as a dict,
+    Mapping or Any), and the (module, parser) it calls or imports."""
+    takes, calls = set(), set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            args = node.args
+            for a in [*args.posonlyargs, *args.args, *args.kwonlyargs]:
+                named = a.arg == "params" or a.arg.endswith("_params")
+                if named and _raw_annotation(a.annotation):
+                    takes.add((rel, node.name, a.arg))
+        elif isinstance(node, ast.Call):
+            f = node.func
+            if isinstance(f, ast.Name) and f.id in PARSERS:  # Params' methods are the way
+                calls.add((rel, f.id))
+    return takes, calls
+
+
+def test_below_the_edge_functions_take_typed_configs_not_the_parsed_file():
+    """Outside pipeline/config/ and pipeline/cli/ no function takes the raw parsed file (a
+    ``params`` mapping) and none calls a table parser: the edge builds a Params and hands it,
+    or a stage's typed config, down (the NOT_YET lists may only shrink)."""
+    takes, calls = set(), set()
+    for path in sorted((REPO / "pipeline").rglob("*.py")):
+        rel = path.relative_to(REPO).as_posix()
+        if not rel.startswith(EDGES):
+            t, c = raw_params_uses(rel, path.read_text())
+            takes |= t
+            calls |= c
+    assert (
+        sorted(takes - TABLES_NOT_YET - FORMAT_FIELDS) == []
+        and sorted(calls - PARSERS_NOT_YET) == []
+    )
+    assert sorted(TABLES_NOT_YET - takes) == [], "takes a typed config now: drop from NOT_YET"
+    assert sorted(PARSERS_NOT_YET - calls) == [], "parsed above now: drop from NOT_YET"
+
+
+def test_the_layering_check_catches_a_function_taking_the_raw_file():
+    """A library function taking ``params: dict[str, Any]``, an unannotated ``params``, or
+    calling ``spec_from_params`` is reported; one taking ``params: Params`` is not."""
+    source = (
+        "from pipeline.config.rig import spec_from_params\n"
+        "def load(params: dict[str, Any], seed: int) -> None: ...\n"
+        "def old(params): return spec_from_params(params)\n"
+        "def quoted(rig_params: 'Mapping[str, Any]') -> None: ...\n"
+        "def fine(params: Params, table: dict[str, Any]) -> None: ...\n"
+    )
+    takes, calls = raw_params_uses("pipeline/x.py", source)
+    assert takes == {
+        ("pipeline/x.py", "load", "params"),
+        ("pipeline/x.py", "old", "params"),
+        ("pipeline/x.py", "quoted", "rig_params"),
+    }
+    assert calls == {("pipeline/x.py", "spec_from_params")}

@@ -7,6 +7,7 @@ import pytest
 
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.table import read_table
 
 
@@ -18,7 +19,7 @@ def recorded(tmp_path_factory, params_file):
     params = load_params(params_file)
     params["record"] = {**params["record"], "chunk_size": 1 << 20}  # several chunks, to cut between
     out = tmp_path_factory.mktemp("rig") / "small.mcap"
-    record(params, out, grid=2, random=1, cameras=2, quiet=True)
+    record(Params.of(params), out, grid=2, random=1, cameras=2, quiet=True)
     return params, out
 
 
@@ -39,7 +40,7 @@ def test_marker_positions_match_simulator_truth(recorded, extracted):
     code, out = extracted
     assert code == 0
     table = read_table(out)
-    finger = load_finger(params)
+    finger = load_finger(Params.of(params).rig)
     ids = table.marker_ids
     truth = np.array([[finger.solve(a).marker(i).center for i in ids] for a in table.alpha])
     err = np.linalg.norm(table.shapes.reshape(truth.shape) - truth, axis=2)
@@ -53,7 +54,7 @@ def test_camera_registration_matches_the_true_poses(recorded, extracted):
 
     params, _ = recorded
     table = read_table(extracted[1])
-    cams = load_cameras(params, count=2)
+    cams = load_cameras(Params.of(params).replace("cameras", count=2).cameras)
     regs = table.metadata["calibration"]["cameras"]
     assert [r["camera"] for r in regs] == ["cam0", "cam1"]
     for reg, cam in zip(regs, cams, strict=True):
@@ -115,7 +116,7 @@ def test_centerline_mode_follows_the_backbone(recorded, tmp_path):
     )
     table = read_table(out)
     k = len(table.marker_ids)
-    finger = load_finger(params)
+    finger = load_finger(Params.of(params).rig)
     errs = []
     for a, shape in zip(table.alpha, table.shapes, strict=True):
         st = finger.solve(a)

@@ -11,6 +11,7 @@ import pytest
 from faults import disk_full, fake_recording, small_model, small_table, temporaries
 
 from pipeline.cli import run
+from pipeline.config.export import export_config
 from pipeline.errors import BundleError, OutputError
 from pipeline.export import export_bundle
 from pipeline.runtime import IKBundle
@@ -134,7 +135,7 @@ def test_a_full_disk_keeps_the_previous_bundle(tmp_path, monkeypatch):
     good = out.read_bytes()
     disk_full(monkeypatch)
     with pytest.raises(OutputError, match="disk is full while writing .*b.npz was kept as it was"):
-        export_bundle(model, out, {"reach_tolerance_mm": 2.0})
+        export_bundle(model, out, export_config({"reach_tolerance_mm": 2.0}))
     assert out.read_bytes() == good and temporaries(tmp_path) == []
 
 

@@ -12,6 +12,7 @@ from recording_rig import tiny_params, tiny_rig
 
 import pipeline.record.segments as segments
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.errors import BoardTimeoutError, ConfigError, OutputError
 from pipeline.record import record
 from pipeline.rig.board import Faults
@@ -45,10 +46,10 @@ def test_force_resumes_an_unfinished_recording_of_the_same_params(params, tmp_pa
     """record --force after an interrupted run of the same params keeps its finished samples."""
     out = tmp_path / "fz.mcap"
     with pytest.raises(BoardTimeoutError):
-        record(params, out, faults=Faults(die_at=20), rig_factory=tiny_rig)
+        record(Params.of(params), out, faults=Faults(die_at=20), rig_factory=tiny_rig)
     kept = _kept(out)
     assert kept > 0
-    r = record(params, out, force=True, rig_factory=tiny_rig)
+    r = record(Params.of(params), out, force=True, rig_factory=tiny_rig)
     assert r.resumed == kept and r.recorded == r.samples - kept
 
 
@@ -56,7 +57,7 @@ def test_force_resumes_an_unfinished_recording_of_the_same_params(params, tmp_pa
 def test_a_bad_camera_count_is_refused_before_anything_is_created(params, tmp_path, cameras):
     """--cameras 9 or count = 0 is a ConfigError, with no parts folder left to block the fix."""
     with pytest.raises(ConfigError, match=r"\[cameras\] count must be 1 to 4"):
-        record(params, tmp_path / "c.mcap", cameras=cameras, rig_factory=tiny_rig)
+        record(Params.of(params), tmp_path / "c.mcap", cameras=cameras, rig_factory=tiny_rig)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -69,7 +70,7 @@ def test_force_never_replaces_a_file_record_did_not_write(params, tmp_path):
     with pytest.raises(
         OutputError, match="output of softik extract; softik record does not replace"
     ):
-        record(params, table, force=True, rig_factory=tiny_rig)
+        record(Params.of(params), table, force=True, rig_factory=tiny_rig)
     assert table.read_bytes() == before and read_metadata(table)
 
 
@@ -78,12 +79,12 @@ def test_a_full_disk_keeps_the_samples_and_says_what_the_merge_needs(params, tmp
     out = tmp_path / "full.mcap"
     _fail_segments_after(monkeypatch, 3, OSError(errno.ENOSPC, "No space left on device"))
     with pytest.raises(OutputError) as info:
-        record(params, out, rig_factory=tiny_rig)
+        record(Params.of(params), out, rig_factory=tiny_rig)
     line = str(info.value)
     assert "disk is full" in line and "twice the recording's size" in line
     assert "3 of 11 samples are kept" in line and "run the same command again" in line
     monkeypatch.undo()
-    assert record(params, out, rig_factory=tiny_rig).resumed == 3
+    assert record(Params.of(params), out, rig_factory=tiny_rig).resumed == 3
 
 
 def test_ctrl_c_says_what_was_kept(params, tmp_path, monkeypatch):
@@ -91,4 +92,4 @@ def test_ctrl_c_says_what_was_kept(params, tmp_path, monkeypatch):
     out = tmp_path / "int.mcap"
     _fail_segments_after(monkeypatch, 2, KeyboardInterrupt())
     with pytest.raises(KeyboardInterrupt, match="2 of 11 samples are kept .* run the same command"):
-        record(params, out, rig_factory=tiny_rig)
+        record(Params.of(params), out, rig_factory=tiny_rig)

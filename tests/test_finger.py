@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.errors import ConfigError, MotorLimitError, NonConvergenceError
 from pipeline.rig.finger import VirtualFinger, load_finger
 from pipeline.rig.spec import SolverSettings
@@ -18,7 +19,7 @@ def params(params_file):
 
 @pytest.fixture(scope="module")
 def nominal(params):
-    return load_finger(params, nominal=True)
+    return load_finger(Params.of(params).rig, nominal=True)
 
 
 def _bend_deg(state) -> float:
@@ -57,7 +58,7 @@ def test_full_motor_range_bends_past_45_degrees_both_ways(nominal, params):
 
 def test_gravity_visibly_shapes_the_bent_finger(params):
     """The same command bends a weightless finger differently by several millimetres."""
-    heavy = load_finger(params, nominal=True)
+    heavy = load_finger(Params.of(params).rig, nominal=True)
     light = VirtualFinger(heavy.spec.with_(gravity=0.0), heavy.solver)
     a = [800, -800]
     gap = np.linalg.norm(heavy.solve(a).tip_position - light.solve(a).tip_position)
@@ -96,7 +97,9 @@ def test_a_marker_on_another_face_faces_along_its_angle(params):
     face 90 is the default +d2 placement."""
     faces = [90.0, 0.0, 210.0, 330.0, 180.0, 45.0]
     markers = {**params["rig"]["markers"], "faces": faces}
-    finger = load_finger({**params, "rig": {**params["rig"], "markers": markers}}, nominal=True)
+    finger = load_finger(
+        Params.of({**params, "rig": {**params["rig"], "markers": markers}}).rig, nominal=True
+    )
     state = finger.solve([300, -200])
     k = {float(s): i for i, s in enumerate(state.s)}
     spec = finger.spec
@@ -108,14 +111,14 @@ def test_a_marker_on_another_face_faces_along_its_angle(params):
         assert np.allclose(m.x_axis, s * frame[:, 0] - c * frame[:, 1], atol=1e-12)
         out = (m.center - state.positions[k[station]]) @ normal
         assert out == pytest.approx(spec.radius + spec.markers.standoff, abs=1e-12)
-    default = load_finger(params, nominal=True).solve([300, -200]).markers[0]
+    default = load_finger(Params.of(params).rig, nominal=True).solve([300, -200]).markers[0]
     assert np.array_equal(default.normal, state.markers[0].normal)
     assert np.array_equal(default.center, state.markers[0].center)
 
 
 def test_same_seed_and_alpha_give_identical_results(params):
     """Two fingers of the same seed agree bit for bit, whatever else they solved before."""
-    a, b = load_finger(params, seed=3), load_finger(params, seed=3)
+    a, b = load_finger(Params.of(params).rig, seed=3), load_finger(Params.of(params).rig, seed=3)
     b.solve([-400, 800])
     b.solve([1000, 1000])
     for alpha in ([350, -120], [0, 0]):
@@ -128,7 +131,7 @@ def test_same_seed_and_alpha_give_identical_results(params):
 
 def test_perturbed_instance_differs_from_nominal(params, nominal):
     """The reality gap moves the markers by a fraction of a millimetre or more."""
-    actual = load_finger(params)
+    actual = load_finger(Params.of(params).rig)
     alpha = [600, -200]
     shift = np.linalg.norm(
         actual.solve(alpha).marker_centers() - nominal.solve(alpha).marker_centers(), axis=1
@@ -141,7 +144,7 @@ def test_perturbed_instance_differs_from_nominal(params, nominal):
         np.max(np.abs(truth.actual.young / truth.nominal.young - 1))
         <= params["rig"]["instance"]["stiffness_spread"]
     )
-    other = load_finger(params, seed=truth.seed + 1)
+    other = load_finger(Params.of(params).rig, seed=truth.seed + 1)
     assert not np.array_equal(other.ground_truth.actual.tendon_offsets, truth.actual.tendon_offsets)
 
 
@@ -183,7 +186,7 @@ def test_mount_pose_is_configurable(params):
     side["rig"]["finger"].update(
         mount_position=[-0.15, 0.0, 0.15], mount_d3=[1.0, 0.0, 0.0], mount_d1=[0.0, 0.0, 1.0]
     )
-    state = load_finger(side, nominal=True).solve([-1000, -1000])
+    state = load_finger(Params.of(side).rig, nominal=True).solve([-1000, -1000])
     assert np.allclose(state.positions[0], [-0.15, 0.0, 0.15])
     assert state.tip_position[0] > -0.15 + 0.05  # it points along +x
     assert state.tip_position[2] < 0.15 - 0.01  # and droops under gravity
@@ -204,13 +207,13 @@ def test_bad_rig_parameters_raise_config_error(params, table, key, value, messag
     """A malformed [rig.*] value is a ConfigError that names the problem."""
     bad = {**params, "rig": {**params["rig"], table: {**params["rig"][table], key: value}}}
     with pytest.raises(ConfigError, match=message):
-        load_finger(bad)
+        load_finger(Params.of(bad).rig)
 
 
 @pytest.mark.parametrize("alpha", [(0, 0), (700, -300), (1000, 1000), (-200, 900)])
 def test_mount_carries_the_weight_whatever_the_command(params, alpha):
     """Tendons are internal: the base load is the finger's weight and its moment about the base."""
-    finger = load_finger(params, seed=5)
+    finger = load_finger(Params.of(params).rig, seed=5)
     state = finger.solve(alpha)
     load = finger.mount_load(alpha)
     spec = finger.spec

@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.errors import RecordingError
 from pipeline.record import record
 from pipeline.record.config import RecordConfig
 from pipeline.record.homing import Homing, check_rehomed, home
-from pipeline.record.rig import board_config, open_rig
+from pipeline.record.rig import open_rig
 from pipeline.recording import read_metadata
 from pipeline.rig.board import VirtualBoard, open_board
 from pipeline.rig.finger import load_finger
@@ -26,7 +27,7 @@ def params(params_file):
 @pytest.fixture(scope="module")
 def homed(params):
     """The virtual rig homed once: (homing, board counters after it, physical positions)."""
-    rig = open_rig(params)
+    rig = open_rig(Params.of(params))
     try:
         markers = params["rig"]["markers"]
         found = home(
@@ -42,7 +43,7 @@ def homed(params):
 def test_homing_finds_every_taut_point_within_five_steps(params, homed):
     """Homing from the images lands within 5 steps of the instance's true taut points."""
     found, _, _ = homed
-    truth = load_finger(params).ground_truth.taut_steps()
+    truth = load_finger(Params.of(params).rig).ground_truth.taut_steps()
     assert np.all(truth > 0)  # the instance starts slack: there is something to find
     assert np.all(np.abs(found.offsets - truth) <= 5), (found.offsets, truth)
     assert 2 < found.looks < 40
@@ -58,7 +59,7 @@ def test_after_homing_the_counters_read_zero_at_the_taut_points(homed):
 def test_a_recording_stores_its_taut_points_and_counts_from_them(params, homed, tmp_path):
     """The metadata holds homing's offsets (power-on steps); the samples' positions count from home."""
     p = {**params, "record": {**params["record"], "grid": 1, "random": 0}}
-    record(p, tmp_path / "r.mcap")
+    record(Params.of(p), tmp_path / "r.mcap")
     meta = read_metadata(tmp_path / "r.mcap")
     np.testing.assert_array_equal(meta["home"]["offsets"], homed[0].offsets)  # seeded frames
     assert meta["record"]["home"] is True
@@ -78,7 +79,7 @@ def test_learning_cube_board_counts_from_the_zero_it_was_set_to(params):
     """The JSON protocol has no counter command: the host adds the zero it set to every position."""
     serial = {k: v for k, v in params["serial"].items() if k not in ("max_speed", "acceleration")}
     p = {**params, "serial": {**serial, "protocol": "learning-cube"}}  # its sketch's own speeds
-    config = board_config(p)
+    config = Params.of(p).board
     with VirtualBoard(2, protocol="learning-cube", time_scale=500.0, boot_delay=0.1) as vb:
         board = open_board(config, vb.path)
         try:
@@ -96,9 +97,9 @@ def test_digital_twin_predicts_where_homing_lands(params, homed):
     from pipeline.evaluate.model_based import twin_home
     from pipeline.rig.camera_setup import load_cameras
 
-    nominal = load_finger(params, nominal=True)
-    predicted = twin_home(nominal, load_cameras(params), RecordConfig())
-    error = homed[0].offsets - load_finger(params).ground_truth.taut_steps()
+    nominal = load_finger(Params.of(params).rig, nominal=True)
+    predicted = twin_home(nominal, load_cameras(Params.of(params).cameras), RecordConfig())
+    error = homed[0].offsets - load_finger(Params.of(params).rig).ground_truth.taut_steps()
     assert np.all(np.abs(predicted) <= 5)
     assert np.all(np.abs(predicted - error) <= 3), (predicted, error)
 
@@ -108,7 +109,7 @@ def test_evaluate_drives_the_instance_homed_where_the_recording_was(params):
     from pipeline.evaluate.stage import homed_fingers
     from pipeline.table import make_table
 
-    exact = load_finger(params)
+    exact = load_finger(Params.of(params).rig)
     offsets = exact.ground_truth.taut_steps() + [2, -1]
     table = make_table(
         np.zeros((1, 2)),
@@ -116,7 +117,7 @@ def test_evaluate_drives_the_instance_homed_where_the_recording_was(params):
         list(range(6)),
         source={"home": {"offsets": offsets.tolist()}},
     )
-    finger, nominal = homed_fingers(params, table)
+    finger, nominal = homed_fingers(Params.of(params), table)
     np.testing.assert_array_equal(finger.home, [2, -1])
     a = np.array([300.0, 100.0])
     np.testing.assert_allclose(
@@ -124,6 +125,6 @@ def test_evaluate_drives_the_instance_homed_where_the_recording_was(params):
     )
     assert nominal.ground_truth.actual is nominal.spec and np.all(np.abs(nominal.home) <= 5)
     plain = make_table(np.zeros((1, 2)), np.zeros((1, 18)), list(range(6)))
-    finger, nominal = homed_fingers(params, plain)  # no homing recorded: both exact
+    finger, nominal = homed_fingers(Params.of(params), plain)  # no homing recorded: both exact
     np.testing.assert_array_equal(finger.home, 0)
     np.testing.assert_array_equal(nominal.home, 0)

@@ -23,7 +23,8 @@ from recording_rig import tiny_params, tiny_rig
 
 from pipeline.config import load_params, params_hash
 from pipeline.config.extract import settings_from_params
-from pipeline.config.fit import config_from_params
+from pipeline.config.fit import config_from_params, fit_table
+from pipeline.config.params import Params
 from pipeline.config.validate import validate_config
 from pipeline.extract.stage import STAGE_VERSION
 from pipeline.models.artifact import fit_provenance
@@ -45,7 +46,8 @@ def test_each_stage_records_the_same_params_hash_as_before():
     extract_hash = params_hash({"stage_version": STAGE_VERSION, "mode": mode, "params": recorded})
     assert {"mode": mode, "batch": batch, "params_sha256": extract_hash} == BEFORE["extract"]
     assert (
-        params_hash(fit_provenance("t" * 64, fit, p["fit"])) == BEFORE["fit"]["provenance_sha256"]
+        params_hash(fit_provenance("t" * 64, fit, fit_table(p["fit"])))
+        == BEFORE["fit"]["provenance_sha256"]
     )
     got = _provenance("t" * 64, study, selection.select_by, selection.orders)["study_sha256"]
     assert got == BEFORE["validate"]["study_sha256"]
@@ -55,7 +57,7 @@ def test_each_stage_records_the_same_params_hash_as_before():
 def test_a_recording_is_byte_identical_to_one_made_before(tmp_path):
     """A tiny recording of the old params has the old spec hash, metadata and file bytes."""
     out = tmp_path / "tiny.mcap"
-    record(tiny_params(load_params(PARAMS)), out, rig_factory=tiny_rig)
+    record(Params.of(tiny_params(load_params(PARAMS))), out, rig_factory=tiny_rig)
     meta = read_metadata(out)
     before = BEFORE["record"]
     assert meta["spec_sha256"] == before["spec_sha256"]

@@ -16,22 +16,25 @@ from typing import Any
 
 import pytest
 
+from pipeline.cameras.realsense import RealSenseConfig
 from pipeline.cli import run
 from pipeline.config import TABLES, check_keys, from_table, load_params
 from pipeline.config.board import board_config
 from pipeline.config.cameras import load_reference_markers
 from pipeline.config.compute import cluster_from_params
 from pipeline.config.evaluate import evaluate_config, gap_config
+from pipeline.config.export import export_config
 from pipeline.config.extract import settings_from_params
 from pipeline.config.fit import config_from_params
+from pipeline.config.params import Params
 from pipeline.config.rig import gap_from_params, solver_from_params, spec_from_params
+from pipeline.config.rig_cameras import camera_config
 from pipeline.config.validate import validate_config
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import ConfigError, SoftIKError
 from pipeline.export import export_bundle
 from pipeline.models.fit import FitConfig
 from pipeline.record.config import RecordConfig
-from pipeline.rig.camera_setup import load_cameras, load_noise, load_scene
 
 KEY, TABLE = "misspelt_key", "misspelt_table"
 
@@ -66,13 +69,13 @@ def _reader_of(tmp: Path) -> dict[str, Any]:
         "rig.markers": spec_from_params,
         "rig.instance": gap_from_params,
         "rig.solver": solver_from_params,
-        "cameras": load_cameras,
-        "cameras.scene": load_scene,
-        "cameras.noise": load_noise,
-        "cameras.poses": load_cameras,
+        "cameras": camera_config,
+        "cameras.scene": camera_config,
+        "cameras.noise": camera_config,
+        "cameras.poses": camera_config,
         "cameras.reference_markers": load_reference_markers,
         "cameras.reference_markers.markers": load_reference_markers,
-        "cameras.realsense": load_cameras,
+        "cameras.realsense": lambda p: RealSenseConfig.from_cameras(camera_config(p).table),
         "serial": board_config,
         "serial.virtual": board_config,
         "record": lambda p: RecordConfig.from_table(p["record"]),
@@ -84,11 +87,17 @@ def _reader_of(tmp: Path) -> dict[str, Any]:
         "extract.centerline": settings_from_params,
         "fit": lambda p: config_from_params(p["fit"]),
         "validate": lambda p: validate_config(p["validate"], FitConfig()),
-        "export": lambda p: export_bundle(missing / "m.model.npz", missing / "b.npz", p["export"]),
+        "export": lambda p: export_bundle(
+            missing / "m.model.npz", missing / "b.npz", export_config(p["export"])
+        ),
         "evaluate": lambda p: evaluate_config(p["evaluate"]),
         "evaluate.gap": lambda p: gap_config(p["evaluate"]["gap"]),
-        "demo": lambda p: run_strikes(missing / "bundle.npz", missing / "strike.mcap", p),
-        "demo.strike": lambda p: run_strikes(missing / "bundle.npz", missing / "strike.mcap", p),
+        "demo": lambda p: run_strikes(
+            missing / "bundle.npz", missing / "strike.mcap", Params.of(p)
+        ),
+        "demo.strike": lambda p: run_strikes(
+            missing / "bundle.npz", missing / "strike.mcap", Params.of(p)
+        ),
         "compute": lambda p: cluster_from_params(p["compute"]),
     }
 

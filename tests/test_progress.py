@@ -7,6 +7,7 @@ from rich.progress import Progress
 
 from pipeline._progress import Bar, progress_bar
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.record import record
 
 
@@ -40,8 +41,8 @@ def test_a_quiet_bar_prints_nothing(capsys):
 def test_record_draws_its_bars_on_stderr_unless_quiet(params_file, tmp_path, capsys):
     """record shows 'recording' and 'merging' on stderr, never on stdout; quiet shows nothing."""
     params = tiny_params(load_params(params_file), grid=2, random=0)
-    record(params, tmp_path / "shown.mcap", quiet=False, rig_factory=tiny_rig)
+    record(Params.of(params), tmp_path / "shown.mcap", quiet=False, rig_factory=tiny_rig)
     out, err = capsys.readouterr()
     assert out == "" and "recording" in err and "merging" in err and "4/4" in err
-    record(params, tmp_path / "quiet.mcap", quiet=True, rig_factory=tiny_rig)
+    record(Params.of(params), tmp_path / "quiet.mcap", quiet=True, rig_factory=tiny_rig)
     assert capsys.readouterr() == ("", "")

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from pipeline.config import load_params
-from pipeline.config.evaluate import gap_config
+from pipeline.config.evaluate import INSTANCE_SPREADS, gap_config, scaled_instance
+from pipeline.config.params import Params
 from pipeline.errors import ConfigError
-from pipeline.evaluate.gap import GAP_METHODS, INSTANCE_SPREADS, gap_png, scaled_params
+from pipeline.evaluate.gap import GAP_METHODS, gap_png
 from pipeline.rig.finger import load_finger
 
 
@@ -18,7 +19,7 @@ def test_scale_multiplies_every_deviation_and_keeps_seed_and_slack(params_file):
     cfg = gap_config(params["evaluate"]["gap"])
     inst = params["rig"]["instance"]
     for c in (0.0, 0.5, 2.0):
-        p = scaled_params(params, c, cfg)
+        p = scaled_instance(Params.of(params), c, cfg).tables()
         got = p["rig"]["instance"]
         assert all(got[k] == pytest.approx(inst[k] * c) for k in INSTANCE_SPREADS)
         assert (got["seed"], got["stiffness_segments"], got["slack"]) == (
@@ -32,11 +33,11 @@ def test_scale_multiplies_every_deviation_and_keeps_seed_and_slack(params_file):
 def test_scale_zero_is_the_nominal_design(params_file):
     """At scale 0 the simulated instance is its nominal spec, with the default slack still to home."""
     params = load_params(params_file)
-    p = scaled_params(params, 0.0, gap_config(params["evaluate"]["gap"]))
-    truth = load_finger(p).ground_truth
+    p = scaled_instance(Params.of(params), 0.0, gap_config(params["evaluate"]["gap"]))
+    truth = load_finger(p.rig).ground_truth
     for name in ("young", "tendon_offsets", "rest_curvature", "mount_rotation", "mount_position"):
         np.testing.assert_allclose(getattr(truth.actual, name), getattr(truth.nominal, name))
-    np.testing.assert_array_equal(truth.taut, load_finger(params).ground_truth.taut)
+    np.testing.assert_array_equal(truth.taut, load_finger(Params.of(params).rig).ground_truth.taut)
 
 
 def test_gap_config_refuses_bad_values_in_one_line():
@@ -82,7 +83,7 @@ def test_scales_run_side_by_side_and_come_back_in_scale_order(tmp_path, monkeypa
     monkeypatch.setattr(gap, "_chain", _fake_chain)  # forked workers inherit it
     params = load_params(params_file)
     params["compute"] = {**params.get("compute", {}), "workers": 2}
-    result = gap.reality_gap(params, tmp_path / "reports", root=tmp_path)
+    result = gap.reality_gap(Params.of(params), tmp_path / "reports", root=tmp_path)
     scales = list(gap_config(params["evaluate"]["gap"]).scales)
     assert [r["scale"] for r in result.rows] == scales
     assert {r["workers"] for r in result.rows} == {1}

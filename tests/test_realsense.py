@@ -24,6 +24,7 @@ from pipeline.cameras.realsense import (
 )
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.errors import CameraError, ConfigError
 from pipeline.rig.camera_setup import load_cameras
 from tests.conftest import REPO
@@ -63,7 +64,7 @@ def _replay(params, n: int, tries: int = 3) -> tuple[list, list]:
     times) when a playback delivers no frame at all, which the SDK rarely does on a loaded
     machine (docs/rig.md)."""
     for _ in range(tries):
-        cams = load_cameras(params)
+        cams = load_cameras(Params.of(params).cameras)
         try:
             played = [_play(c, n) for c in cams]
         finally:
@@ -175,7 +176,7 @@ def test_aligned_depth_follows_the_depth_to_colour_extrinsics(tmp_path, params_f
         depth_intrinsics=DEPTH,
         extrinsics=(rotation, translation),
     )
-    (cam,) = load_cameras(_params(params_file, [path]))
+    (cam,) = load_cameras(Params.of(_params(params_file, [path])).cameras)
     try:
         out = cam.capture()
     finally:
@@ -191,7 +192,7 @@ def test_count_that_disagrees_with_the_playback_files_is_refused(tmp_path, param
     """[cameras] count = 2 with one playback file is one ConfigError naming both."""
     path = write_recording(tmp_path / "cam0.db3", virtual_frames(COLOUR, 1), serial="1")
     with pytest.raises(ConfigError, match=r"count = 2 but .*playback lists 1 file"):
-        load_cameras(_params(params_file, [path], count=2))
+        load_cameras(Params.of(_params(params_file, [path], count=2)).cameras)
 
 
 @pytest.mark.parametrize(
@@ -221,7 +222,7 @@ def test_bad_playback_file_is_named_with_the_fix(tmp_path, params_file, case, me
             path, frames, serial="1", streams=({"depth": "color", "color": "depth"}[case],)
         )
     with pytest.raises(CameraError, match=message) as info:
-        load_cameras(_params(params_file, [path]))
+        load_cameras(Params.of(_params(params_file, [path])).cameras)
     assert "\n" not in str(info.value) and str(path) in str(info.value)
 
 
@@ -230,7 +231,7 @@ def test_serials_and_playback_together_are_refused(params_file) -> None:
     p = _params(params_file, ["a.db3"])
     p["cameras"]["realsense"]["serials"] = ["123"]
     with pytest.raises(ConfigError, match="serials .* or playback .*, not both"):
-        load_cameras(p)
+        load_cameras(Params.of(p).cameras)
 
 
 def _realsense_params_file(params_file, tmp_path, files) -> str:

@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 from recording_rig import record_and_kill, tiny_params, tiny_rig
 
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.errors import BoardTimeoutError, MotorLimitError, RecordingError
 from pipeline.record import record
 from pipeline.record.plan import build_plan
@@ -34,7 +35,9 @@ def reference(params, tmp_path_factory):
     cams: list = []
     out = tmp_path_factory.mktemp("ref") / "ref.mcap"
     record(
-        params, out, rig_factory=lambda p, seed=None, faults=None: tiny_rig(p, seed, faults, cams)
+        Params.of(params),
+        out,
+        rig_factory=lambda p, seed=None, faults=None: tiny_rig(p, seed, faults, cams),
     )
     return out, cams
 
@@ -122,10 +125,14 @@ def test_same_params_give_a_byte_identical_file_and_a_rerun_does_nothing(
 ):
     """Recording again gives the same bytes; re-running on a finished file reports it up to date."""
     out = tmp_path / "again.mcap"
-    record(params, out, rig_factory=tiny_rig)
+    record(Params.of(params), out, rig_factory=tiny_rig)
     assert out.read_bytes() == reference[0].read_bytes()
     before = out.stat().st_mtime_ns
-    r = record(params, out, rig_factory=lambda *a, **k: pytest.fail("the rig must not be opened"))
+    r = record(
+        Params.of(params),
+        out,
+        rig_factory=lambda *a, **k: pytest.fail("the rig must not be opened"),
+    )
     assert r.up_to_date and out.stat().st_mtime_ns == before
 
 
@@ -141,7 +148,7 @@ def test_faults_on_the_line_still_give_the_complete_recording(params, reference,
         seed=5,
     )
     out = tmp_path / "faulty.mcap"
-    r = record(params, out, faults=faults, rig_factory=tiny_rig)
+    r = record(Params.of(params), out, faults=faults, rig_factory=tiny_rig)
     assert r.retried > 0
     assert [s["sample"] for s in _starts(out)] == list(range(11))
     assert out.read_bytes() == reference[0].read_bytes()
@@ -152,6 +159,7 @@ import sys, time
 sys.path.insert(0, {tests!r})
 from recording_rig import record_and_kill, tiny_params, tiny_rig
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.record import record
 from pipeline.record.plan import build_plan
 import pipeline.record.segments as seg
@@ -162,7 +170,7 @@ def slow_write(self, *a, **k):
 seg.Parts.write = slow_write
 p = tiny_params(load_params({params!r}))
 p["record"].update({plan!r})
-record(p, {out!r}, rig_factory=tiny_rig)
+record(Params.of(p), {out!r}, rig_factory=tiny_rig)
 """
 
 SOBOL = {"plan": "sobol", "budget": 9, "random": 2}
@@ -181,7 +189,7 @@ def _kill_and_resume(params_file: Path, out: Path, plan: dict) -> tuple:
     assert 4 <= kept < 11 and not out.exists()
     p = tiny_params(load_params(params_file))
     p["record"].update(plan)
-    return kept, record(p, out, rig_factory=tiny_rig)
+    return kept, record(Params.of(p), out, rig_factory=tiny_rig)
 
 
 def test_sigkill_mid_run_then_resume_equals_an_uninterrupted_recording(
@@ -202,7 +210,7 @@ def test_sobol_recording_killed_mid_run_resumes_to_the_uninterrupted_file(
 ):
     """A Sobol plan's recorder killed with SIGKILL resumes and ends byte-identical to an unkilled run."""
     p = {**params, "record": {**params["record"], **SOBOL}}
-    whole = record(p, tmp_path / "whole.mcap", rig_factory=tiny_rig)
+    whole = record(Params.of(p), tmp_path / "whole.mcap", rig_factory=tiny_rig)
     starts = _starts(whole.out)
     want = build_plan(np.array([-1000] * 2), np.array([1000] * 2), 3, 2, 0, "sobol", 9)
     assert [s["alpha"] for s in starts] == want.alpha.tolist()
@@ -217,7 +225,11 @@ def test_out_of_limit_plan_is_refused_before_any_motion(params, tmp_path):
     """A sweep range beyond the motor limits raises MotorLimitError without opening the rig."""
     p = {**params, "record": {**params["record"], "sweep_max": [1000, 1200]}}
     with pytest.raises(MotorLimitError, match="motor 1 at 1200 steps, outside its limits"):
-        record(p, tmp_path / "x.mcap", rig_factory=lambda *a, **k: pytest.fail("nothing may move"))
+        record(
+            Params.of(p),
+            tmp_path / "x.mcap",
+            rig_factory=lambda *a, **k: pytest.fail("nothing may move"),
+        )
     assert not list(tmp_path.iterdir())
 
 
@@ -228,10 +240,10 @@ def test_dead_board_times_out_and_keeps_the_partial_recording(params, reference,
         BoardTimeoutError,
         match=r"did not answer .* samples are kept in .*dead\.mcap\.parts; run the same command again",
     ):
-        record(params, out, faults=Faults(die_at=20), rig_factory=tiny_rig)
+        record(Params.of(params), out, faults=Faults(die_at=20), rig_factory=tiny_rig)
     kept = len(list(out.with_name("dead.mcap.parts").glob("sample-*.mcap")))
     assert 0 < kept < 11 and not out.exists()
-    record(params, out, rig_factory=tiny_rig)
+    record(Params.of(params), out, rig_factory=tiny_rig)
     assert out.read_bytes() == reference[0].read_bytes()
 
 
@@ -240,7 +252,7 @@ def test_learning_cube_protocol_records_the_same_samples(params, reference, tmp_
     serial = {k: v for k, v in params["serial"].items() if k not in ("max_speed", "acceleration")}
     p = {**params, "serial": {**serial, "protocol": "learning-cube", "boot_wait": 0.02}}
     out = tmp_path / "cube.mcap"
-    record(p, out, rig_factory=tiny_rig)
+    record(Params.of(p), out, rig_factory=tiny_rig)
     board = read_metadata(out)["rig"]["board"]
     assert board["protocol"] == "learning-cube" and board["cube_firmware"] == "2M"
     assert read_metadata(out)["rig"]["motors"]["max_speed"] == [300, 300]
@@ -254,11 +266,11 @@ def test_leaving_the_baud_out_is_the_protocols_baud(params, reference, tmp_path)
     out = tmp_path / "same.mcap"
     out.write_bytes(reference[0].read_bytes())
     serial = {k: v for k, v in params["serial"].items() if k != "baud"}
-    res = record({**params, "serial": serial}, out, rig_factory=tiny_rig)
+    res = record(Params.of({**params, "serial": serial}), out, rig_factory=tiny_rig)
     assert res.up_to_date  # the finished file is the same recording
     other = {**params, "serial": {**serial, "baud": 57600}}
     with pytest.raises(RecordingError, match="is not a finished recording of these parameters"):
-        record(other, out, rig_factory=tiny_rig)
+        record(Params.of(other), out, rig_factory=tiny_rig)
 
 
 def test_finished_recording_of_other_params_is_never_overwritten_without_force(
@@ -269,9 +281,9 @@ def test_finished_recording_of_other_params_is_never_overwritten_without_force(
     out.write_bytes(reference[0].read_bytes())
     p = {**params, "record": {**params["record"], "grid": 2}}
     with pytest.raises(RecordingError, match="is not a finished recording of these parameters"):
-        record(p, out, rig_factory=tiny_rig)
+        record(Params.of(p), out, rig_factory=tiny_rig)
     assert out.read_bytes() == reference[0].read_bytes()
-    r = record(p, out, force=True, rig_factory=tiny_rig)
+    r = record(Params.of(p), out, force=True, rig_factory=tiny_rig)
     assert r.samples == 6 and message_counts(out)["/softik/motors/command"] == 6
 
 
@@ -279,17 +291,17 @@ def test_unfinished_segments_of_other_params_are_refused(params, tmp_path):
     """A parts folder from another plan is not mixed into this one."""
     out = tmp_path / "mixed.mcap"
     with pytest.raises(BoardTimeoutError):
-        record(params, out, faults=Faults(die_at=20), rig_factory=tiny_rig)
+        record(Params.of(params), out, faults=Faults(die_at=20), rig_factory=tiny_rig)
     p = {**params, "record": {**params["record"], "random": 3}}
     with pytest.raises(RecordingError, match="unfinished recording of other parameters"):
-        record(p, out, rig_factory=tiny_rig)
+        record(Params.of(p), out, rig_factory=tiny_rig)
 
 
 def test_damaged_segment_is_dropped_and_recorded_again(params, reference, tmp_path):
     """A segment whose bytes were damaged fails its CRC at the merge, is removed, and the next run re-records it."""
     out = tmp_path / "damaged.mcap"
     with pytest.raises(BoardTimeoutError):
-        record(params, out, faults=Faults(die_at=20), rig_factory=tiny_rig)
+        record(Params.of(params), out, faults=Faults(die_at=20), rig_factory=tiny_rig)
     part = out.with_name("damaged.mcap.parts") / "sample-000000.mcap"
     data = bytearray(part.read_bytes())
     data[len(data) // 2] ^= 0xFF  # inside the chunk holding the images
@@ -298,9 +310,9 @@ def test_damaged_segment_is_dropped_and_recorded_again(params, reference, tmp_pa
         RecordingError,
         match="sample-000000.mcap is damaged .* it was removed: run the same command again",
     ):
-        record(params, out, rig_factory=tiny_rig)
+        record(Params.of(params), out, rig_factory=tiny_rig)
     assert not part.exists() and not out.exists()
-    r = record(params, out, rig_factory=tiny_rig)
+    r = record(Params.of(params), out, rig_factory=tiny_rig)
     assert r.recorded >= 1 and out.read_bytes() == reference[0].read_bytes()
 
 

@@ -10,6 +10,7 @@ from recording_rig import record_and_kill
 
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.config.record import sweep_box
 from pipeline.errors import ConfigError
 from pipeline.models.fit import FitData
@@ -121,6 +122,7 @@ ADAPTIVE = {"plan": "adaptive", "budget": 10, "first_batch": 7, "rounds": 1, "ra
 _KILL_SCRIPT = """
 import time
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.record import record
 import pipeline.record.segments as seg
 write = seg.Parts.write
@@ -131,7 +133,7 @@ seg.Parts.write = slow_write
 p = load_params({params!r})
 p["record"].update({plan!r})
 p["compute"]["workers"] = 1
-record(p, {out!r}, cameras=2)
+record(Params.of(p), {out!r}, cameras=2)
 """
 
 
@@ -148,7 +150,7 @@ def test_adaptive_recording_killed_inside_a_round_resumes_to_the_uninterrupted_f
     """SIGKILL after the first placed sample; the resumed run re-derives the placement from the
     segments' camera data and ends byte-identical to an uninterrupted recording."""
     params = _adaptive_params(params_file)
-    whole = record(params, tmp_path / "whole.mcap", cameras=2, quiet=True)
+    whole = record(Params.of(params), tmp_path / "whole.mcap", cameras=2, quiet=True)
     assert whole.samples == 11 and whole.recorded == 11
     meta = read_metadata(whole.out)["plan"]
     assert meta["kind"] == "adaptive" and meta["first_batch"] == 7 and meta["budget"] == 10
@@ -164,7 +166,7 @@ def test_adaptive_recording_killed_inside_a_round_resumes_to_the_uninterrupted_f
     kept = record_and_kill(script, out, 8)
     parts = out.with_name(out.name + ".parts")
     assert 8 <= kept < 11 and not out.exists()
-    r = record(_adaptive_params(params_file), out, cameras=2, quiet=True)
+    r = record(Params.of(_adaptive_params(params_file)), out, cameras=2, quiet=True)
     assert r.resumed == kept and r.recorded == 11 - kept
     assert out.read_bytes() == whole.out.read_bytes()
     assert not parts.exists()

@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.demo.ball import BallLook, detect_ball
 from pipeline.demo.cameras import register_cameras
 from pipeline.demo.strike import run_strikes
@@ -29,10 +30,10 @@ def rig():
 def view(rig):
     """Two virtual cameras watching the finger at rest, and their poses from the reference markers."""
     params = load_params(rig.params)
-    cameras = load_cameras(params)
+    cameras = load_cameras(Params.of(params).cameras)
     show_finger(cameras, rig.finger.solve([0, 0]))
     frames = [c.capture() for c in cameras]
-    poses = register_cameras([[f] for f in frames], params)
+    poses = register_cameras([[f] for f in frames], Params.of(params))
     yield cameras, poses
     cameras[0].scene.set_ball(None)
 
@@ -82,7 +83,7 @@ def test_no_ball_in_view_is_a_clear_error(view):
 def test_a_strike_on_a_reachable_ball_hits_and_is_recorded(rig, tmp_path):
     """One strike over the virtual serial board hits, and the MCAP episode holds its story."""
     out = tmp_path / "strike.mcap"
-    result = run_strikes(rig.bundle, out, load_params(rig.params), balls=1, seed=1)
+    result = run_strikes(rig.bundle, out, Params.of(load_params(rig.params)), balls=1, seed=1)
     (s,) = result.strikes
     assert s.hit and s.miss_mm <= 5.0 and s.detection_error_mm < 0.5
     # the tip is where the board's positions put it: homing left the counters' 0 this far
@@ -148,9 +149,11 @@ def test_strike_refuses_other_robots_and_bad_params(rig, tmp_path):
     export_bundle(tmp_path / "o.model.npz", tmp_path / "o.npz")
     params = load_params(rig.params)
     with pytest.raises(BundleError, match="do not match the virtual robot's markers"):
-        run_strikes(tmp_path / "o.npz", tmp_path / "x.mcap", params)
+        run_strikes(tmp_path / "o.npz", tmp_path / "x.mcap", Params.of(params))
     with pytest.raises(ConfigError, match=r"\[demo.strike\] has unknown keys \['size'\]"):
-        run_strikes(rig.bundle, tmp_path / "x.mcap", {**params, "demo": {"strike": {"size": 1}}})
+        run_strikes(
+            rig.bundle, tmp_path / "x.mcap", Params.of({**params, "demo": {"strike": {"size": 1}}})
+        )
     assert not (tmp_path / "x.mcap").exists()
 
 

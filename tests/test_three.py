@@ -14,6 +14,7 @@ import pytest
 
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.table import read_table
 
 INTERIOR = 24
@@ -36,7 +37,7 @@ def box_table(three, tmp_path_factory):
     folder = tmp_path_factory.mktemp("three")
     params = {**params, "record": {**params["record"], "plan": "grid"}}
     params["record"].pop("budget", None)
-    record(params, folder / "box.mcap", grid=3, random=INTERIOR, quiet=True)
+    record(Params.of(params), folder / "box.mcap", grid=3, random=INTERIOR, quiet=True)
     out = folder / "box.parquet"
     code = run(["--params", str(path), "extract", str(folder / "box.mcap"), "--out", str(out)])
     assert code == 0
@@ -70,7 +71,7 @@ def test_every_marker_lies_where_the_simulator_puts_it(three, box_table):
     """Each extracted marker is within 1 mm of the simulator's (median under 0.2 mm)."""
     from pipeline.rig.finger import load_finger
 
-    finger = load_finger(three[1])
+    finger = load_finger(Params.of(three[1]).rig)
     ids = box_table.marker_ids
     truth = np.array([[finger.solve(a).marker(i).center for i in ids] for a in box_table.alpha])
     err = np.linalg.norm(box_table.shapes.reshape(truth.shape) - truth, axis=2)
@@ -85,7 +86,7 @@ def test_every_camera_sees_enough_reference_markers(three, box_table):
     need = params["cameras"]["min_reference_markers"]
     cameras = box_table.metadata["calibration"]["cameras"]
     assert need >= 3 and len(cameras) == 4
-    for reg, cam in zip(cameras, load_cameras(params), strict=True):
+    for reg, cam in zip(cameras, load_cameras(Params.of(params).cameras), strict=True):
         assert len(reg["marker_ids"]) >= need
         assert np.linalg.norm(np.array(reg["position_m"]) - cam.pose.position) < 1e-3
 
@@ -96,7 +97,7 @@ def test_each_camera_is_needed(three, box_table):
     from pipeline.rig.finger import load_finger
 
     _, params = three
-    cameras, finger = load_cameras(params), load_finger(params)
+    cameras, finger = load_cameras(Params.of(params).cameras), load_finger(Params.of(params).rig)
     only = [set() for _ in cameras]  # (sample, marker) pairs each camera alone sees
     for k, a in enumerate(box_table.alpha):
         state = finger.solve(a)

@@ -19,6 +19,7 @@ import pytest
 
 from pipeline.cli import run
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.evaluate.truth_table import grid_commands, truth_table
 from pipeline.rig import VirtualFinger, load_finger
 from pipeline.table import write_table
@@ -60,7 +61,7 @@ def chain(repo_root, tmp_path_factory) -> Chain:
         text = text.replace(old, new)
     params_path = root / "params.toml"
     params_path.write_text(text, encoding="utf-8")
-    finger = load_finger(load_params(params_path))
+    finger = load_finger(Params.of(load_params(params_path)).rig)
     table = root / "data" / "shapes" / "three.parquet"
     table.parent.mkdir(parents=True)
     write_table(table, truth_table(finger, grid_commands(finger, (5, 5, 5))))

@@ -12,6 +12,7 @@ from finger_states import arc_state
 from pipeline.cameras.camera import Intrinsics
 from pipeline.cameras.marker import MarkerPose
 from pipeline.config import load_params
+from pipeline.config.params import Params
 from pipeline.rig.camera_setup import load_cameras, show_finger
 from pipeline.rig.noise import NoiseModel
 from pipeline.rig.scene import CubeGeometry, Scene, aruco_detector
@@ -29,7 +30,7 @@ def exact_params(params_file):
 
 @pytest.fixture(scope="module")
 def exact_cameras(exact_params):
-    return load_cameras(exact_params)
+    return load_cameras(Params.of(exact_params).cameras)
 
 
 def _detect(frame) -> dict[int, np.ndarray]:
@@ -64,7 +65,7 @@ def test_noise_off_corners_with_lens_distortion(exact_params) -> None:
     p = copy.deepcopy(exact_params)
     p["cameras"]["distortion"] = "brown_conrady"
     p["cameras"]["coeffs"] = [0.06, -0.12, 0.0008, -0.0006, 0.03]
-    cam = load_cameras(p, count=1)[0]
+    cam = load_cameras(Params.of(p).replace("cameras", count=1).cameras)[0]
     state = arc_state(8.0)
     show_finger([cam], state)
     markers = {m.id: m for m in state.markers + cam.scene.reference_markers}
@@ -145,9 +146,9 @@ def test_frames_are_deterministic_for_a_seed(params_file) -> None:
     p = load_params(params_file)
     state = arc_state(5.0)
     a, b, c = (
-        load_cameras(p, seed=7, count=1),
-        load_cameras(p, seed=7, count=1),
-        load_cameras(p, seed=8, count=1),
+        load_cameras(Params.of(p).replace("cameras", count=1).cameras, seed=7),
+        load_cameras(Params.of(p).replace("cameras", count=1).cameras, seed=7),
+        load_cameras(Params.of(p).replace("cameras", count=1).cameras, seed=8),
     )
     for cams in (a, b, c):
         show_finger(cams, state)
@@ -164,8 +165,8 @@ def test_every_finger_marker_is_seen_over_the_motor_range(exact_params) -> None:
     """Over a grid of the motor range, every finger marker is visible and detected in some camera."""
     from pipeline.rig.finger import load_finger
 
-    finger = load_finger(exact_params)
-    cams = load_cameras(exact_params)
+    finger = load_finger(Params.of(exact_params).rig)
+    cams = load_cameras(Params.of(exact_params).cameras)
     lo, hi = exact_params["rig"]["motors"]["min_steps"], exact_params["rig"]["motors"]["max_steps"]
     grid = [np.rint(np.linspace(a, b, 4)).astype(int) for a, b in zip(lo, hi, strict=True)]
     for a0 in grid[0]:

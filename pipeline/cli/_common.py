@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from pipeline.config import load_params
+from pipeline.config.params import Params, load
 from pipeline.errors import ConfigError
 
 __all__ = [
@@ -46,9 +46,10 @@ def params_path() -> Path | None:
     return _params_path
 
 
-def params() -> dict[str, Any]:
-    """The parsed params file chosen by ``--params``, ``$SOFTIK_PARAMS`` or ``./params.toml``."""
-    return load_params(_params_path)
+def params() -> Params:
+    """The params file chosen by ``--params``, ``$SOFTIK_PARAMS`` or ``./params.toml``, read
+    and checked once: the object the command hands to the stage it runs."""
+    return load(_params_path)
 
 
 def scheduler_option(work: str = "") -> Any:

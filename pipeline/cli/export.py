@@ -36,7 +36,7 @@ def export(
     from pipeline.runtime.ccode.write import write_c_solver
 
     p = _common.params()
-    result = export_bundle(model, out, p.get("export", {}), p.get("fit", {}))
+    result = export_bundle(model, out, p.export, p.fit)
     what = f"{result.partition}, {result.regions} regions, order {result.order}, {result.size_bytes / 1024:.1f} KiB"
     _common.echo_outcome(out, result.up_to_date, what, f"wrote {out}: {what}")
     if c_dir is not None:

@@ -55,15 +55,14 @@ def fit(
     ] = "samples",
 ) -> None:
     """Fit local polynomial models over a partition of the motor box ([fit] in params.toml)."""
-    from pipeline.config.fit import config_from_params
     from pipeline.models.artifact import fit_file
 
-    fit_params = _common.params().get("fit", {})
+    p = _common.params()
     count, shape = parse_regions(regions)
-    config = config_from_params(
-        fit_params, order=order, partition=partition, regions=count, grid_shape=shape, target=target
+    config = p.fit_config(
+        order=order, partition=partition, regions=count, grid_shape=shape, target=target
     )
-    result = fit_file(table, out, config, fit_params)
+    result = fit_file(table, out, config, p.fit)
     _common.echo_outcome(
         out,
         result.up_to_date,

@@ -18,7 +18,6 @@ def show_params(
     ] = None,
 ) -> None:
     """Print the parameters (as JSON) and their hash, as a stage would record them."""
-    p = _common.params()
-    chosen = shown_table(p, table)
+    chosen = shown_table(_common.params().tables(), table)
     typer.echo(json.dumps(chosen, indent=2, sort_keys=True))
     typer.echo(f"sha256: {params_hash(chosen)}", err=True)

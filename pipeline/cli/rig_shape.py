@@ -37,7 +37,7 @@ def shape(
     from pipeline.rig.finger import load_finger
 
     values = _common.parse_floats(alpha, "--alpha")
-    finger = load_finger(_common.params(), seed=seed)
+    finger = load_finger(_common.params().rig, seed=seed)
     state = finger.solve(values)
     tip = state.tip_position
     if plot is not None:

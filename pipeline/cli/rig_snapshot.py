@@ -39,15 +39,14 @@ def snapshot(
     ] = True,
 ) -> None:
     """Write every camera's current colour and depth to OUT (the virtual finger posed at ALPHA)."""
-    import copy
-
-    from pipeline.config.cameras import camera_table
     from pipeline.errors import ConfigError
     from pipeline.rig.camera_setup import load_cameras, show_finger
     from pipeline.rig.snapshot import write_snapshot
 
-    params = copy.deepcopy(_common.params())
-    virtual = camera_table(params).get("backend", "virtual") == "virtual"
+    params = _common.params()
+    if cameras is not None:
+        params = params.replace("cameras", count=cameras)
+    virtual = params.cameras.backend == "virtual"
     if virtual and alpha is None:
         raise ConfigError(
             "softik rig snapshot: the virtual cameras need --alpha (motor positions [steps], e.g. 300,0)"
@@ -63,9 +62,9 @@ def snapshot(
 
         values = _common.parse_floats(alpha, "--alpha")
         if not noise:
-            params.setdefault("cameras", {}).setdefault("noise", {})["enabled"] = False
-        state = load_finger(params, seed=seed).solve(values)
-    cams = load_cameras(params, seed=seed, count=cameras)
+            params = params.replace("cameras.noise", enabled=False)
+        state = load_finger(params.rig, seed=seed).solve(values)
+    cams = load_cameras(params.cameras, seed=seed)
     try:
         if state is not None:
             show_finger(cams, state)

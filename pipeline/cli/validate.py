@@ -51,16 +51,14 @@ def validate(
     quiet: _common.Quiet = False,
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
-    from pipeline.config.compute import compute_config
-    from pipeline.config.fit import config_from_params
     from pipeline.config.validate import validate_config
     from pipeline.table import read_metadata
     from pipeline.validate import validate_file
 
     p = _common.params()
     config, selection = validate_config(
-        p.get("validate", {}),
-        config_from_params(p.get("fit", {})),
+        p.table("validate"),
+        p.fit_config(),
         folds=folds,
         orders=tuple(_common.parse_ints(orders, "--orders")) if orders else None,
         partitions=tuple(s.strip() for s in partition.split(",") if s.strip())
@@ -71,7 +69,7 @@ def validate(
     )
     selection.allowed(config.orders)  # fails here, before the progress bar
     read_metadata(table)  # a missing or foreign table fails here, before the progress bar
-    compute = compute_config(p, scheduler)
+    compute = p.compute_config(scheduler)
     workers, cluster = compute.workers, compute.cluster
     from pipeline._progress import progress_bar
 

@@ -15,9 +15,19 @@ from pipeline.config.tables import from_table
 from pipeline.errors import ConfigError
 
 if TYPE_CHECKING:
+    from pipeline.config.params import Params
     from pipeline.evaluate.gap import GapConfig
 
-__all__ = ["EvaluateConfig", "evaluate_config", "gap_config"]
+__all__ = ["INSTANCE_SPREADS", "EvaluateConfig", "evaluate_config", "gap_config", "scaled_instance"]
+
+INSTANCE_SPREADS = (
+    "stiffness_spread",
+    "offset_spread",
+    "rest_curvature",
+    "mount_tilt_deg",
+    "mount_shift",
+)
+"""The ``[rig.instance]`` half-ranges a gap scale multiplies (seed, segments and slack stay)."""
 
 
 @dataclass(frozen=True)
@@ -87,3 +97,21 @@ def gap_config(table: dict[str, Any]) -> GapConfig:
     from pipeline.evaluate.gap import GapConfig  # the sweep's module imports this one
 
     return from_table(GapConfig, table, "evaluate.gap")
+
+
+def scaled_instance(params: Params, scale: float, cfg: GapConfig) -> Params:
+    """The parameters of one gap scale: every :data:`INSTANCE_SPREADS` half-range of
+    ``[rig.instance]`` times ``scale``, the sweep's plan (``[record] grid``, ``random``) and
+    ``[evaluate] targets``, and no ``[evaluate.gap]``. Every table a stage records is that of
+    the new object, so each scale's artifacts record the instance they were made for.
+    """
+    from pipeline.config.params import Params
+
+    tables = params.tables()
+    instance = tables["rig"]["instance"]
+    for key in INSTANCE_SPREADS:
+        instance[key] = float(instance[key]) * scale
+    tables["record"] = {**tables.get("record", {}), "grid": cfg.grid, "random": cfg.random}
+    tables["evaluate"] = {k: v for k, v in tables.get("evaluate", {}).items() if k != "gap"}
+    tables["evaluate"]["targets"] = cfg.targets
+    return Params.of(tables, params.source)

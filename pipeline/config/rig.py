@@ -12,6 +12,7 @@ limits come from :func:`~pipeline.config.board.motor_limits`, the one reader of
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -25,7 +26,32 @@ from pipeline.rig.markers import MarkerLayout
 from pipeline.rig.motors import MotorSpec
 from pipeline.rig.spec import FingerSpec, SolverSettings, mount_frame
 
-__all__ = ["gap_from_params", "solver_from_params", "spec_from_params"]
+__all__ = ["RigConfig", "gap_from_params", "rig_config", "solver_from_params", "spec_from_params"]
+
+
+@dataclass(frozen=True, eq=False)
+class RigConfig:
+    """The robot of ``[rig.*]``: what the simulator (:func:`pipeline.rig.finger.load_finger`)
+    is built from.
+
+    Attributes:
+        spec: The nominal finger, as designed.
+        gap: How an instance differs from it (``[rig.instance]``).
+        solver: The simulator's discretisation (``[rig.solver]``).
+    """
+
+    spec: FingerSpec
+    gap: RealityGap
+    solver: SolverSettings
+
+
+def rig_config(params: dict[str, Any]) -> RigConfig:
+    """The :class:`RigConfig` of the ``[rig.*]`` tables.
+
+    Raises:
+        ConfigError: A table or key is missing or unknown, or a value is out of range.
+    """
+    return RigConfig(spec_from_params(params), gap_from_params(params), solver_from_params(params))
 
 
 def _get(table: dict[str, Any], key: str, where: str) -> Any:

@@ -9,20 +9,23 @@ the same ``[extract.*]`` tables. The demo never reads the simulator's camera pos
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.cameras.camera import RGBDFrame
 from pipeline.errors import CameraError, ExtractError
 
+if TYPE_CHECKING:
+    from pipeline.config.params import Params
+
 __all__ = ["register_cameras"]
 
 
-def register_cameras(frames: Sequence[Sequence[RGBDFrame]], params: dict[str, Any]) -> list[Any]:
+def register_cameras(frames: Sequence[Sequence[RGBDFrame]], params: Params) -> list[Any]:
     """Each camera's pose from its frames of the empty cube (finger present, no ball).
 
     Args:
         frames: Per camera, the frames to pool (one or more).
-        params: Parsed params.toml (``[extract.*]``, ``[cameras.reference_markers]``).
+        params: The parameters (``[extract.*]``, ``[cameras.reference_markers]``).
 
     Returns:
         One :class:`~pipeline.extract.registration.CameraRegistration` per camera, with
@@ -31,11 +34,10 @@ def register_cameras(frames: Sequence[Sequence[RGBDFrame]], params: dict[str, An
     Raises:
         CameraError: A camera sees too few reference markers.
     """
-    from pipeline.config.extract import settings_from_params
     from pipeline.extract.detect import MarkerDetector
     from pipeline.extract.registration import ReferenceViews, register_camera
 
-    _, _, settings, _ = settings_from_params(params)
+    _, _, settings, _ = params.extract_config()
     detector = MarkerDetector(settings.detect, settings.dictionary)
     ref_ids = frozenset(m.id for m in settings.references)
     poses = []

@@ -45,7 +45,7 @@ import numpy as np
 from pipeline._io import sha256_file
 from pipeline._progress import progress_bar
 from pipeline.config.keys import default
-from pipeline.config.record import record_config
+from pipeline.config.params import Params
 from pipeline.errors import CameraError, ConfigError
 from pipeline.evaluate.targets import check_bundle_matches
 
@@ -188,7 +188,7 @@ def place_ball(
 def run_strikes(
     bundle_path: str | os.PathLike[str],
     out: str | os.PathLike[str],
-    params: dict[str, Any],
+    params: Params,
     balls: int = 1,
     *,
     seed: int | None = None,
@@ -199,7 +199,8 @@ def run_strikes(
     Args:
         bundle_path: The IK bundle.
         out: The MCAP episode to write.
-        params: Parsed params.toml (``[rig.*]``, ``[cameras]``, ``[serial]``, ``[demo.strike]``).
+        params: The parameters (``[rig.*]``, ``[cameras*]``, ``[serial]``, ``[record]``,
+            ``[extract*]``, ``[demo.strike]``).
         balls: Number of balls.
         seed: Override ``[demo.strike] seed``.
         quiet: No progress bar.
@@ -219,10 +220,8 @@ def run_strikes(
 
     if balls < 1:
         raise ConfigError(f"--balls must be >= 1; got {balls}")
-    from pipeline.config.demo import strike_config
-
-    config = strike_config(params, seed=seed)
-    finger = load_finger(params)
+    config = params.strike_config(seed=seed)
+    finger = load_finger(params.rig)
     if finger.motors.count != STRIKE_MOTORS:
         raise ConfigError(
             f"softik demo strike drives the two-tendon finger (P = {STRIKE_MOTORS}) only; these params "
@@ -236,7 +235,6 @@ def run_strikes(
     look = BallLook(
         radius=config.radius, color=config.color, chroma_tolerance=config.chroma_tolerance
     )
-    record = params.get("record", {})
     rng = np.random.default_rng(config.seed)
     box = (bundle.lower, bundle.upper)
     rig = open_rig(params)
@@ -246,13 +244,9 @@ def run_strikes(
                 "softik demo strike places a virtual ball: it needs the virtual rig ([serial] and [cameras] backend = 'virtual')"
             )
         scenes = {id(c.scene): c.scene for c in rig.cameras}.values()
-        episode = Episode(
-            len(rig.cameras),
-            str(record.get("color_format", "jpeg")),
-            int(record.get("jpeg_quality", 95)),
-        )
+        cfg = params.record_config()
+        episode = Episode(len(rig.cameras), cfg.color_format, cfg.jpeg_quality)
         homed: tuple[int, ...] = ()
-        cfg = record_config(params)
         if cfg.home:  # as record does: every command then counts from home
             from pipeline.record.homing import home as home_motors
 

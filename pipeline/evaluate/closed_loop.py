@@ -37,6 +37,8 @@ from pipeline._io import sha256_file
 from pipeline._progress import progress_bar
 from pipeline.config import params_hash
 from pipeline.config.evaluate import EvaluateConfig
+from pipeline.config.fit import FitTable
+from pipeline.config.params import Params
 from pipeline.errors import BundleError, NonConvergenceError
 from pipeline.evaluate.model_based import DigitalTwin, nominal_twin
 from pipeline.evaluate.oracle import solve_oracle
@@ -153,14 +155,12 @@ class ClosedLoop:
         raise KeyError(f"no method {name!r}; have {[m.name for m in self.methods]}")
 
 
-def global_model(table: ShapeTable, order: int, fit_params: dict[str, Any]) -> IKBundle:
-    """A single polynomial of ``order`` over the whole motor box, fitted on ``table``, as a solver."""
-    from pipeline.config.fit import config_from_params
+def global_model(table: ShapeTable, order: int, fit: FitTable) -> IKBundle:
+    """A single polynomial of ``order`` over the whole motor box, fitted on ``table`` with the
+    ``[fit]`` settings ``fit``, as a solver."""
     from pipeline.models.fit import FitData, fit_model
 
-    config = config_from_params(
-        fit_params, order=order, partition="grid", regions=1, grid_shape=None, selector=False
-    )
+    config = fit.config(order=order, partition="grid", regions=1, grid_shape=None, selector=False)
     model = fit_model(FitData.from_table(table), config)
     return IKBundle(model, {"reach_tolerance_mm": 1.0})
 
@@ -202,7 +202,7 @@ def run_closed_loop(
     table: ShapeTable,
     finger: VirtualFinger,
     config: EvaluateConfig,
-    fit_params: dict[str, Any] | None = None,
+    fit: FitTable | None = None,
     *,
     nominal: VirtualFinger | None = None,
     name: str = "bundle",
@@ -215,7 +215,8 @@ def run_closed_loop(
         table: The shape table the bundle was fitted on (the global model is fitted on it too).
         finger: The perturbed simulator.
         config: Number of targets, seed, global order, oracle settings.
-        fit_params: The ``[fit]`` table (ridge) for the global model.
+        fit: The ``[fit]`` settings (ridge) for the global model (``Params.fit``; None:
+            every default).
         nominal: The digital twin's simulator; default the nominal design of ``finger``.
         name: The bundle's name, for messages.
         quiet: No progress bar.
@@ -236,7 +237,7 @@ def run_closed_loop(
             f"{name}: its table was extracted in centerline mode (backbone stations, not marker "
             'centres); the closed loop compares marker centres: extract with [extract] mode = "markers"'
         )
-    solver = global_model(table, config.global_order, dict(fit_params or {}))
+    solver = global_model(table, config.global_order, fit if fit is not None else FitTable())
     box = (bundle.lower, bundle.upper)
     t = config.targets
     with progress_bar(quiet) as bar:
@@ -303,10 +304,10 @@ def inputs_provenance(
     bundle_path: str | os.PathLike[str],
     table_path: str | os.PathLike[str],
     config: EvaluateConfig,
-    rig_params: dict[str, Any],
-    fit_params: dict[str, Any],
+    params: Params,
 ) -> dict[str, Any]:
-    """What decides whether a closed-loop report is up to date."""
+    """What decides whether a closed-loop report is up to date (with the hashes of the
+    ``[rig]`` and ``[fit]`` tables of ``params``, as given)."""
     return {
         "stage_version": STAGE_VERSION,
         "bundle": Path(bundle_path).name,
@@ -314,6 +315,6 @@ def inputs_provenance(
         "table": Path(table_path).name,
         "table_sha256": sha256_file(table_path),
         "evaluate": config.to_json(),
-        "rig_params_sha256": params_hash(rig_params),
-        "fit_params_sha256": params_hash(fit_params),
+        "rig_params_sha256": params_hash(params.table("rig")),
+        "fit_params_sha256": params_hash(params.fit.params),
     }

@@ -27,7 +27,6 @@ depend on, so a changed parameter records anew instead of overwriting.
 
 from __future__ import annotations
 
-import copy
 import io
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -39,8 +38,10 @@ from pipeline._io import canonical_json
 from pipeline._progress import progress_bar
 from pipeline.compute import map_tasks, resolve_workers
 from pipeline.config import params_hash
-from pipeline.config.evaluate import gap_config
+from pipeline.config.evaluate import INSTANCE_SPREADS, scaled_instance
 from pipeline.config.keys import default
+from pipeline.config.params import Params
+from pipeline.config.record import PARAM_TABLES
 from pipeline.errors import ConfigError
 from pipeline.outputs import write_set
 
@@ -52,18 +53,9 @@ __all__ = [
     "gap_markdown_rows",
     "gap_png",
     "reality_gap",
-    "scaled_params",
 ]
 
 GAP_METHODS = ("bundle", "model_based", "oracle")
-INSTANCE_SPREADS = (
-    "stiffness_spread",
-    "offset_spread",
-    "rest_curvature",
-    "mount_tilt_deg",
-    "mount_shift",
-)
-"""The ``[rig.instance]`` half-ranges a gap scale multiplies (seed, segments and slack stay)."""
 
 
 @dataclass(frozen=True)
@@ -121,18 +113,6 @@ class GapConfig:
         return d
 
 
-def scaled_params(params: dict[str, Any], scale: float, cfg: GapConfig) -> dict[str, Any]:
-    """``params`` for one scale: instance half-ranges times ``scale``, the gap's plan and targets."""
-    p = copy.deepcopy(params)
-    instance = p["rig"]["instance"]
-    for key in INSTANCE_SPREADS:
-        instance[key] = float(instance[key]) * scale
-    p["record"] = {**p.get("record", {}), "grid": cfg.grid, "random": cfg.random}
-    p["evaluate"] = {k: v for k, v in p.get("evaluate", {}).items() if k != "gap"}
-    p["evaluate"]["targets"] = cfg.targets
-    return p
-
-
 @dataclass(frozen=True)
 class GapResult:
     """What :func:`reality_gap` wrote.
@@ -151,14 +131,13 @@ class GapResult:
 
 def _stages() -> tuple[Any, ...]:
     """The stage functions of the chain (imported here: they import the simulator and OpenCV)."""
-    from pipeline.config.fit import config_from_params
     from pipeline.evaluate.stage import evaluate
     from pipeline.export import export_bundle
     from pipeline.extract.cli_support import run_from_params
     from pipeline.models.artifact import fit_file
     from pipeline.record import record
 
-    return evaluate, export_bundle, run_from_params, config_from_params, fit_file, record
+    return evaluate, export_bundle, run_from_params, fit_file, record
 
 
 def _scale_name(scale: float) -> str:
@@ -166,7 +145,7 @@ def _scale_name(scale: float) -> str:
 
 
 def _chain(
-    params: dict[str, Any],
+    params: Params,
     scale: float,
     cfg: GapConfig,
     root: Path,
@@ -180,14 +159,12 @@ def _chain(
         workers: Extraction's worker processes (None: ``[compute] workers``); 1 when the
             scales themselves run in parallel.
     """
-    evaluate, export_bundle, run_from_params, config_from_params, fit_file, record = _stages()
-    from pipeline.record.recorder import effective_params
+    evaluate, export_bundle, run_from_params, fit_file, record = _stages()
 
-    p = scaled_params(params, scale, cfg)
+    p = scaled_instance(params, scale, cfg)
     name = _scale_name(scale)
-    raw = (
-        root / "data" / "raw" / "gap" / f"{name}-{params_hash(effective_params(p, None))[:12]}.mcap"
-    )
+    depends = params_hash(p.only(PARAM_TABLES).tables())  # what the recording depends on
+    raw = root / "data" / "raw" / "gap" / f"{name}-{depends[:12]}.mcap"
     table = root / "data" / "shapes" / "gap" / f"{name}.parquet"
     model = root / "models" / "gap" / f"{name}.model.npz"
     bundle = root / "models" / "gap" / f"{name}.bundle.npz"
@@ -195,15 +172,14 @@ def _chain(
         path.parent.mkdir(parents=True, exist_ok=True)
     record(p, raw, quiet=quiet)
     run_from_params(raw, table, p, workers=workers, quiet=True)
-    fit = dict(p.get("fit", {}))
     choice = {
         "order": cfg.order,
         "partition": cfg.partition,
         "regions": cfg.regions,
         "target": cfg.target,
     }
-    fit_file(table, model, config_from_params(fit, **choice), fit)
-    export_bundle(model, bundle, dict(p.get("export", {})), fit)
+    fit_file(table, model, p.fit_config(**choice), p.fit)
+    export_bundle(model, bundle, p.export, p.fit)
     result = evaluate(bundle, out / "gap" / name, p, table_path=table, quiet=quiet)
     methods = {m: {k: result.methods[m][k] for k in ("tip_mm", "shape_mm")} for m in GAP_METHODS}
     for m in GAP_METHODS:
@@ -217,7 +193,7 @@ def _scale_task(task: tuple[Any, ...]) -> dict[str, Any]:
 
 
 def reality_gap(
-    params: dict[str, Any],
+    params: Params,
     out_dir: str | Path,
     *,
     root: str | Path = ".",
@@ -226,7 +202,8 @@ def reality_gap(
     """Run the chain at every scale and write ``reality_gap.{json,png}`` into ``out_dir``.
 
     Args:
-        params: Parsed params.toml (``[evaluate.gap]`` sets the sweep).
+        params: The parameters (``[evaluate.gap]`` sets the sweep; each scale's chain runs
+            on :func:`pipeline.config.evaluate.scaled_instance` of them).
         out_dir: Report folder, e.g. ``reports/default``.
         root: The checkout whose ``data/`` and ``models/`` receive each scale's files.
         quiet: No progress bars (each scale's own bars only when the scales run one by one).
@@ -239,10 +216,9 @@ def reality_gap(
         ConfigError: Bad ``[evaluate.gap]`` or other params.
         SoftIKError: A stage of the chain failed (its own message says which and why).
     """
-    cfg = gap_config(dict((params.get("evaluate") or {}).get("gap") or {}))
+    cfg = params.gap
     out, root = Path(out_dir), Path(root)
-    compute = params.get("compute") or {}
-    workers = min(resolve_workers(int(compute.get("workers", 0))), len(cfg.scales))
+    workers = min(resolve_workers(params.compute_config().workers), len(cfg.scales))
     inner = 1 if workers > 1 else None  # one process per scale: no pool inside a pool
     tasks = [(params, scale, cfg, root, out, quiet or workers > 1, inner) for scale in cfg.scales]
     _stages()  # imported once, before the workers fork
@@ -253,7 +229,9 @@ def reality_gap(
         "schema": "softik.reality_gap",
         "schema_version": 1,
         "config": cfg.to_json(),
-        "instance": {k: params["rig"]["instance"][k] for k in ("seed", *INSTANCE_SPREADS, "slack")},
+        "instance": {
+            k: params.table("rig.instance")[k] for k in ("seed", *INSTANCE_SPREADS, "slack")
+        },
         "rows": rows,
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.config import params_hash
-from pipeline.config.evaluate import evaluate_config
+from pipeline.config.params import Params
 from pipeline.errors import BundleError, ConfigError
 from pipeline.evaluate.closed_loop import (
     ik_method,
@@ -66,7 +66,7 @@ def table_of(bundle_path: Path, manifest: dict[str, Any]) -> Path:
     )
 
 
-def homed_fingers(params: dict[str, Any], table: Any) -> tuple[Any, Any]:
+def homed_fingers(params: Params, table: Any) -> tuple[Any, Any]:
     """The real robot as the table's recording homed it, and the digital twin's simulator.
 
     When the recording homed its motors (its taut points are in the table's source), the
@@ -78,17 +78,15 @@ def homed_fingers(params: dict[str, Any], table: Any) -> tuple[Any, Any]:
         (instance, nominal) :class:`pipeline.rig.finger.VirtualFinger` objects.
     """
     from pipeline.evaluate.model_based import twin_home
-    from pipeline.record.config import RecordConfig
     from pipeline.rig.camera_setup import load_cameras
     from pipeline.rig.finger import load_finger
 
     home = ((table.metadata.get("source") or {}).get("home") or {}).get("offsets")
-    finger = load_finger(params, home=home)
-    nominal = load_finger(params, nominal=True)
+    finger = load_finger(params.rig, home=home)
+    nominal = load_finger(params.rig, nominal=True)
     if home is not None:
-        cfg = RecordConfig.from_table(dict(params.get("record", {})))
-        offsets = twin_home(nominal, load_cameras(params), cfg)
-        nominal = load_finger(params, nominal=True, home=offsets)
+        offsets = twin_home(nominal, load_cameras(params.cameras), params.record_config())
+        nominal = load_finger(params.rig, nominal=True, home=offsets)
     return finger, nominal
 
 
@@ -104,7 +102,7 @@ def _current(path: Path, provenance: dict[str, Any]) -> dict[str, Any] | None:
 def evaluate(
     bundle_path: str | os.PathLike[str],
     out_dir: str | os.PathLike[str],
-    params: dict[str, Any],
+    params: Params,
     *,
     table_path: str | os.PathLike[str] | None = None,
     targets: int | None = None,
@@ -116,7 +114,8 @@ def evaluate(
     Args:
         bundle_path: The IK bundle.
         out_dir: Report folder, e.g. ``reports/default``.
-        params: Parsed params.toml.
+        params: The parameters (``[rig.*]``, ``[cameras*]``, ``[record]``, ``[fit]``,
+            ``[evaluate]``).
         table_path: The bundle's shape table; default: the one its provenance names.
         targets: Override ``[evaluate] targets``.
         seed: Override ``[evaluate] seed``.
@@ -146,11 +145,9 @@ def evaluate(
             f"{bundle_path} was not fitted on {table_path} (sha256 differs); pass the table it was "
             "exported from, or re-export the bundle"
         )
-    config = evaluate_config(dict(params.get("evaluate", {})), targets=targets, seed=seed)
-    fit_params = dict(params.get("fit", {}))
-    rig = dict(params.get("rig", {}))
-    provenance = inputs_provenance(bundle_path, table_path, config, rig, fit_params)
-    provenance["record_params_sha256"] = params_hash(dict(params.get("record", {})))  # homing
+    config = params.evaluate_config(targets=targets, seed=seed)
+    provenance = inputs_provenance(bundle_path, table_path, config, params)
+    provenance["record_params_sha256"] = params_hash(params.table("record"))  # homing
     report = out_dir / "closed_loop.md"
     current = _current(out_dir / "closed_loop.json", provenance)
     if current is not None and set_is_current(
@@ -164,7 +161,7 @@ def evaluate(
         table,
         finger,
         config,
-        fit_params,
+        params.fit,
         nominal=nominal,
         name=str(bundle_path),
         quiet=quiet,

@@ -6,10 +6,8 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
-from pipeline.config.compute import compute_config
-from pipeline.config.extract import settings_from_params
+from pipeline.config.params import Params
 from pipeline.extract.stage import ExtractSummary, run_extract
 from pipeline.recording.index import index_recording
 
@@ -19,7 +17,7 @@ __all__ = ["run_from_params", "print_summary"]
 def run_from_params(
     recording: str | os.PathLike[str],
     out: str | os.PathLike[str],
-    params: dict[str, Any],
+    params: Params,
     *,
     mode: str | None = None,
     workers: int | None = None,
@@ -29,12 +27,11 @@ def run_from_params(
     """Run the stage with settings from ``params`` (``mode``, ``workers`` and ``scheduler``
     override them; a scheduler, from here or ``[compute] scheduler``, runs it on that Dask
     cluster)."""
-    params = dict(params)
     if mode is not None:
-        params["extract"] = {**params.get("extract", {}), "mode": mode}
+        params = params.replace("extract", mode=mode)
     index = index_recording(recording)
-    mode_, batch, settings, record = settings_from_params(params, index)
-    compute = compute_config(params, scheduler)
+    mode_, batch, settings, record = params.extract_config(index)
+    compute = params.compute_config(scheduler)
     n_workers = compute.workers if workers is None else workers
     cluster = compute.cluster
 

@@ -139,7 +139,7 @@ def run_extract(
     recording: str | os.PathLike[str],
     out: str | os.PathLike[str],
     settings: Settings,
-    params: dict[str, Any],
+    recorded: dict[str, Any],
     *,
     mode: str = "markers",
     workers: int = 0,
@@ -154,7 +154,8 @@ def run_extract(
         recording: The MCAP recording: a path, or an fsspec URL (``file://``, ``s3://``).
         out: The Parquet shape table to write.
         settings: Extraction settings, including the rig's marker sizes and reference markers.
-        params: The parameters to record (and hash) in the table.
+        recorded: The parameters to record (and hash) in the table (the ``[extract]`` tables
+            as given and the rig facts used: :meth:`pipeline.config.Params.extract_config`).
         mode: ``markers`` or ``centerline``.
         workers: Worker processes; 0 means one per core.
         batch: Samples per task.
@@ -171,7 +172,7 @@ def run_extract(
     """
     with claim(out, "extract"):
         return _extract(
-            recording, Path(out), settings, params, mode, workers, batch, index, progress, cluster
+            recording, Path(out), settings, recorded, mode, workers, batch, index, progress, cluster
         )
 
 
@@ -179,7 +180,7 @@ def _extract(
     recording: str | os.PathLike[str],
     out: Path,
     settings: Settings,
-    params: dict[str, Any],
+    recorded: dict[str, Any],
     mode: str,
     workers: int,
     batch: int,
@@ -195,7 +196,7 @@ def _extract(
     hasher = ThreadPoolExecutor(1, thread_name_prefix="extract-sha256")
     sha_job = hasher.submit(source.sha256, recording)
     hasher.shutdown(wait=False)  # the thread ends when the hash is done
-    phash = params_hash({"stage_version": STAGE_VERSION, "mode": mode, "params": params})
+    phash = params_hash({"stage_version": STAGE_VERSION, "mode": mode, "params": recorded})
     if _is_current(out, sha_job, phash):
         os.utime(out)  # content is current; a newer mtime tells make so too
         return ExtractSummary(
@@ -248,7 +249,7 @@ def _extract(
         frame="cube",
         motor_limits=_motor_limits(index, len(good[0].alpha)),
         calibration={"cameras": [regs[c].to_json() for c in sorted(regs)]},
-        params={"hash": phash, "stage_version": STAGE_VERSION, "values": params},
+        params={"hash": phash, "stage_version": STAGE_VERSION, "values": recorded},
         source={
             "path": source.name(recording),
             "sha256": sha,

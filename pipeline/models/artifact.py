@@ -17,6 +17,7 @@ import numpy as np
 
 from pipeline._io import sha256_file
 from pipeline.config import params_hash
+from pipeline.config.fit import FitTable
 from pipeline.errors import BundleError
 from pipeline.models.fit import FitConfig, FitData, fit_model
 from pipeline.outputs import claim
@@ -46,15 +47,15 @@ class FitResult:
     train_rms_mm: float
 
 
-def fit_provenance(
-    table_sha256: str, config: FitConfig, fit_params: dict[str, Any]
-) -> dict[str, Any]:
-    """The manifest fields that decide whether a model file is up to date."""
+def fit_provenance(table_sha256: str, config: FitConfig, fit: FitTable) -> dict[str, Any]:
+    """The manifest fields that decide whether a model file is up to date (the ``[fit]``
+    table as given, and its hash)."""
+    recorded = fit.params
     return {
         "table_sha256": table_sha256,
         "fit": config.to_json(),
-        "params": fit_params,
-        "params_sha256": params_hash(fit_params),
+        "params": recorded,
+        "params_sha256": params_hash(recorded),
     }
 
 
@@ -68,9 +69,15 @@ def fit_file(
     table_path: str | os.PathLike[str],
     out: str | os.PathLike[str],
     config: FitConfig,
-    fit_params: dict[str, Any] | None = None,
+    fit: FitTable | None = None,
 ) -> FitResult:
     """Fit the shape table at ``table_path`` with ``config`` and write the model to ``out``.
+
+    Args:
+        table_path: The shape table.
+        out: The model file, ``models/NAME.model.npz``.
+        config: The model's choice and settings (``Params.fit_config(...)``).
+        fit: The ``[fit]`` table the model records, as given (``Params.fit``; None: empty).
 
     Raises:
         TableError: The table is unreadable.
@@ -78,15 +85,15 @@ def fit_file(
     """
     out = Path(out)
     with claim(out, "fit"):
-        return _fit(table_path, out, config, dict(fit_params or {}))
+        return _fit(table_path, out, config, fit if fit is not None else FitTable())
 
 
 def _fit(
-    table_path: str | os.PathLike[str], out: Path, config: FitConfig, fit_params: dict[str, Any]
+    table_path: str | os.PathLike[str], out: Path, config: FitConfig, fit: FitTable
 ) -> FitResult:
     """:func:`fit_file` while holding ``out``."""
     provenance = fit_provenance(
-        sha256_file(table_path) if Path(table_path).is_file() else "", config, fit_params
+        sha256_file(table_path) if Path(table_path).is_file() else "", config, fit
     )
     if out.is_file():
         try:

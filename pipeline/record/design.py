@@ -12,7 +12,7 @@ a resumed run finds the same shapes, and the same placement, as the run it resum
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +23,9 @@ from pipeline.recording import Channels, read_messages
 from pipeline.recording.messages import read_event
 from pipeline.table import read_table
 
+if TYPE_CHECKING:
+    from pipeline.config.params import Params
+
 __all__ = ["design_data", "recorded_alpha"]
 
 
@@ -31,7 +34,7 @@ def design_data(
     samples: int,
     channels: Channels,
     metadata: dict[str, dict[str, str]],
-    params: dict[str, Any],
+    params: Params,
 ) -> FitData:
     """Merge and extract samples 0..samples-1; their design rows as training data.
 

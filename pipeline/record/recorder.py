@@ -15,7 +15,6 @@ byte-identical file, resumed or not. A finished recording is never overwritten w
 
 from __future__ import annotations
 
-import copy
 import json
 import time
 from collections.abc import Callable
@@ -28,9 +27,8 @@ import numpy as np
 from pipeline._io import atomic_write_text, canonical_json
 from pipeline._progress import progress_bar
 from pipeline.config import params_hash
-from pipeline.config.board import board_config
-from pipeline.config.record import camera_fps, effective_params, record_config, sweep_box
-from pipeline.config.rig import spec_from_params
+from pipeline.config.params import Params
+from pipeline.config.record import PARAM_TABLES, sweep_box
 from pipeline.errors import OutputError, RecordingError, SoftIKError
 from pipeline.outputs import claim, os_error_line
 from pipeline.record.config import RecordConfig
@@ -43,8 +41,8 @@ from pipeline.recording.images import encode_color, encode_depth
 from pipeline.recording.messages import calibration, json_message
 from pipeline.recording.metadata import metadata_record, read_spec_hash
 from pipeline.recording.writer import Message
-from pipeline.rig.board import Faults
-from pipeline.rig.camera_setup import camera_count
+from pipeline.rig.board import BoardConfig, Faults
+from pipeline.rig.markers import MarkerLayout
 
 __all__ = ["record", "RecordResult"]
 
@@ -78,9 +76,7 @@ class RecordResult:
     retried: int = 0
 
 
-def _timeline(plan: Plan, cfg: RecordConfig, params: dict[str, Any]) -> Schedule:
-    board = board_config(params)
-    fps = camera_fps(params)
+def _timeline(plan: Plan, cfg: RecordConfig, board: BoardConfig, fps: float) -> Schedule:
     return schedule(plan, board.max_speed, board.acceleration, cfg.settle_time, cfg.frames, fps)
 
 
@@ -171,7 +167,7 @@ def manifest_channels(manifest: dict[str, Any]) -> list[tuple[str, str, str, str
 
 
 def record(
-    params: dict[str, Any],
+    params: Params,
     out: str | Path,
     grid: int | None = None,
     random: int | None = None,
@@ -185,7 +181,7 @@ def record(
     """Record the plan into ``out`` (resuming an interrupted run of the same parameters).
 
     Args:
-        params: The parsed ``params.toml``.
+        params: The parameters (:func:`pipeline.config.load`).
         out: The recording to write, ``data/raw/NAME.mcap``.
         grid: Levels per motor (overrides ``[record] grid``).
         random: Random validation samples (overrides ``[record] random``).
@@ -194,7 +190,8 @@ def record(
         force: Replace a finished recording, or discard an unfinished one of other parameters.
         quiet: No progress bar.
         faults: Faults to inject on the virtual board's line (tests).
-        rig_factory: Connects the rig, ``(params, seed, faults) -> Rig``.
+        rig_factory: Connects the rig, ``(params, seed, faults) -> Rig`` (``params``: the
+            tables the recording stores, ``--cameras`` applied).
 
     Raises:
         MotorLimitError: The plan leaves the motor limits (before anything moves).
@@ -203,19 +200,21 @@ def record(
     """
     t_start = time.monotonic()
     out = Path(out)
-    eff = effective_params(params, cameras)
-    refuse_playback(eff)
-    cfg = record_config(eff, grid=grid, random=random)
+    eff = params.only(PARAM_TABLES)  # what a recording depends on, and records
+    if cameras is not None:
+        eff = eff.replace("cameras", count=int(cameras))
+    refuse_playback(eff.cameras)
+    cfg = eff.record_config(grid=grid, random=random)
     board = check_rig_config(eff)
     lo, hi = sweep_box(board.min_steps, board.max_steps, cfg.sweep_min, cfg.sweep_max, cfg.home)
     adaptive = cfg.plan == "adaptive"
     first = cfg.first_batch_size if adaptive else None
     plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed, cfg.plan, cfg.budget, first)
     plan.check_limits(board.min_steps, board.max_steps)
+    content_params = eff.tables()
     if adaptive:  # what decides the placements is part of what the recording depends on
-        eff["extract"] = copy.deepcopy(params.get("extract", {}))
-    n_cams = camera_count(eff)
-    content_params = copy.deepcopy(eff)
+        content_params["extract"] = params.table("extract")
+    n_cams = eff.cameras.count
     content_params.setdefault("serial", {})["baud"] = board.baud  # the protocol's when not given
     for volatile in (
         "port",
@@ -289,15 +288,15 @@ def _record(
     plan: Plan,
     manifest: dict[str, Any],
     cfg: RecordConfig,
-    eff: dict[str, Any],
+    eff: Params,
     seed: int | None,
     force: bool,
     quiet: bool,
     faults: Faults | None,
     rig_factory: Callable[..., Rig],
     result: Callable[..., RecordResult],
-    grow: Callable[[Plan, Callable[[int], Any]], Plan | None] | None = None,
-    params: dict[str, Any] | None = None,
+    grow: Callable[[Plan, Callable[[int], Any]], Plan | None] | None,
+    params: Params,
 ) -> RecordResult:
     """:func:`record` while holding ``out``; ``grow`` extends an adaptive plan once recorded."""
     parts = Parts(out)
@@ -331,9 +330,10 @@ def _record(
                         rig = rig_factory(eff, seed=seed, faults=faults)
                         rig_desc = _check_rig(parts, rig.description(), rig_desc)
                         if cfg.home:  # homing's looks are numbered after every sample's frames
-                            _home(rig, parts, cfg, eff, samples * cfg.frames)
+                            _home(rig, parts, cfg, eff.rig.spec.markers, samples * cfg.frames)
                     if todo:
-                        clock = _Clock(_timeline(plan, cfg, eff), rig.virtual)
+                        timeline = _timeline(plan, cfg, eff.board, eff.cameras.fps)
+                        clock = _Clock(timeline, rig.virtual)
                     for k in todo:
                         parts.write(k, channels, _sample_messages(rig, plan, k, cfg, clock))
                         done.add(k)
@@ -390,7 +390,7 @@ def _grown(
     channels: list[tuple[str, str, str, str, bytes]],
     manifest: dict[str, Any],
     rig_desc: dict[str, Any] | None,
-    params: dict[str, Any] | None,
+    params: Params,
     done: set[int],
 ) -> Plan | None:
     """The plan's next step (None: complete), checked against segments already recorded for it.
@@ -404,7 +404,7 @@ def _grown(
     from pipeline.record.design import design_data, recorded_alpha
 
     metadata = _metadata(manifest, rig_desc or {})
-    nxt = grow(plan, lambda n: design_data(parts, n, channels, metadata, params or {}))
+    nxt = grow(plan, lambda n: design_data(parts, n, channels, metadata, params))
     if nxt is None:
         return None
     for k in range(len(plan), len(nxt)):
@@ -426,13 +426,13 @@ def _load_rig_description(parts: Parts) -> dict[str, Any] | None:
     return _load_json(parts, "rig.json")
 
 
-def _home(rig: Rig, parts: Parts, cfg: RecordConfig, params: dict[str, Any], first: int) -> None:
+def _home(rig: Rig, parts: Parts, cfg: RecordConfig, markers: MarkerLayout, first: int) -> None:
     """Home the motors; store the taut points on the first run, check them on a resume.
 
     Args:
+        markers: The robot's markers, which homing watches move.
         first: Frame number of homing's first look (after every sample's frames).
     """
-    markers = spec_from_params(params).markers
     found = home(rig, cfg, [int(i) for i in markers.ids], markers.dictionary, first)
     before = _load_json(parts, HOME_FILE)
     check_rehomed(before, found, cfg.home_tolerance, str(parts.folder))

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config.board import board_config
+from pipeline.config.params import Params
+from pipeline.config.rig_cameras import CameraConfig
 from pipeline.errors import ConfigError
 from pipeline.recording import layout
 from pipeline.rig.board import BoardConfig, CubeBoard, Faults, SoftikBoard, VirtualBoard, open_board
@@ -139,24 +140,22 @@ def _physics(finger: Any) -> Callable[[np.ndarray], Any]:
     return lambda positions: physical.solve(np.asarray(positions, dtype=np.int64) - taut)
 
 
-def refuse_playback(params: dict[str, Any]) -> None:
+def refuse_playback(cameras: CameraConfig) -> None:
     """Refuse RealSense recordings as cameras: their frames cannot follow the motors.
 
     Raises:
         ConfigError: ``[cameras.realsense] playback`` lists files.
     """
     from pipeline.cameras.realsense import RealSenseConfig
-    from pipeline.config.cameras import camera_table
 
-    cam = camera_table(params)
-    if cam.get("backend", "virtual") == "realsense" and RealSenseConfig.from_cameras(cam).playback:
+    if cameras.backend == "realsense" and RealSenseConfig.from_cameras(cameras.table).playback:
         raise ConfigError(
             "[cameras.realsense] playback cannot be recorded: a recording's frames cannot follow "
             "the motors; remove playback to record with live cameras (softik rig snapshot replays files)"
         )
 
 
-def check_rig_config(params: dict[str, Any]) -> BoardConfig:
+def check_rig_config(params: Params) -> BoardConfig:
     """Check the rig's configuration without connecting anything; returns the board's.
 
     Record calls this before it creates anything on disk, so a bad setting never leaves a
@@ -165,12 +164,8 @@ def check_rig_config(params: dict[str, Any]) -> BoardConfig:
     Raises:
         ConfigError: A bad ``[serial]`` or ``[cameras]`` setting, or backends that do not match.
     """
-    from pipeline.config.cameras import camera_table
-    from pipeline.rig.camera_setup import camera_count
-
-    config = board_config(params)
-    camera_count(params)
-    cam_backend = camera_table(params).get("backend", "virtual")
+    config = params.board
+    cam_backend = params.cameras.backend
     if (config.backend == "virtual") != (cam_backend == "virtual"):
         raise ConfigError(
             f"[serial] backend {config.backend!r} and [cameras] backend {cam_backend!r} do not match: "
@@ -179,11 +174,12 @@ def check_rig_config(params: dict[str, Any]) -> BoardConfig:
     return config
 
 
-def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | None = None) -> Rig:
+def open_rig(params: Params, seed: int | None = None, faults: Faults | None = None) -> Rig:
     """Connect the configured rig (virtual by default).
 
     Args:
-        params: The effective parameters (``--cameras`` already applied to ``[cameras] count``).
+        params: The parameters (``[serial]``, ``[cameras*]``, ``[rig.*]``), ``--cameras``
+            already applied to ``[cameras] count``.
         seed: Rig instance: the robot's perturbation and the sensor noise; None: from params.
         faults: Faults to inject on the virtual board's line (tests).
 
@@ -193,7 +189,7 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
     from pipeline.rig.camera_setup import load_cameras, show_finger
     from pipeline.rig.finger import load_finger
 
-    refuse_playback(params)
+    refuse_playback(params.cameras)
     config = check_rig_config(params)
     virtual_board = None
     if config.backend == "virtual":
@@ -216,8 +212,8 @@ def open_rig(params: dict[str, Any], seed: int | None = None, faults: Faults | N
             virtual_board.close()
         raise
     try:
-        finger = load_finger(params, seed=seed) if virtual_board else None
-        cameras = load_cameras(params, seed=seed)
+        finger = load_finger(params.rig, seed=seed) if virtual_board else None
+        cameras = load_cameras(params.cameras, seed=seed)
     except BaseException:
         board.close()
         if virtual_board is not None:

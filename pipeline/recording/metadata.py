@@ -46,7 +46,7 @@ JSON_FIELDS = (
 def metadata_record(
     spec_sha256: str,
     rig: dict[str, Any],
-    params: dict[str, Any],
+    tables: dict[str, Any],
     plan: dict[str, Any],
     seed: dict[str, Any],
     record: dict[str, Any],
@@ -58,7 +58,7 @@ def metadata_record(
     Args:
         spec_sha256: Hash of everything the recording depends on.
         rig: The rig's description (``cameras`` with ``name``, ``serial``, ``depth_scale``).
-        params: The parameter tables recorded.
+        tables: The parameter tables recorded (as given).
         plan: The plan's summary.
         seed: Robot and sensor-noise seeds actually used.
         record: The record stage's settings.
@@ -73,7 +73,7 @@ def metadata_record(
             "software_version": f"softik {__version__}",
             "spec_sha256": spec_sha256,
             "rig": canonical_json(rig),
-            "params": canonical_json(params),
+            "params": canonical_json(tables),
             "plan": canonical_json(plan),
             "seed": canonical_json(seed),
             "record": canonical_json(record),

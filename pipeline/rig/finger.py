@@ -15,11 +15,10 @@ elasticity at the strains a silicone finger sees, no contact with the cube walls
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from pipeline.config.rig import gap_from_params, solver_from_params, spec_from_params
+from pipeline.config.rig import RigConfig
 from pipeline.errors import ConfigError, NonConvergenceError
 from pipeline.rig._shooting import Shooter
 from pipeline.rig.instance import RealityGap, perturb, taut_steps
@@ -206,27 +205,22 @@ class VirtualFinger:
 
 
 def load_finger(
-    params: dict[str, Any],
+    rig: RigConfig,
     seed: int | None = None,
     nominal: bool = False,
     home: object = None,
 ) -> VirtualFinger:
-    """The virtual finger described by the ``[rig.*]`` tables of params.toml.
+    """The virtual finger of the robot ``rig`` describes (``Params.rig``: the ``[rig.*]`` tables).
 
     Args:
-        params: Parsed params.toml.
+        rig: The robot as designed, its reality gap and the simulator's settings.
         seed: Robot instance; None picks ``[rig.instance] seed`` (the robot ``record`` drives).
         nominal: Simulate the nominal design, without the reality gap (tests and evaluation).
         home: Where homing put each motor's 0, in the board's power-on steps, shape (P,) (a
             recording's homing offsets); the finger then takes commands counted from there.
             None: homed exactly at the instance's taut points.
-
-    Raises:
-        ConfigError: A ``[rig.*]`` table is missing or malformed.
     """
-    spec = spec_from_params(params)
-    gap = gap_from_params(params)
-    solver = solver_from_params(params)
+    spec, gap, solver = rig.spec, rig.gap, rig.solver
     if nominal:
         truth = GroundTruth(seed=None, nominal=spec, actual=spec, gap=None)
         return VirtualFinger(spec, solver, truth, home)

@@ -160,18 +160,6 @@ class BoardConfig:
         """Number of motors P."""
         return int(self.min_steps.size)
 
-    @classmethod
-    def from_params(cls, table: dict[str, Any], min_steps: Any, max_steps: Any) -> BoardConfig:
-        """Build from the ``[serial]`` table and the robot's motor limits [steps]
-        (parsed by :func:`pipeline.config.board.serial_config`).
-
-        Raises:
-            ConfigError: An unknown key or sub-table, or a bad value (the message names it).
-        """
-        from pipeline.config.board import serial_config
-
-        return serial_config(table, min_steps, max_steps)
-
     def check_limits(self, alpha: np.ndarray) -> np.ndarray:
         """Return ``alpha`` as whole steps, or raise if any lies outside the limits.
 
