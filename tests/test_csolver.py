@@ -422,9 +422,13 @@ def test_the_object_needs_only_libm_and_keeps_no_mutable_state(bundles, tmp_path
         }
 
 
-@pytest.mark.parametrize("p", [1, 4])
-def test_c_solver_answers_as_numpy_for_one_and_four_motors(tmp_path, cache, p):
-    """With P = 1 (tree) and P = 4 (grid, face enumeration) the C solver gives numpy's objectives and, where unique, its α."""
+GRIDS = {4: (2, 1, 2, 2), 6: (2, 1, 2, 1, 1, 2), 8: (2, 1, 1, 1, 1, 1, 1, 2)}
+"""Grid regions per motor of the P-motor tests (few at large P: 3^P faces per region)."""
+
+
+@pytest.mark.parametrize("p", [1, 4, 6, 8])
+def test_c_solver_answers_as_numpy_for_one_to_eight_motors(tmp_path, cache, p):
+    """With P = 1 (tree) and P = 4, 6, 8 (grid, face enumeration; 8 is the most the C export takes) the C solver gives numpy's objectives and, where unique, its α."""
     from pipeline.models.fit import FitData
     from tests.problems import finger_shape
 
@@ -435,7 +439,7 @@ def test_c_solver_answers_as_numpy_for_one_and_four_motors(tmp_path, cache, p):
     cfg = (
         FitConfig(order=1, partition="tree", regions=5)
         if p == 1
-        else FitConfig(order=1, partition="grid", grid_shape=(2, 1, 2, 2))
+        else FitConfig(order=1, partition="grid", grid_shape=GRIDS[p])
     )
     fit_model(data, cfg).save(tmp_path / "m.model.npz", {"fit": cfg.to_json()})
     export_bundle(tmp_path / "m.model.npz", tmp_path / "m.npz")
@@ -452,8 +456,10 @@ def test_c_solver_answers_as_numpy_for_one_and_four_motors(tmp_path, cache, p):
     assert np.all(codes >= 0)
     assert np.all(np.abs(obj - ref.objective) <= OBJ_REL * np.maximum(ref.objective, OBJ_FLOOR))
     same = region == ref.region
-    full = np.arange(300) >= 100  # a tip goal leaves P = 4 under-determined: any optimum will do
-    assert same.mean() > 0.9 and np.all(np.abs(a - ref.alpha)[same & full] <= 1e-6)
+    full = np.arange(300) >= 100  # a tip goal leaves P >= 4 under-determined: any optimum (and
+    # with P >= 6 many regions reach the tip exactly: any region) will do
+    steps = 1e-6 if p <= 6 else 1e-5  # eight motors on nine coordinates: κ(J) of 10⁴ and more
+    assert same[full].mean() > 0.9 and np.all(np.abs(a - ref.alpha)[same & full] <= steps)
     for i in range(300):  # C's α gives C's objective in numpy's model of C's region
         again = _objective_in(ik, a[i], int(region[i]), goals[i], None)
         assert abs(again - obj[i]) <= OBJ_REL * max(obj[i], OBJ_FLOOR)

@@ -334,3 +334,44 @@ def test_kmeans_cell_bounding_boxes_match_linprog():
                 hi, abs=1e-7
             )
         assert np.all(k.A[r] @ k.interior[r] <= k.b[r] + 1e-9)
+
+
+def _kkt_gap(
+    J: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray, goal: np.ndarray, x: np.ndarray
+) -> float:
+    """How far x is from a box least-squares optimum (0 when optimal): the projected gradient
+    of ½‖J x + c − goal‖² times the box width (a motor within 1e-9 of it from a bound is on it)."""
+    grad = J.T @ (J @ x + c - goal)
+    near = 1e-9 * (hi - lo)
+    proj = np.where(
+        x <= lo + near, np.minimum(grad, 0.0), np.where(x >= hi - near, np.maximum(grad, 0.0), grad)
+    )
+    return float(np.max(np.abs(proj) * (hi - lo)))
+
+
+@pytest.mark.parametrize("p", [6, 8])
+def test_active_set_is_exact_on_nearly_redundant_motors(p):
+    """Beyond P = 5 (the active-set path), regions of a finger with more motors than effects
+    (κ(H) > 10⁶) give an optimum: no region's BVLS value is lower, and the KKT conditions hold
+    at the answer (BVLS itself stops short on some of these goals), single goals and batches alike."""
+    from pipeline.models.fit import FitConfig, FitData, fit_model
+    from tests.problems import finger_shape
+
+    rng = np.random.default_rng(p)
+    alpha = rng.uniform(0.0, 1000.0, (1500, p))
+    shapes = finger_shape(alpha, p)
+    data = FitData(alpha, shapes, shapes[0], np.zeros(p), np.full(p, 1000.0), np.arange(3))
+    model = fit_model(data, FitConfig(order=1, partition="grid", grid_shape=(2,) + (1,) * (p - 1)))
+    J, c = model.first_order_terms()
+    lo, hi = model.partition.boxes[:, :, 0], model.partition.boxes[:, :, 1]
+    assert np.linalg.cond(np.einsum("rnp,rnq->rpq", J, J)).min() > 1e6
+    prob = build_problem(J, c, lo, hi)
+    goals = model.predict(rng.uniform(-100.0, 1100.0, (40, p)))
+    goals += rng.normal(scale=2e-3, size=goals.shape)
+    batch = solve(prob, goals)
+    for i, g in enumerate(goals):
+        _, obj, _, _ = bvls_regions(J, c, lo, hi, g)
+        x, r, _, single, _ = solve_one(prob, g)
+        for value, a, k in ((single, x, r), (batch.objective[i], batch.alpha[i], batch.region[i])):
+            assert value <= obj * (1 + 1e-9)
+            assert _kkt_gap(J[k], c[k], lo[k], hi[k], g, a) <= 1e-9 * obj

@@ -51,6 +51,31 @@ def _null_space(a: np.ndarray, p: int) -> np.ndarray:
     return vt[rank:].T
 
 
+_FLAT = 1e-12
+"""A reduced Hessian's eigenvalue at most this fraction of its largest is zero curvature. Least
+squares Hessians H = JᵀWJ square J's condition number, so this keeps κ(J) up to 10⁶ as
+curvature; rounding leaves a singular H's null eigenvalues near 10⁻¹⁶ of the largest."""
+
+
+def _reduced_step(hz: np.ndarray, gz: np.ndarray, size: float) -> tuple[np.ndarray, bool]:
+    """The step in the working set's null space: (dz, newton).
+
+    Newton (True): dz minimises ½ dzᵀ hz dz + gzᵀ dz over the directions of positive curvature,
+    when the gradient has no part (above rounding, ``1e-10 * size``) along zero curvature.
+    Otherwise (False) dz is minus that part: a descent direction of zero curvature, run to the
+    nearest blocking constraint. The split is by hz's eigenvalues, not by the Newton residual,
+    which on an ill-conditioned hz is rounding noise a fixed threshold cannot tell from a
+    flat direction.
+    """
+    lam, v = np.linalg.eigh(hz)
+    curved = lam > _FLAT * max(float(lam[-1]), 1e-300)
+    gv = v.T @ gz
+    flat = v[:, ~curved] @ gv[~curved]
+    if np.linalg.norm(flat) > 1e-10 * (size + 1e-300):
+        return -flat, False
+    return -(v[:, curved] @ (gv[curved] / lam[curved])), True
+
+
 def _active_set(
     H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray, x: np.ndarray, max_iter: int
 ) -> tuple[np.ndarray, list[int], int, bool]:
@@ -58,22 +83,21 @@ def _active_set(
     m, p = A.shape
     work: list[int] = []
     row_scale = np.linalg.norm(A, axis=1) + 1e-300
+    stationary = False  # x minimises the objective on the working set's face
     for it in range(1, max_iter + 1):
         g = H @ x + f
-        Z = _null_space(A[work], p)
-        gz = Z.T @ g
-        hz = Z.T @ H @ Z
         scale = np.abs(H) @ np.abs(x) + np.abs(f) + 1e-300
-        if Z.shape[1]:
-            dz = -np.linalg.pinv(hz, hermitian=True) @ gz
-            resid = hz @ dz + gz
-            newton = np.linalg.norm(resid) <= 1e-10 * (np.linalg.norm(Z.T @ scale) + 1e-300)
-            if not newton:
-                dz = -resid  # zero curvature along the gradient: descend to a blocking constraint
-            d = Z @ dz
-        else:
-            d, newton = np.zeros(p), True
-        if np.linalg.norm(d) <= 1e-14 * (np.linalg.norm(x) + 1.0):
+        if not stationary:
+            Z = _null_space(A[work], p)
+            gz = Z.T @ g
+            if Z.shape[1]:
+                dz, newton = _reduced_step(Z.T @ H @ Z, gz, np.linalg.norm(Z.T @ scale))
+                d = Z @ dz
+            else:
+                d, newton = np.zeros(p), True
+            stationary = bool(np.linalg.norm(d) <= 1e-14 * (np.linalg.norm(x) + 1.0))
+        if stationary:
+            stationary = False
             if not work:
                 return x, work, it, True
             lam, *_ = np.linalg.lstsq(A[work].T, -g, rcond=None)
@@ -99,6 +123,8 @@ def _active_set(
         x = x + t * d
         if t_block <= t:
             work.append(j)
+        else:  # a full Newton step ends at the face's minimiser: test the multipliers next,
+            stationary = newton  # not another step of rounding noise (ill-conditioned H)
     return x, work, max_iter, False
 
 
