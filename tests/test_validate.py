@@ -260,3 +260,34 @@ def test_validate_cli_refuses_a_missing_table_in_one_line(tmp_path, capsys):
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "run extract or import-csv first" in err[0]
+
+
+def test_each_global_order_is_matched_with_the_fewest_local_regions_beating_it_in_ik():
+    """Overtaking: per global order, the fewest first-order regions with a lower IK error, or none."""
+    from pipeline.validate.report import _overtaking_section
+    from pipeline.validate.summary import summarise
+
+    ik = {(1, 1): 100.0, (1, 4): 30.0, (1, 16): 5.0, (2, 1): 20.0, (3, 1): 1.0, (2, 4): 0.5}
+    rows = [
+        {
+            "partition": "grid",
+            "order": order,
+            "regions": regions,
+            "target": "samples",
+            "fold": fold,
+            "forward_mean_mm": 1.0 / order,
+            "forward_p95_mm": 2.0 / order,
+            "ik_alpha_error": err + 0.1 * fold,
+            "ik_residual_mm": 0.1,
+            "fit_s": 0.01,
+            "ik_query_s": 1e-5,
+        }
+        for (order, regions), err in ik.items()
+        for fold in range(2)
+    ]
+    s = summarise(rows, 2)
+    found = {r["order"]: r["local"] and r["local"]["regions"] for r in s.overtaking}
+    assert found == {1: 4, 2: 16, 3: None}  # order 2 with 4 regions is not first order
+    text = "\n".join(_overtaking_section(s))
+    assert "| order 3 | 0.333 | 1.05 | none of the study's | – |" in text
+    assert "divides the global forward error by 1.73" in text  # (1 / (1/3)) ** (1/2)

@@ -199,6 +199,46 @@ def _peers_section(summary: Summary) -> list[str]:
     return lines + ["", f"The selection is {verdict}.", ""]
 
 
+def _overtaking_section(summary: Summary) -> list[str]:
+    """Each global model against the fewest first-order regions that beat it at IK, and how
+    fast the global forward error falls with the order (fast: a smooth map one polynomial
+    fits; slow: features local models resolve better)."""
+    rows = summary.overtaking
+    if not rows:
+        return []
+    lines = [
+        "",
+        "### Local first-order models against each global model, in IK",
+        "",
+        "| global model | forward mean [mm] | IK control error [steps] | fewest first-order regions below it in IK | their IK error [steps] |",
+        "| --- | ---: | ---: | --- | ---: |",
+    ]
+    for row in rows:
+        g, loc = row["global"]["mean"], row["local"]
+        beat = (
+            f"{_name(loc)} | {loc['mean']['ik_alpha_error']:.2f}"
+            if loc
+            else "none of the study's | –"
+        )
+        lines.append(
+            f"| order {row['order']} | {g['forward_mean_mm']:.3f} | {g['ik_alpha_error']:.2f} | {beat} |"
+        )
+    errors = [r["global"]["mean"]["forward_mean_mm"] for r in rows]
+    orders = [r["order"] for r in rows]
+    if len(rows) > 1 and min(errors) > 0:
+        rate = (errors[0] / errors[-1]) ** (1.0 / (orders[-1] - orders[0]))
+        lines += [
+            "",
+            f"From order {orders[0]} to {orders[-1]} each order divides the global forward error by "
+            f"{rate:.2f} on average (geometric mean). A large factor means a smooth map that one "
+            "polynomial fits, and local first-order models then overtake only the lower orders; "
+            "a factor near 1 means features smaller than the box (a kink, a tendon going slack, "
+            "contact) that local models resolve better "
+            "(docs/models.md, *Local against global*).",
+        ]
+    return lines
+
+
 def _line(c: dict[str, Any]) -> str:
     m, s = c["mean"], c["std"]
     return (
@@ -272,6 +312,7 @@ def report_text(
                 f"{g1['mean']['ik_alpha_error']:.2f} steps — {g1['mean']['ik_alpha_error'] / b1['mean']['ik_alpha_error']:.1f}× "
                 f"the IK error of the best first-order local models ({_name(b1)}).",
             ]
+    lines += _overtaking_section(summary)
     hits = [
         r["selector_hit"]
         for r in result.rows

@@ -9,7 +9,10 @@ per region (microseconds a goal) where higher orders need iterative projected LM
 show what the restriction costs in accuracy. The *best global model* is the best order with
 one region. The *crossover* of a partition is the fewest regions at which first-order local
 models reach the best global model's forward error. Both are about models fitted to the
-samples (target ``samples``); the selection may pick either target. Peers are summarised the
+samples (target ``samples``); the selection may pick either target. *Overtaking* answers, for
+each global model (one region, one per order), the fewest first-order regions (any partition,
+either target) whose IK control error is below that model's: where local linear models beat
+one polynomial at inverse kinematics, and against which orders they never do. Peers are summarised the
 same way (forward error and fit time) beside them and never selected.
 """
 
@@ -111,6 +114,10 @@ class Summary:
         peers: One dict per peer (``partition`` is its name): ``mean`` and ``std`` of
             :data:`PEER_METRICS`, ``folds``; in the study's order.
         best_peer: The peer of lowest mean forward error, or None without peers.
+        overtaking: One dict per order with a global (one-region, samples) model scored on
+            every fold, by order: ``global`` (that configuration) and ``local`` (the
+            first-order configuration with the fewest regions, then the lowest IK control error,
+            whose mean IK control error is below the global one's; None when none is).
     """
 
     configs: list[dict[str, Any]]
@@ -123,6 +130,7 @@ class Summary:
     select_orders: tuple[int, ...]
     peers: list[dict[str, Any]]
     best_peer: dict[str, Any] | None
+    overtaking: list[dict[str, Any]]
 
 
 def _peer_summaries(peer_rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -219,6 +227,16 @@ def summarise(
         crossover[partition] = reach[0] if reach else None
     peer_configs = _peer_summaries(peers)
     best_peer = min(peer_configs, key=lambda c: c["mean"]["forward_mean_mm"], default=None)
+    local = [c for c in complete if c["order"] == 1 and c["regions"] > 1]
+    overtaking = []
+    for order in sorted({c["order"] for c in singles if c["folds"] == folds}):
+        glob = min(
+            (c for c in singles if c["order"] == order and c["folds"] == folds),
+            key=lambda c: score(c, "ik_alpha_error"),
+        )
+        below = [c for c in local if c["mean"]["ik_alpha_error"] < glob["mean"]["ik_alpha_error"]]
+        first = min(below, key=lambda c: (c["regions"], score(c, "ik_alpha_error")), default=None)
+        overtaking.append({"order": order, "global": glob, "local": first})
     return Summary(
         configs,
         best,
@@ -230,4 +248,5 @@ def summarise(
         allowed,
         peer_configs,
         best_peer,
+        overtaking,
     )
