@@ -422,13 +422,13 @@ def test_the_object_needs_only_libm_and_keeps_no_mutable_state(bundles, tmp_path
         }
 
 
-GRIDS = {4: (2, 1, 2, 2), 6: (2, 1, 2, 1, 1, 2), 8: (2, 1, 1, 1, 1, 1, 1, 2)}
+GRIDS = {4: (2, 1, 2, 2), 5: (2, 1, 2, 1, 2), 6: (2, 1, 2, 1, 1, 2), 8: (2, 1, 1, 1, 1, 1, 1, 2)}
 """Grid regions per motor of the P-motor tests (few at large P: 3^P faces per region)."""
 
 
-@pytest.mark.parametrize("p", [1, 4, 6, 8])
+@pytest.mark.parametrize("p", [1, 4, 5, 6, 8])
 def test_c_solver_answers_as_numpy_for_one_to_eight_motors(tmp_path, cache, p):
-    """With P = 1 (tree) and P = 4, 6, 8 (grid, face enumeration; 8 is the most the C export takes) the C solver gives numpy's objectives and, where unique, its α."""
+    """With P = 1 (tree) and P = 4, 5, 6, 8 (grid, face enumeration; 8 is the most the C export takes) the C solver gives numpy's objectives and, where unique, its α."""
     from pipeline.models.fit import FitData
     from tests.problems import finger_shape
 
