@@ -51,14 +51,11 @@ def validate(
     quiet: _common.Quiet = False,
 ) -> None:
     """Cross-validate order × number of regions × partition; write cv.csv, fig5.png, report.md."""
-    from pipeline.config.validate import validate_config
     from pipeline.table import read_metadata
     from pipeline.validate import validate_file
 
     p = _common.params()
-    config, selection = validate_config(
-        p.table("validate"),
-        p.fit_config(),
+    config, selection = p.validate_config(
         folds=folds,
         orders=tuple(_common.parse_ints(orders, "--orders")) if orders else None,
         partitions=tuple(s.strip() for s in partition.split(",") if s.strip())

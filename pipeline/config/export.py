@@ -6,9 +6,11 @@ The table as given is recorded in the bundle's provenance, with its hash.
 from __future__ import annotations
 
 import copy
+import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from pipeline._io import canonical_json
 from pipeline.config.keys import default, keys_of
 from pipeline.config.tables import check_keys
 from pipeline.errors import ConfigError
@@ -26,11 +28,17 @@ class ExportConfig:
     Attributes:
         reach_tolerance_mm: Goals farther than this from the reachable set are reported
             unreachable by the bundle's solver [mm], > 0.
-        params: The ``[export]`` table as given (recorded in the bundle, with its hash).
+        text: The ``[export]`` table as given, canonical JSON (recorded in the bundle, with
+            its hash; :attr:`params` is a fresh copy).
     """
 
     reach_tolerance_mm: float = default("export", "reach_tolerance_mm")
-    params: dict[str, Any] = field(default_factory=dict, compare=False)
+    text: str = field(default="{}", compare=False)
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """A fresh copy of the ``[export]`` table as given."""
+        return json.loads(self.text)
 
     def __post_init__(self) -> None:
         if not self.reach_tolerance_mm > 0:
@@ -48,4 +56,4 @@ def export_config(table: dict[str, Any] | None) -> ExportConfig:
     table = copy.deepcopy(dict(table or {}))
     check_keys(table, EXPORT_KEYS, "export")
     tolerance = float(table.get("reach_tolerance_mm", default("export", "reach_tolerance_mm")))
-    return ExportConfig(tolerance, table)
+    return ExportConfig(tolerance, canonical_json(table))

@@ -39,6 +39,8 @@ if TYPE_CHECKING:
     from pipeline.record.config import RecordConfig
     from pipeline.recording.index import RecordingIndex
     from pipeline.rig.board.config import BoardConfig
+    from pipeline.validate.study import StudyConfig
+    from pipeline.validate.summary import Selection
 
 __all__ = ["Params", "load"]
 
@@ -175,6 +177,13 @@ class Params:
     def fit_config(self, **choice: Any) -> FitConfig:
         """``[fit]`` with the model chosen (``order``, ``partition``, ``regions``, ...)."""
         return self.fit.config(**choice)
+
+    def validate_config(self, **overrides: Any) -> tuple[StudyConfig, Selection]:
+        """``[validate]`` over the ``[fit]`` settings, with non-None command-line ``overrides``
+        (``folds``, ``orders``, ``partitions``, ``regions``, ``select_orders``)."""
+        from pipeline.config.validate import validate_config
+
+        return validate_config(self.table("validate"), self.fit_config(), **overrides)
 
     def extract_config(self, index: RecordingIndex | None = None) -> ExtractConfig:
         """``[extract*]``, with the rig description the recording ``index`` stores (else
