@@ -89,3 +89,17 @@ def test_the_example_in_docs_params_runs():
         exec(compile(block.group(1), "docs/params.md", "exec"), {})
     finally:
         os.chdir(here)
+
+
+def test_the_virtual_board_runs_at_the_declared_default_when_serial_virtual_is_silent(params_file):
+    """Without [serial.virtual] keys the emulated board takes the declared defaults (no second
+    default in the code that starts it)."""
+    from pipeline.config import default
+
+    tables = load_params(params_file)
+    tables["serial"].pop("virtual", None)
+    line = Params.of(tables).virtual_line
+    assert line.time_scale == default("serial.virtual", "time_scale")
+    assert line.boot_delay == default("serial.virtual", "boot_delay")
+    shipped = load(params_file).virtual_line
+    assert shipped.time_scale == load_params(params_file)["serial"]["virtual"]["time_scale"]

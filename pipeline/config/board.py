@@ -8,15 +8,30 @@ table); ``[serial]`` says how the board is reached and driven. Sub-tables such a
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from pipeline.config.keys import default
 from pipeline.config.tables import check_keys, rig_table, section
 from pipeline.errors import ConfigError
 from pipeline.rig.board.config import SERIAL_KEYS, SERIAL_TABLES, BoardConfig
 
-__all__ = ["board_config", "motor_limits", "serial_config"]
+__all__ = ["VirtualLine", "board_config", "motor_limits", "serial_config", "virtual_line"]
+
+
+@dataclass(frozen=True)
+class VirtualLine:
+    """How the emulated board of the virtual rig runs (``[serial.virtual]``).
+
+    Attributes:
+        time_scale: Simulated seconds per real second (> 0).
+        boot_delay: Simulated time from reset to ready [s].
+    """
+
+    time_scale: float = default("serial.virtual", "time_scale")
+    boot_delay: float = default("serial.virtual", "boot_delay")
 
 
 def motor_limits(params: dict[str, Any]) -> tuple[list[int], list[int]]:
@@ -59,3 +74,16 @@ def board_config(params: dict[str, Any]) -> BoardConfig:
     """
     low, high = motor_limits(params)
     return serial_config(section(params, "serial"), low, high)
+
+
+def virtual_line(params: dict[str, Any]) -> VirtualLine:
+    """The :class:`VirtualLine` of ``[serial.virtual]`` (declared defaults for absent keys).
+
+    Raises:
+        ConfigError: ``[serial]`` is missing, or a bad ``[serial]`` table.
+    """
+    table = board_config(params).extra.get("virtual", {})
+    return VirtualLine(
+        float(table.get("time_scale", default("serial.virtual", "time_scale"))),
+        float(table.get("boot_delay", default("serial.virtual", "boot_delay"))),
+    )

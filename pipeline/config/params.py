@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 from pipeline._io import canonical_json
 
 if TYPE_CHECKING:
+    from pipeline.config.board import VirtualLine
     from pipeline.config.compute import ComputeConfig
     from pipeline.config.evaluate import EvaluateConfig
     from pipeline.config.export import ExportConfig
@@ -121,6 +122,13 @@ class Params:
         from pipeline.config.board import board_config
 
         return board_config(self.tables())
+
+    @cached_property
+    def virtual_line(self) -> VirtualLine:
+        """How the virtual rig's emulated board runs: ``[serial.virtual]``."""
+        from pipeline.config.board import virtual_line
+
+        return virtual_line(self.tables())
 
     @cached_property
     def cameras(self) -> CameraConfig:

@@ -19,6 +19,7 @@ from typing import Any
 from pipeline._io import canonical_json
 from pipeline.cameras.camera import Intrinsics
 from pipeline.cameras.marker import MarkerPose
+from pipeline.cameras.realsense import RealSenseConfig
 from pipeline.config.cameras import (
     camera_table,
     cube_side,
@@ -121,8 +122,10 @@ class CameraConfig:
         cube_side: Inside side of the cube [m] (``[rig.cube] side``).
         reference_markers: The cube's reference markers (cube frame), by id.
         dictionary: The ArUco dictionary of every marker (``[rig.markers] dictionary``).
-        table_json: The ``[cameras]`` table as given, canonical JSON (the RealSense driver
-            reads ``[cameras.realsense]`` from it).
+        realsense: Which RealSense devices or recordings (``[cameras.realsense]``); None for
+            the virtual cameras.
+        table_json: The ``[cameras]`` table as given, canonical JSON (what the RealSense
+            driver opens the cameras from).
     """
 
     backend: str
@@ -138,6 +141,7 @@ class CameraConfig:
     reference_markers: tuple[MarkerPose, ...]
     dictionary: str
     table_json: str
+    realsense: RealSenseConfig | None = None
 
     @property
     def table(self) -> dict[str, Any]:
@@ -233,7 +237,9 @@ def camera_config(params: dict[str, Any]) -> CameraConfig:
     }
     if backend == "realsense":
         check_stream(int(_get(cam, "width")), int(_get(cam, "height")), _get(cam, "fps"))
+        realsense = from_table(RealSenseConfig, cam.get("realsense", {}), "cameras.realsense")
         return CameraConfig(
+            realsense=realsense,
             poses=(),
             noise=None,
             appearance=None,

@@ -146,9 +146,7 @@ def refuse_playback(cameras: CameraConfig) -> None:
     Raises:
         ConfigError: ``[cameras.realsense] playback`` lists files.
     """
-    from pipeline.cameras.realsense import RealSenseConfig
-
-    if cameras.backend == "realsense" and RealSenseConfig.from_cameras(cameras.table).playback:
+    if cameras.realsense is not None and cameras.realsense.playback:
         raise ConfigError(
             "[cameras.realsense] playback cannot be recorded: a recording's frames cannot follow "
             "the motors; remove playback to record with live cameras (softik rig snapshot replays files)"
@@ -193,14 +191,14 @@ def open_rig(params: Params, seed: int | None = None, faults: Faults | None = No
     config = check_rig_config(params)
     virtual_board = None
     if config.backend == "virtual":
-        v = config.extra.get("virtual", {})
+        line = params.virtual_line
         virtual_board = VirtualBoard(
             config.n_motors,
             protocol=config.protocol,
             max_speed=config.max_speed,
             acceleration=config.acceleration,
-            time_scale=float(v.get("time_scale", 100.0)),
-            boot_delay=float(v.get("boot_delay", 0.5)),
+            time_scale=line.time_scale,
+            boot_delay=line.boot_delay,
             faults=faults,
             cube_firmware=config.cube_firmware,
         )
