@@ -38,6 +38,14 @@ except ImportError:  # the code of 43780f0 and before
     from pipeline.models.artifact import config_from_params  # type: ignore[no-redef]
     from pipeline.validate import validate_config  # type: ignore[no-redef]
 
+try:  # stages take a pipeline.config.Params, and fit a FitTable, since 0429043
+    from pipeline.config.fit import fit_table
+    from pipeline.config.params import Params
+
+    handed, fit_handed = Params.of, fit_table
+except ImportError:  # the code before: the parsed dicts themselves
+    handed = fit_handed = lambda tables: tables  # noqa: E731
+
 
 def provenance(params_file: Path) -> dict:
     """What each stage records for ``params_file``, as the fixture stores it."""
@@ -53,7 +61,9 @@ def provenance(params_file: Path) -> dict:
                 {"stage_version": STAGE_VERSION, "mode": mode, "params": recorded}
             ),
         },
-        "fit": {"provenance_sha256": params_hash(fit_provenance("t" * 64, fit, p["fit"]))},
+        "fit": {
+            "provenance_sha256": params_hash(fit_provenance("t" * 64, fit, fit_handed(p["fit"])))
+        },
         "validate": {
             "study_sha256": _provenance("t" * 64, study, selection.select_by, selection.orders)[
                 "study_sha256"
@@ -63,7 +73,7 @@ def provenance(params_file: Path) -> dict:
     }
     with tempfile.TemporaryDirectory() as tmp:
         rec = Path(tmp) / "tiny.mcap"
-        record(tiny_params(p), rec, rig_factory=tiny_rig)
+        record(handed(tiny_params(p)), rec, rig_factory=tiny_rig)
         meta = read_metadata(rec)
         out["record"] = {
             "spec_sha256": meta["spec_sha256"],
