@@ -375,3 +375,22 @@ def test_active_set_is_exact_on_nearly_redundant_motors(p):
         for value, a, k in ((single, x, r), (batch.objective[i], batch.alpha[i], batch.region[i])):
             assert value <= obj * (1 + 1e-9)
             assert _kkt_gap(J[k], c[k], lo[k], hi[k], g, a) <= 1e-9 * obj
+
+
+def test_an_active_set_solve_stopped_at_its_limit_is_not_reported_converged(monkeypatch):
+    """Beyond P = 5, a region whose active-set solve hit the iteration limit makes its goal's
+    answer converged = False (the bundle's max_iter), single goals and batches alike."""
+    import pipeline.runtime.kernels.boxqp as boxqp
+
+    pb = random_regions(3, p=6, r=4, n=8)
+    prob = build_problem(pb["J"], pb["c"], pb["lo"], pb["hi"])
+    assert prob.kernel == "screen" and prob.data.maps is None
+    far = pb["goal"] + 5.0 * (pb["goal"] - pb["c"][0])  # optimum on a face in every region
+    goals = np.stack([far, pb["goal"]])
+    assert solve(prob, goals).converged.all() and solve_one(prob, far)[4]
+    limited = boxqp.solve_polytope_qp
+    monkeypatch.setattr(
+        boxqp, "solve_polytope_qp", lambda *a, **k: limited(*a, **{**k, "max_iter": 1})
+    )
+    assert not solve_one(prob, far)[4]
+    assert not solve(prob, goals).converged[0]

@@ -102,8 +102,16 @@ class IKProblem:
         wr = resid if self.unit_weights else resid * self.weights
         return resid, 0.5 * np.einsum("bn,bn->b", resid, wr)
 
-    def solution(self, goals: np.ndarray, alpha: np.ndarray, region: np.ndarray) -> Solution:
+    def solution(
+        self,
+        goals: np.ndarray,
+        alpha: np.ndarray,
+        region: np.ndarray,
+        converged: np.ndarray | None = None,
+    ) -> Solution:
         """The solution at α (B, P) in the given regions (B,), its objective and residual
-        recomputed from the model itself, for goals (B, N)."""
+        recomputed from the model itself, for goals (B, N); ``converged`` (B,) where an
+        iterative kernel may stop at its limit (None: every goal solved exactly)."""
         resid, obj = self.objective(region, alpha, goals)
-        return Solution(alpha, region, resid, obj, np.ones(goals.shape[0], dtype=bool))
+        ok = np.ones(goals.shape[0], dtype=bool) if converged is None else converged
+        return Solution(alpha, region, resid, obj, ok)

@@ -331,30 +331,31 @@ def _best_face(y: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _exact(
     pb: IKProblem, sc: Screen, regions: np.ndarray, u: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Exact box optima of the regions (C,) from their unconstrained minimisers u (C, P).
 
     Returns:
-        The optimum scaled to its box, t = (α − mid) / half in [−1, 1], shape (C, P), and its
-        excess over φ, ½(α − u)ᵀH(α − u), shape (C,).
+        The optimum scaled to its box, t = (α − mid) / half in [−1, 1], shape (C, P), its
+        excess over φ, ½(α − u)ᵀH(α − u), shape (C,), and beyond P = 5 whether the
+        active-set method converged, shape (C,) (None: face enumeration, always exact).
     """
     if sc.maps is None:
         H = pb.H[regions]
         sol = solve_box_qp(H, -np.einsum("cpq,cq->cp", H, u), pb.lo[regions], pb.hi[regions])
         excess = sol.value + 0.5 * np.einsum("cp,cpq,cq->c", u, H, u)
-        return (sol.x - sc.mid[regions]) / sc.half[regions], excess
+        return (sol.x - sc.mid[regions]) / sc.half[regions], excess, sol.converged
     c, p = u.shape
     u1 = np.ones((c, 1, p + 1))
     u1[:, 0, :p] = u
-    return _best_face((u1 @ sc.maps[regions])[:, 0], p)
+    return *_best_face((u1 @ sc.maps[regions])[:, 0], p), None
 
 
-def _exact_one(pb: IKProblem, sc: Screen, r: int, u: np.ndarray) -> tuple[np.ndarray, float]:
+def _exact_one(pb: IKProblem, sc: Screen, r: int, u: np.ndarray) -> tuple[np.ndarray, float, bool]:
     """:func:`_exact` for one region r and u (P,), in as few numpy calls as it takes (the
-    single-goal path): t (P,) and the excess."""
+    single-goal path): t (P,), the excess and whether the solve converged."""
     if sc.maps is None:
-        t, e = _exact(pb, sc, np.array([r]), u[None])
-        return t[0], e.item(0)
+        t, e, ok = _exact(pb, sc, np.array([r]), u[None])
+        return t[0], e.item(0), bool(ok[0])
     p = u.shape[0]
     maps = sc.maps[r]
     y = u @ maps[:p]
@@ -366,12 +367,12 @@ def _exact_one(pb: IKProblem, sc: Screen, r: int, u: np.ndarray) -> tuple[np.nda
     val = np.add.reduce(ex.reshape(p, k), axis=0)
     val[reach > _FEASIBLE] = np.inf
     best = int(val.argmin())
-    return y[best : p * k : k], val.item(best)
+    return y[best : p * k : k], val.item(best), True
 
 
 def _exact_grouped(
     pb: IKProblem, sc: Screen, regions: np.ndarray, u: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """:func:`_exact` for many (region, u) pairs of a batch: the pairs sorted by region, one
     product per region writes their face values in place (the maps are not gathered), then
     one :func:`_best_face` for all."""
@@ -389,7 +390,7 @@ def _exact_grouped(
     ts, vs = _best_face(y, p)
     t, val = np.empty((c, p)), np.empty(c)
     t[order], val[order] = ts, vs
-    return t, val
+    return t, val, None
 
 
 def _alpha(sc: Screen, region: np.ndarray | int, t: np.ndarray) -> np.ndarray:
@@ -398,15 +399,16 @@ def _alpha(sc: Screen, region: np.ndarray | int, t: np.ndarray) -> np.ndarray:
 
 
 def screen_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarray, float, bool]:
-    """One goal (N,): (α (P,), region, residual J α + c − g (N,), objective, True)."""
+    """One goal (N,): (α (P,), region, residual J α + c − g (N,), objective, converged: False
+    only where the active-set method beyond P = 5 stopped at its iteration limit)."""
     sc: Screen = pb.data
     r, _, p = pb.J.shape
     u, phi, gap, lower = _bounds(sc, g, r, p)
-    win = int(lower.argmin())
+    win, ok = int(lower.argmin()), True
     if gap.item(win) == 0.0:  # u lies in its box: its optimum is the lowest bound of all
         alpha = u[win::r].copy()
     else:
-        t, e = _exact_one(pb, sc, win, u[win::r])
+        t, e, ok = _exact_one(pb, sc, win, u[win::r])
         best = phi.item(win) + e
         if np.count_nonzero(lower < best) > 1:  # another region may beat it
             value = np.where(gap == 0.0, lower, np.inf)  # exact where known
@@ -414,8 +416,9 @@ def screen_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarra
             todo = np.flatnonzero((lower < value.min()) & (value == np.inf))
             solved = {win: t}
             if todo.size:
-                tt, ee = _exact(pb, sc, todo, u.reshape(p, r)[:, todo].T)
+                tt, ee, oks = _exact(pb, sc, todo, u.reshape(p, r)[:, todo].T)
                 value[todo] = phi[todo] + ee
+                ok = ok and (oks is None or bool(oks.all()))
                 solved.update(zip(todo.tolist(), tt, strict=True))
             win = int(value.argmin())
             t = solved.get(win)
@@ -426,7 +429,7 @@ def screen_one(pb: IKProblem, g: np.ndarray) -> tuple[np.ndarray, int, np.ndarra
     resid += pb.c[win]
     resid -= g
     wr = resid if pb.unit_weights else pb.weights * resid
-    return alpha, win, resid, 0.5 * float(resid @ wr), True
+    return alpha, win, resid, 0.5 * float(resid @ wr), ok
 
 
 def screen_batch(pb: IKProblem, g: np.ndarray) -> Solution:
@@ -439,6 +442,7 @@ def screen_batch(pb: IKProblem, g: np.ndarray) -> Solution:
     value = np.where(gap == 0.0, lower, np.inf)  # (B, R): exact where known
     t = np.empty((b, r, p))  # scaled optima, written and read only where solved (few pages)
     rows = np.arange(b)
+    converged = np.ones(b, dtype=bool)  # False where an active-set solve hit its limit (P > 5)
     step = max(64, _PAIR_SCRATCH // (16 * p * 3**p))
     first = lower.argmin(axis=1)  # round 0: each goal's lowest bound, unless u solves it
     live = rows[value[rows, first] == np.inf]  # goals that may have a region below their best
@@ -446,8 +450,10 @@ def screen_batch(pb: IKProblem, g: np.ndarray) -> Solution:
     for round_ in range(_ROUNDS + 1):
         for i in range(0, pairs[0].size, step):
             bb, kk = pairs[0][i : i + step], pairs[1][i : i + step]
-            t[bb, kk], e = _exact_grouped(pb, sc, kk, u[bb, :, kk])
+            t[bb, kk], e, oks = _exact_grouped(pb, sc, kk, u[bb, :, kk])
             value[bb, kk] = phi[bb, kk] + e
+            if oks is not None:
+                converged[bb[~oks]] = False
         if not live.size or round_ == _ROUNDS:
             break
         lo_l, va_l = lower[live], value[live]  # (L, R)
@@ -467,7 +473,7 @@ def screen_batch(pb: IKProblem, g: np.ndarray) -> Solution:
     alpha[face] = _alpha(sc, region[face], t[face, region[face]])
     if sc.polish is not None:
         alpha = _polish(sc.polish, region, alpha, g)
-    return pb.solution(g, alpha, region)
+    return pb.solution(g, alpha, region, converged)
 
 
 def screen_regions(pb: IKProblem, sc: Screen, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -475,7 +481,7 @@ def screen_regions(pb: IKProblem, sc: Screen, g: np.ndarray) -> tuple[np.ndarray
     r, _, p = pb.J.shape
     u, phi, _, _ = _bounds(sc, g, r, p)
     every = np.arange(r)
-    t, e = _exact(pb, sc, every, u.reshape(p, r).T)
+    t, e, _ = _exact(pb, sc, every, u.reshape(p, r).T)
     if sc.ref is not None:  # φ is then relative to ½(g − ref)ᵀW(g − ref)
         gr = g - sc.ref
         phi = phi + 0.5 * float(gr @ (pb.weights * gr)) - 0.5 * float(g @ (pb.weights * g))
