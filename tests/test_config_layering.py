@@ -1,8 +1,8 @@
 """Parameters are parsed once, inside pipeline/config/: no other module reads raw tables.
 
-The raw-table readers (``section``, ``check_keys``, ``rig_table``) turn a ``params.toml``
-table into checked values; outside :mod:`pipeline.config` a stage receives what they built
-(a frozen config), so there is one place where each table is read.
+The raw-table readers (``section``, ``check_keys``, ``rig_table``, ``from_table``) turn a
+``params.toml`` table into checked values; outside :mod:`pipeline.config` a stage receives what
+they built (a frozen config), so there is one place where each table is read.
 """
 
 from __future__ import annotations
@@ -11,24 +11,41 @@ import ast
 
 from tests.conftest import REPO
 
-READERS = {"section", "check_keys", "rig_table"}
+READERS = {"section", "check_keys", "rig_table", "from_table"}
 
 NOT_YET: set[str] = set()
 """Modules that still read their own tables (to move into pipeline/config/). Empty since
 ``[rig.instance]`` moved to :func:`pipeline.config.rig.gap_from_params`; it may only shrink."""
 
 
-def _readers_used(path) -> set[str]:
-    """The raw-table readers a module calls or imports."""
+def _readers_used(source: str) -> set[str]:
+    """The raw-table readers a module calls or imports from :mod:`pipeline.config`.
+
+    ``from_table`` is also the name of a shape table's reader (``FitData.from_table``), so it
+    counts as a bare call, an import from :mod:`pipeline.config`, or a call on a module
+    imported from there (``tables.from_table``); the others count however they are called.
+    """
+    tree = ast.parse(source)
+    config_modules = set()  # names bound to pipeline.config or one of its modules
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            config_modules |= {
+                (a.asname or a.name) for a in node.names if a.name.startswith("pipeline.config")
+            }
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("pipeline"):
+            names = [a for a in node.names if node.module != "pipeline" or a.name == "config"]
+            if node.module == "pipeline" or node.module.startswith("pipeline.config"):
+                config_modules |= {a.asname or a.name for a in names}
     used = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(tree):
         if isinstance(node, ast.Call):
             f = node.func
-            name = (
-                f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
-            )
-            if name in READERS:
-                used.add(name)
+            if isinstance(f, ast.Name) and f.id in READERS:
+                used.add(f.id)
+            elif isinstance(f, ast.Attribute) and f.attr in READERS:
+                on = ast.unparse(f.value)
+                if f.attr != "from_table" or on in config_modules:
+                    used.add(f.attr)
         elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("pipeline.config"):
             used |= {a.name for a in node.names} & READERS
     return used
@@ -36,17 +53,37 @@ def _readers_used(path) -> set[str]:
 
 def test_only_pipeline_config_reads_raw_params_tables():
     """No module outside pipeline/config/ (and the shrinking NOT_YET list) calls or imports
-    section, check_keys or rig_table."""
+    section, check_keys, rig_table or from_table."""
     found = {}
     for path in sorted((REPO / "pipeline").rglob("*.py")):
         rel = path.relative_to(REPO).as_posix()
         if rel.startswith("pipeline/config/"):
             continue
-        used = _readers_used(path)
+        used = _readers_used(path.read_text())
         if used:
             found[rel] = sorted(used)
     assert sorted(set(found) - NOT_YET) == [], found
     assert sorted(NOT_YET - set(found)) == [], "parsed in pipeline/config/ now: drop from NOT_YET"
+
+
+def test_the_reader_check_catches_a_config_reading_its_own_table():
+    """A config class reading its table with ``from_table`` (imported, or on a config module)
+    is reported; a shape table's ``FitData.from_table`` is not."""
+    source = (
+        "from pipeline.config import from_table\n"
+        "from pipeline.config import tables\n"
+        "class RecordConfig:\n"
+        "    @classmethod\n"
+        "    def from_table(cls, table): return from_table(cls, table, 'record')\n"
+        "def read(t): return tables.from_table(RecordConfig, t, 'record')\n"
+        "def data(table): return FitData.from_table(table)\n"
+    )
+    assert _readers_used(source) == {"from_table"}
+    assert _readers_used("def data(table): return FitData.from_table(table)\n") == set()
+    assert _readers_used("import pipeline.config.tables as t\nt.from_table(C, {}, 'x')\n") == {
+        "from_table"
+    }
+    assert _readers_used("def f(p): return p.section('record')\n") == {"section"}
 
 
 SHARED = (
@@ -101,7 +138,9 @@ PARSERS = {
     "load_params",
     "load_reference_markers",
     "motor_limits",
+    "realsense_config",
     "record_config",
+    "record_from_table",
     "rig_config",
     "serial_config",
     "settings_from_params",

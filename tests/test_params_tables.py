@@ -16,7 +16,6 @@ from typing import Any
 
 import pytest
 
-from pipeline.cameras.realsense import RealSenseConfig
 from pipeline.cli import run
 from pipeline.config import TABLES, check_keys, from_table, load_params
 from pipeline.config.board import board_config
@@ -27,14 +26,14 @@ from pipeline.config.export import export_config
 from pipeline.config.extract import settings_from_params
 from pipeline.config.fit import config_from_params
 from pipeline.config.params import Params
+from pipeline.config.record import record_from_table
 from pipeline.config.rig import gap_from_params, solver_from_params, spec_from_params
-from pipeline.config.rig_cameras import camera_config
+from pipeline.config.rig_cameras import camera_config, realsense_config
 from pipeline.config.validate import validate_config
 from pipeline.demo.strike import run_strikes
 from pipeline.errors import ConfigError, SoftIKError
 from pipeline.export import export_bundle
 from pipeline.models.fit import FitConfig
-from pipeline.record.config import RecordConfig
 
 KEY, TABLE = "misspelt_key", "misspelt_table"
 
@@ -75,10 +74,10 @@ def _reader_of(tmp: Path) -> dict[str, Any]:
         "cameras.poses": camera_config,
         "cameras.reference_markers": load_reference_markers,
         "cameras.reference_markers.markers": load_reference_markers,
-        "cameras.realsense": lambda p: RealSenseConfig.from_cameras(camera_config(p).table),
+        "cameras.realsense": lambda p: realsense_config(camera_config(p).table),
         "serial": board_config,
         "serial.virtual": board_config,
-        "record": lambda p: RecordConfig.from_table(p["record"]),
+        "record": lambda p: record_from_table(p["record"]),
         "extract": settings_from_params,
         "extract.detect": settings_from_params,
         "extract.markers": settings_from_params,

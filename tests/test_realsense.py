@@ -18,6 +18,7 @@ from realsense_files import virtual_frames, write_recording
 
 from pipeline.cameras.camera import Intrinsics
 from pipeline.cameras.realsense import (
+    RealSenseConfig,
     import_pyrealsense2,
     intrinsics_from_realsense,
     open_realsense_cameras,
@@ -419,8 +420,8 @@ class FakeRealSense:
 def test_two_live_cameras_get_sync_modes_before_their_pipelines_start() -> None:
     """Master then slave sync mode is set before each pipeline starts, devices sorted by serial."""
     rs = FakeRealSense(["222", "111"])
-    table = {"width": W, "height": H, "fps": 30, "realsense": {"serials": [], "sync": True}}
-    cams = open_realsense_cameras(table, 2, rs=rs)
+    config = RealSenseConfig(serials=[], sync=True)
+    cams = open_realsense_cameras(config, (W, H), 30, 2, rs=rs)
     assert [c.serial for c in cams] == ["111", "222"]
     events = [e for e in rs.log if e[0] in ("sync", "start")]
     assert events == [
@@ -435,8 +436,8 @@ def test_two_live_cameras_get_sync_modes_before_their_pipelines_start() -> None:
 def test_missing_serial_lists_connected_devices() -> None:
     """Asking for a serial that is not connected names the connected ones."""
     rs = FakeRealSense(["111"])
-    table = {"width": W, "height": H, "fps": 30, "realsense": {"serials": ["999"]}}
+    config = RealSenseConfig(serials=["999"])
     with pytest.raises(
         CameraError, match=r"no RealSense camera with serial 999; connected: \['111'\]"
     ):
-        open_realsense_cameras(table, 1, rs=rs)
+        open_realsense_cameras(config, (W, H), 30, 1, rs=rs)

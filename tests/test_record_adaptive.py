@@ -11,12 +11,11 @@ from recording_rig import record_and_kill
 from pipeline.cli import run
 from pipeline.config import load_params
 from pipeline.config.params import Params
-from pipeline.config.record import sweep_box
+from pipeline.config.record import record_from_table, sweep_box
 from pipeline.errors import ConfigError
 from pipeline.models.fit import FitData
 from pipeline.record import record
 from pipeline.record.adaptive import cv_errors, place
-from pipeline.record.config import RecordConfig
 from pipeline.record.plan import build_plan, next_plan, round_sizes
 from pipeline.recording import read_metadata
 from pipeline.recording.index import index_recording
@@ -93,7 +92,7 @@ def test_the_plan_grows_round_by_round_then_takes_the_shared_random_samples():
 def test_bad_adaptive_settings_are_refused_naming_the_keys(table, message):
     """A budget below its first batch, no budget, or a first batch on another plan raise ConfigError."""
     with pytest.raises(ConfigError) as e:
-        RecordConfig.from_table(table)
+        record_from_table(table)
     assert message in str(e.value)
 
 

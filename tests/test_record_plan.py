@@ -7,8 +7,8 @@ import pytest
 from scipy.stats import qmc
 
 from pipeline.cli import run
+from pipeline.config.record import record_from_table
 from pipeline.errors import ConfigError
-from pipeline.record.config import RecordConfig
 from pipeline.record.plan import build_plan
 
 LO, HI = np.array([0, -300, 50]), np.array([800, 300, 650])
@@ -56,9 +56,9 @@ def test_validation_samples_are_the_grid_plans_own():
 
 def test_grid_plan_config_records_no_plan_keys():
     """The default grid plan's [record] summary is the one written before Sobol plans existed."""
-    d = RecordConfig.from_table({}).as_dict()
+    d = record_from_table({}).as_dict()
     assert "plan" not in d and "budget" not in d
-    s = RecordConfig.from_table({"plan": "sobol", "budget": 32}).as_dict()
+    s = record_from_table({"plan": "sobol", "budget": 32}).as_dict()
     assert s["plan"] == "sobol" and s["budget"] == 32
 
 
@@ -81,7 +81,7 @@ def test_grid_plan_config_records_no_plan_keys():
 def test_bad_plan_settings_are_refused_naming_the_key(table, message):
     """An unknown plan, a missing or non-positive budget, or a budget on a grid raise ConfigError."""
     with pytest.raises(ConfigError) as e:
-        RecordConfig.from_table(table)
+        record_from_table(table)
     assert message in str(e.value)
 
 
@@ -105,14 +105,14 @@ def test_rounds_on_a_grid_or_sobol_plan_is_refused_unless_it_is_the_default(plan
     """rounds applies to plan = "adaptive" only: another value on a grid or Sobol plan is one
     ConfigError line naming the key, the value and the plan it needs; the default passes."""
     with pytest.raises(ConfigError) as e:
-        RecordConfig.from_table({**plan, "rounds": 3})
+        record_from_table({**plan, "rounds": 3})
     kind = plan.get("plan", "grid")
     assert str(e.value) == (
         f'[record] rounds is used by plan = "adaptive" only, not "{kind}"; '
         'remove rounds = 3 or set plan = "adaptive"'
     )
-    assert RecordConfig.from_table({**plan, "rounds": 2}).rounds == 2  # the declared default
-    assert RecordConfig.from_table({"plan": "adaptive", "budget": 8, "rounds": 3}).rounds == 3
+    assert record_from_table({**plan, "rounds": 2}).rounds == 2  # the declared default
+    assert record_from_table({"plan": "adaptive", "budget": 8, "rounds": 3}).rounds == 3
 
 
 def test_cli_refuses_rounds_on_the_shipped_grid_plan_in_one_line(params_file, tmp_path, capsys):

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.cameras.camera import DISTORTION_MODELS, Intrinsics, RGBDFrame
-from pipeline.config import default, from_table, keys_of
+from pipeline.config import default, keys_of
 from pipeline.errors import CameraError, ConfigError
 
 __all__ = [
@@ -87,11 +87,6 @@ class RealSenseConfig:
             raise ValueError(f"timeout must be positive [s], got {self.timeout!r}")
         if self.serials and self.playback:
             raise ValueError("give serials (live devices) or playback (recordings), not both")
-
-    @classmethod
-    def from_cameras(cls, table: dict[str, Any]) -> RealSenseConfig:
-        """Read ``[cameras.realsense]`` from the ``[cameras]`` table (defaults if absent)."""
-        return from_table(cls, table.get("realsense", {}), "cameras.realsense")
 
 
 REALSENSE_KEYS = keys_of("cameras.realsense")
@@ -385,30 +380,34 @@ class RealSenseCamera:
 
 
 def open_realsense_cameras(
-    table: dict[str, Any], count: int | None, rs: ModuleType | None = None
+    config: RealSenseConfig,
+    size: tuple[int, int],
+    fps: int,
+    count: int | None,
+    rs: ModuleType | None = None,
 ) -> Sequence[RealSenseCamera]:
-    """Open the RealSense cameras (or recordings) of ``[cameras]`` and ``[cameras.realsense]``.
+    """Open the RealSense cameras (or recordings) of ``config``, streaming at ``size`` and ``fps``.
 
     Args:
-        table: The ``[cameras]`` table.
-        count: Number of cameras; None: ``[cameras] count`` for devices, one per recording.
+        config: Which devices or recordings (``[cameras.realsense]``, ``CameraConfig.realsense``).
+        size: Width and height of the colour and depth streams [px] (``[cameras]``).
+        fps: Frame rate of the streams [Hz] (``[cameras] fps``).
+        count: Number of cameras (``[cameras] count`` as given); None: one per recording, or
+            ``[cameras] count``'s default for devices.
         rs: The pyrealsense2 module (default: imported).
 
     Raises:
-        ConfigError: A bad ``[cameras.realsense]`` table, or a ``count`` that is not the number
-            of playback files.
+        ConfigError: A ``count`` that is not the number of playback files.
         CameraError: pyrealsense2 missing, too few devices, a bad recording, or a device failed
             to start.
     """
-    cfg = RealSenseConfig.from_cameras(table)
-    width, height, fps = (
-        int(table.get(k, default("cameras", k))) for k in ("width", "height", "fps")
-    )
-    if cfg.playback:
-        if count is not None and count != len(cfg.playback):
+    width, height = (int(v) for v in size)
+    fps = int(fps)
+    if config.playback:
+        if count is not None and count != len(config.playback):
             raise ConfigError(
-                f"[cameras] count = {count} but [cameras.realsense] playback lists {len(cfg.playback)} "
-                f"file(s), one camera each; remove count or make it {len(cfg.playback)}"
+                f"[cameras] count = {count} but [cameras.realsense] playback lists {len(config.playback)} "
+                f"file(s), one camera each; remove count or make it {len(config.playback)}"
             )
         rs = rs or import_pyrealsense2()
         return _open_all(
@@ -417,22 +416,22 @@ def open_realsense_cameras(
                 width,
                 height,
                 fps,
-                timeout=cfg.timeout,
-                playback=cfg.playback[i],
+                timeout=config.timeout,
+                playback=config.playback[i],
                 rs=rs,
             ),
-            len(cfg.playback),
+            len(config.playback),
         )
-    n = int(count if count is not None else table.get("count", default("cameras", "count")))
+    n = int(count if count is not None else default("cameras", "count"))
     rs = rs or import_pyrealsense2()
-    serials = list(cfg.serials) or sorted(
+    serials = list(config.serials) or sorted(
         d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()
     )
     if len(serials) < n:
         raise CameraError(
             f"[cameras] count = {n} but only {len(serials)} RealSense camera(s) found: {serials}"
         )
-    sync = cfg.sync and n > 1
+    sync = config.sync and n > 1
     return _open_all(
         lambda i: RealSenseCamera(
             serials[i],
@@ -440,7 +439,7 @@ def open_realsense_cameras(
             height,
             fps,
             sync_mode=(SYNC_MASTER if i == 0 else SYNC_SLAVE) if sync else None,
-            timeout=cfg.timeout,
+            timeout=config.timeout,
             rs=rs,
         ),
         n,

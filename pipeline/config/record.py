@@ -13,12 +13,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.config.keys import default
-from pipeline.config.tables import section
+from pipeline.config.tables import from_table, section
 
 if TYPE_CHECKING:
     from pipeline.record.config import RecordConfig
 
-__all__ = ["PARAM_TABLES", "camera_fps", "effective_params", "record_config"]
+__all__ = [
+    "PARAM_TABLES",
+    "camera_fps",
+    "effective_params",
+    "record_config",
+    "record_from_table",
+    "sweep_box",
+]
 
 PARAM_TABLES = ("rig", "cameras", "serial", "record")  # what a recording depends on, and records
 
@@ -41,9 +48,19 @@ def record_config(params: dict[str, Any], **overrides: Any) -> RecordConfig:
     Raises:
         ConfigError: ``[record]`` is missing, or has an unknown key or a bad value.
     """
+    return record_from_table(section(params, "record"), **overrides)
+
+
+def record_from_table(table: dict[str, Any], **overrides: Any) -> RecordConfig:
+    """The :class:`RecordConfig` of the ``[record]`` table, with non-None ``overrides`` (CLI
+    flags) taking precedence.
+
+    Raises:
+        ConfigError: An unknown key or a bad value.
+    """
     from pipeline.record.config import RecordConfig  # the stage's package imports this one
 
-    return RecordConfig.from_table(section(params, "record"), **overrides)
+    return from_table(RecordConfig, table, "record", **overrides)
 
 
 def camera_fps(params: dict[str, Any]) -> float:

@@ -43,6 +43,7 @@ __all__ = [
     "camera_config",
     "camera_count",
     "check_stream",
+    "realsense_config",
 ]
 
 # colour/depth stream sizes and rates of the D400 family (D405, D415, D435) at 8 or 16 bit
@@ -114,6 +115,8 @@ class CameraConfig:
         given: ``[cameras] count`` as given (None when absent: RealSense recordings then open
             one camera per file).
         seed: Noise seed of the virtual cameras.
+        width: Width of every camera's colour and depth images [px].
+        height: Height of every camera's colour and depth images [px].
         fps: Frame rate [Hz] (the record schedule's frame clock).
         min_reference_markers: Reference markers each virtual camera must see.
         poses: The virtual cameras, in camera order (``count`` of them; empty for RealSense).
@@ -124,14 +127,16 @@ class CameraConfig:
         dictionary: The ArUco dictionary of every marker (``[rig.markers] dictionary``).
         realsense: Which RealSense devices or recordings (``[cameras.realsense]``); None for
             the virtual cameras.
-        table_json: The ``[cameras]`` table as given, canonical JSON (what the RealSense
-            driver opens the cameras from).
+        table_json: The ``[cameras]`` table as given, canonical JSON (:attr:`table` is a
+            fresh copy).
     """
 
     backend: str
     count: int
     given: int | None
     seed: int
+    width: int
+    height: int
     fps: float
     min_reference_markers: int
     poses: tuple[VirtualCameraConfig, ...]
@@ -211,6 +216,16 @@ def _poses(cam: dict[str, Any], count: int, cube: CubeGeometry) -> tuple[Virtual
     return tuple(out)
 
 
+def realsense_config(table: dict[str, Any]) -> RealSenseConfig:
+    """The :class:`~pipeline.cameras.realsense.RealSenseConfig` of the ``[cameras]`` table's
+    ``[cameras.realsense]`` (every default when absent).
+
+    Raises:
+        ConfigError: An unknown key, or a bad value (serials and playback both given, ...).
+    """
+    return from_table(RealSenseConfig, table.get("realsense", {}), "cameras.realsense")
+
+
 def camera_config(params: dict[str, Any]) -> CameraConfig:
     """The :class:`CameraConfig` of ``[cameras*]`` (``[rig.cube] side`` and ``[rig.markers]
     dictionary`` for the virtual cube).
@@ -230,16 +245,17 @@ def camera_config(params: dict[str, Any]) -> CameraConfig:
         "count": n,
         "given": given,
         "seed": int(_get(cam, "seed")),
+        "width": int(_get(cam, "width")),
+        "height": int(_get(cam, "height")),
         "fps": float(_get(cam, "fps")),
         "min_reference_markers": int(_get(cam, "min_reference_markers")),
         "dictionary": marker_dictionary(params),
         "table_json": canonical_json(cam),
     }
     if backend == "realsense":
-        check_stream(int(_get(cam, "width")), int(_get(cam, "height")), _get(cam, "fps"))
-        realsense = from_table(RealSenseConfig, cam.get("realsense", {}), "cameras.realsense")
+        check_stream(common["width"], common["height"], _get(cam, "fps"))
         return CameraConfig(
-            realsense=realsense,
+            realsense=realsense_config(cam),
             poses=(),
             noise=None,
             appearance=None,

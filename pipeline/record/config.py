@@ -1,11 +1,13 @@
-"""The ``[record]`` table: what a recording samples and how it stores it."""
+"""The ``[record]`` table: what a recording samples and how it stores it.
+
+:func:`pipeline.config.record.record_from_table` reads the table into a :class:`RecordConfig`.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from typing import Any
 
-from pipeline.config import from_table
 from pipeline.config.keys import default
 from pipeline.errors import ConfigError
 from pipeline.record.plan import PLANS
@@ -135,15 +137,6 @@ class RecordConfig:
         if self.first_batch is not None:
             return int(self.first_batch)
         return -(-int(self.budget or 0) // 2)
-
-    @classmethod
-    def from_table(cls, table: dict[str, Any], **overrides: Any) -> RecordConfig:
-        """Build from ``[record]``, with non-None ``overrides`` (CLI flags) taking precedence.
-
-        Raises:
-            ConfigError: An unknown key or a bad value.
-        """
-        return from_table(cls, table, "record", **overrides)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready fields; a grid plan leaves ``plan`` and ``budget`` out, and only an

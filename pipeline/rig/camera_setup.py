@@ -78,9 +78,11 @@ def load_cameras(
     """
     if config.backend == "virtual":
         return _virtual_cameras(config, int(seed if seed is not None else config.seed), clock)
-    from pipeline.cameras.realsense import open_realsense_cameras
+    from pipeline.cameras.realsense import RealSenseConfig, open_realsense_cameras
 
-    return list(open_realsense_cameras(config.table, config.given))
+    realsense = config.realsense or RealSenseConfig()  # no [cameras.realsense]: every default
+    size = (config.width, config.height)
+    return list(open_realsense_cameras(realsense, size, int(config.fps), config.given))
 
 
 def show_finger(cameras: Sequence[Camera], state: FingerState) -> None:
