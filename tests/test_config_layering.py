@@ -236,3 +236,88 @@ def test_the_layering_check_catches_a_function_taking_the_raw_file():
         ("pipeline/x.py", "quoted", "rig_params"),
     }
     assert calls == {("pipeline/x.py", "spec_from_params")}
+
+
+MUTABLE = {"dict", "Dict", "list", "List", "set", "Set", "MutableMapping", "MutableSequence"}
+"""Annotations of a value that can be changed in place."""
+CONFIGS = {
+    "FitTable",
+    "FingerSpec",
+    "NoiseModel",
+    "Params",
+    "RealityGap",
+    "Selection",
+    "VirtualLine",
+}
+"""Configs whose name does not end in ``Config`` or ``Settings``."""
+
+
+def _is_frozen(node: ast.ClassDef) -> bool:
+    """A ``@dataclass(frozen=True)`` or a NamedTuple."""
+    for d in node.decorator_list:
+        if isinstance(d, ast.Call) and ast.unparse(d.func).endswith("dataclass"):
+            if any(k.arg == "frozen" and ast.unparse(k.value) == "True" for k in d.keywords):
+                return True
+    return any(ast.unparse(b).endswith("NamedTuple") for b in node.bases)
+
+
+def mutable_config_fields(rel: str, source: str) -> set[tuple[str, str, str]]:
+    """The (module, config, field) of a frozen config whose field is annotated as a dict, list
+    or set (or made by ``field(default_factory=dict)``): a frozen config must be read-only
+    through and through."""
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.ClassDef) or not _is_frozen(node):
+            continue
+        if not (node.name.endswith(("Config", "Settings")) or node.name in CONFIGS):
+            continue
+        for stmt in node.body:
+            if not isinstance(stmt, ast.AnnAssign) or not isinstance(stmt.target, ast.Name):
+                continue
+            names = {n.id for n in ast.walk(stmt.annotation) if isinstance(n, ast.Name)}
+            if isinstance(stmt.annotation, ast.Constant):  # "dict[str, Any]"
+                names |= set(str(stmt.annotation.value).replace("[", " ").split())
+            factory = stmt.value is not None and any(
+                k.arg == "default_factory" and ast.unparse(k.value) in MUTABLE
+                for n in ast.walk(stmt.value)
+                if isinstance(n, ast.Call)
+                for k in n.keywords
+            )
+            if names & MUTABLE or factory:
+                found.add((rel, node.name, stmt.target.id))
+    return found
+
+
+def test_frozen_configs_hold_no_dict_list_or_set():
+    """No frozen config (dataclass or NamedTuple) in pipeline/ has a field typed as a dict,
+    list or set: what it carries to record is JSON text or a read-only mapping."""
+    found = set()
+    for path in sorted((REPO / "pipeline").rglob("*.py")):
+        found |= mutable_config_fields(path.relative_to(REPO).as_posix(), path.read_text())
+    assert sorted(found) == []
+
+
+def test_the_frozen_config_check_catches_a_dict_field():
+    """A dict-typed field of a frozen config dataclass or NamedTuple is reported, as is a
+    ``default_factory=dict``; a read-only Mapping field, or a dict in a result, is not."""
+    source = (
+        "@dataclass(frozen=True)\n"
+        "class BoardConfig:\n"
+        "    port: str = ''\n"
+        "    extra: dict[str, Any] = field(default_factory=dict, compare=False)\n"
+        "    more: Any = field(default_factory=list)\n"
+        "class ExtractConfig(NamedTuple):\n"
+        "    params: 'dict[str, Any]'\n"
+        "    recorded: Mapping[str, Any]\n"
+        "@dataclass(frozen=True)\n"
+        "class StudyResult:\n"
+        "    rows: list[dict[str, Any]]\n"
+        "@dataclass\n"
+        "class LooseConfig:\n"
+        "    rows: list[int]\n"
+    )
+    assert mutable_config_fields("pipeline/x.py", source) == {
+        ("pipeline/x.py", "BoardConfig", "extra"),
+        ("pipeline/x.py", "BoardConfig", "more"),
+        ("pipeline/x.py", "ExtractConfig", "params"),
+    }

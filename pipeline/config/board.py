@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline._io import canonical_json
 from pipeline.config.keys import default
 from pipeline.config.tables import check_keys, rig_table, section
 from pipeline.errors import ConfigError
@@ -62,7 +63,10 @@ def serial_config(table: dict[str, Any], min_steps: Any, max_steps: Any) -> Boar
         check_keys(sub, SERIAL_TABLES[name], f"serial.{name}")
     kwargs = {k: v for k, v in table.items() if k in SERIAL_KEYS}
     return BoardConfig(
-        min_steps=np.asarray(min_steps), max_steps=np.asarray(max_steps), extra=extra, **kwargs
+        min_steps=np.asarray(min_steps),
+        max_steps=np.asarray(max_steps),
+        extra_text=canonical_json(extra),
+        **kwargs,
     )
 
 

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import json
 import tomllib
+from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 from pipeline.config.cameras import load_reference_markers
+from pipeline.config.frozen import frozen, thawed
 from pipeline.config.keys import choices, default, keys_of
 from pipeline.config.tables import check_keys, from_table, rig_table, section
 from pipeline.errors import ConfigError
@@ -58,14 +60,22 @@ class ExtractConfig(NamedTuple):
         mode: ``markers`` or ``centerline``.
         batch: Samples per parallel task.
         settings: Everything a task needs besides the recording.
-        params: What the table records (and hashes): ``[extract]`` as given and the rig facts
-            read from the recording (marker sizes, reference markers).
+        recorded: What the table records (and hashes), read-only
+            (:func:`~pipeline.config.frozen.frozen`): ``[extract]`` as given and the rig facts read from the recording (marker sizes by
+            marker id, reference markers); :attr:`params` is a fresh copy. Not JSON text, as
+            :class:`~pipeline.config.fit.FitTable` keeps, since JSON would turn the integer
+            marker ids into strings and sort them as strings (10 before 2).
     """
 
     mode: str
     batch: int
     settings: Settings
-    params: dict[str, Any]
+    recorded: Mapping[str, Any]
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """A fresh copy of :attr:`recorded`: what the table records, as dicts and lists."""
+        return thawed(self.recorded)
 
 
 def recorded_params(index: RecordingIndex) -> dict[str, Any] | None:
@@ -168,4 +178,4 @@ def settings_from_params(
             ],
         },
     }
-    return ExtractConfig(mode, batch, settings, record)
+    return ExtractConfig(mode, batch, settings, frozen(record))

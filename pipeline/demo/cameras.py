@@ -37,7 +37,7 @@ def register_cameras(frames: Sequence[Sequence[RGBDFrame]], params: Params) -> l
     from pipeline.extract.detect import MarkerDetector
     from pipeline.extract.registration import ReferenceViews, register_camera
 
-    _, _, settings, _ = params.extract_config()
+    settings = params.extract_config().settings
     detector = MarkerDetector(settings.detect, settings.dictionary)
     ref_ids = frozenset(m.id for m in settings.references)
     poses = []

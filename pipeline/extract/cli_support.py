@@ -30,7 +30,7 @@ def run_from_params(
     if mode is not None:
         params = params.replace("extract", mode=mode)
     index = index_recording(recording)
-    mode_, batch, settings, record = params.extract_config(index)
+    config = params.extract_config(index)
     compute = params.compute_config(scheduler)
     n_workers = compute.workers if workers is None else workers
     cluster = compute.cluster
@@ -39,11 +39,11 @@ def run_from_params(
         return run_extract(
             recording,
             out,
-            settings,
-            record,
-            mode=mode_,
+            config.settings,
+            config.params,
+            mode=config.mode,
             workers=n_workers,
-            batch=batch,
+            batch=config.batch,
             index=index,
             progress=progress,
             cluster=cluster,

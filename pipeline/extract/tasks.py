@@ -8,12 +8,14 @@ sees the file, in any order; the stage puts their results back in sample order.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 
 from pipeline.cameras.marker import MarkerPose
+from pipeline.config.frozen import frozen
 from pipeline.config.keys import default
 from pipeline.errors import ExtractError
 from pipeline.extract.body import Body, image_roi
@@ -39,7 +41,8 @@ class Settings:
     """Everything a task needs besides the recording.
 
     Attributes:
-        finger_sizes: Side [m] of each robot marker, by id (the ids of the shape vector).
+        finger_sizes: Side [m] of each robot marker, by id (the ids of the shape vector);
+            kept read-only (a :class:`~pipeline.config.frozen.ReadOnlyDict`).
         references: The cube's reference markers (cube-frame poses, known from its build).
         dictionary: The ArUco dictionary of every marker (``[rig.markers] dictionary``).
         detect: Marker detection settings.
@@ -52,7 +55,7 @@ class Settings:
         body: The robot's base, radius and colour and the cube's extent (``centerline`` mode).
     """
 
-    finger_sizes: dict[int, float]
+    finger_sizes: Mapping[int, float]
     references: tuple[MarkerPose, ...]
     dictionary: str = default("rig.markers", "dictionary")
     detect: DetectConfig = field(default_factory=DetectConfig)
@@ -63,6 +66,9 @@ class Settings:
     layout: Layout = field(default_factory=Layout)
     centerline: CenterlineConfig = field(default_factory=CenterlineConfig)
     body: Body | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "finger_sizes", frozen(self.finger_sizes))
 
     @property
     def marker_ids(self) -> list[int]:

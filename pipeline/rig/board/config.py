@@ -6,6 +6,7 @@ rest (protocol, port, timing, retries, motion settings) is the serial line's.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,6 +69,8 @@ class BoardConfig:
         ready_timeout: How long to wait for the board after opening the port (it resets) [s].
         move_timeout: How long a move may take before the board counts as dead [s].
         poll_interval: Pause between ``state`` polls while the motors move [s].
+        extra_text: The backends' sub-tables of ``[serial]`` (:data:`SERIAL_TABLES`, such as
+            ``[serial.virtual]``) as given, canonical JSON; :attr:`extra` is a fresh copy.
     """
 
     min_steps: np.ndarray
@@ -85,7 +88,7 @@ class BoardConfig:
     ready_timeout: float = default("serial", "ready_timeout")
     move_timeout: float = default("serial", "move_timeout")
     poll_interval: float = default("serial", "poll_interval")
-    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+    extra_text: str = field(default="{}", compare=False)
 
     def __post_init__(self) -> None:
         n = np.asarray(self.min_steps).size
@@ -154,6 +157,11 @@ class BoardConfig:
                 f"[serial] cube_firmware {self.cube_firmware!r} drives {need} motors, the rig has {n}; "
                 "use '2M' for one or two motors and '3M' or '3M_path' for three"
             )
+
+    @property
+    def extra(self) -> dict[str, Any]:
+        """A fresh copy of the backends' sub-tables of ``[serial]``, by name."""
+        return json.loads(self.extra_text)
 
     @property
     def n_motors(self) -> int:
