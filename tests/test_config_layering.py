@@ -130,7 +130,6 @@ PARSERS = {
     "cluster_from_params",
     "compute_config",
     "config_from_params",
-    "effective_params",
     "evaluate_config",
     "export_config",
     "gap_config",
@@ -321,3 +320,71 @@ def test_the_frozen_config_check_catches_a_dict_field():
         ("pipeline/x.py", "BoardConfig", "more"),
         ("pipeline/x.py", "ExtractConfig", "params"),
     }
+
+
+TABLE_CALLS = {"table", "tables"}
+""":class:`~pipeline.config.Params` methods that hand out raw tables (to record or hash)."""
+
+
+def _is_table_call(node: ast.AST) -> bool:
+    f = node.func if isinstance(node, ast.Call) else None
+    return isinstance(f, ast.Attribute) and f.attr in TABLE_CALLS
+
+
+def _raw(node: ast.AST, names: set[str]) -> bool:
+    """A raw table: a ``.table()``/``.tables()`` call, or a name one was assigned to."""
+    return _is_table_call(node) or (isinstance(node, ast.Name) and node.id in names)
+
+
+def raw_table_reads(rel: str, source: str) -> set[tuple[str, int]]:
+    """The (module, line) where a raw table from ``Params.table()`` / ``tables()`` is read:
+    subscripted or asked ``.get``/``.pop``/``.setdefault``/``.items``, directly or through a
+    name it was assigned to. Handing the table on whole (to record it, to hash it) is not."""
+    found = set()
+    for fn in ast.walk(ast.parse(source)):
+        if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef | ast.Module):
+            continue
+        names = {
+            t.id
+            for node in ast.walk(fn)
+            if isinstance(node, ast.Assign) and _is_table_call(node.value)
+            for t in node.targets
+            if isinstance(t, ast.Name)
+        }
+
+        for node in ast.walk(fn):
+            if isinstance(node, ast.Subscript) and _raw(node.value, names):
+                found.add((rel, node.lineno))
+            elif (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr in {"get", "pop", "setdefault", "items", "keys", "values"}
+                and _raw(node.func.value, names)
+            ):
+                found.add((rel, node.lineno))
+    return found
+
+
+def test_below_the_edge_no_raw_table_is_read_key_by_key():
+    """Outside pipeline/config/ and pipeline/cli/ a table from Params.table() or tables() is
+    only handed on whole (recorded, hashed), never read key by key: its reader is in
+    pipeline/config/."""
+    found = set()
+    for path in sorted((REPO / "pipeline").rglob("*.py")):
+        rel = path.relative_to(REPO).as_posix()
+        if not rel.startswith(EDGES):
+            found |= raw_table_reads(rel, path.read_text())
+    assert sorted(found) == []
+
+
+def test_the_raw_table_check_catches_a_key_read_below_the_edge():
+    """A key read from Params.table() (directly or through a name) is reported, as the gap
+    report's [rig.instance] and the recorder's [serial] were; hashing a table is not."""
+    source = (
+        "def report(params):\n"
+        "    x = {k: params.table('rig.instance')[k] for k in ('seed',)}\n"
+        "    content = params.tables()\n"
+        "    content.get('serial', {}).pop('port', None)\n"
+        "    return params_hash(params.table('rig')), x\n"
+    )
+    assert raw_table_reads("pipeline/x.py", source) == {("pipeline/x.py", 2), ("pipeline/x.py", 4)}

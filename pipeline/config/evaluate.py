@@ -18,7 +18,14 @@ if TYPE_CHECKING:
     from pipeline.config.params import Params
     from pipeline.evaluate.gap import GapConfig
 
-__all__ = ["INSTANCE_SPREADS", "EvaluateConfig", "evaluate_config", "gap_config", "scaled_instance"]
+__all__ = [
+    "INSTANCE_SPREADS",
+    "EvaluateConfig",
+    "evaluate_config",
+    "gap_config",
+    "gap_instance",
+    "scaled_instance",
+]
 
 INSTANCE_SPREADS = (
     "stiffness_spread",
@@ -97,6 +104,20 @@ def gap_config(table: dict[str, Any]) -> GapConfig:
     from pipeline.evaluate.gap import GapConfig  # the sweep's module imports this one
 
     return from_table(GapConfig, table, "evaluate.gap")
+
+
+def gap_instance(params: Params) -> dict[str, Any]:
+    """What the reality-gap report records of the unscaled ``[rig.instance]``: its seed, the
+    :data:`INSTANCE_SPREADS` half-ranges and the slack, as given (declared defaults for
+    absent keys).
+
+    Raises:
+        ConfigError: A bad ``[rig.*]`` table (a required key of ``[rig.instance]`` missing, ...).
+    """
+    params.rig  # noqa: B018  (parsed and checked first: a missing required key is one line)
+    table = params.table("rig.instance")
+    keys = ("seed", *INSTANCE_SPREADS, "slack")
+    return {k: table[k] if k in table else default("rig.instance", k) for k in keys}
 
 
 def scaled_instance(params: Params, scale: float, cfg: GapConfig) -> Params:

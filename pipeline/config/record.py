@@ -6,40 +6,63 @@ applied), and its spec hash is theirs: a recording of other parameters is never 
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline.config.keys import default
 from pipeline.config.tables import from_table, section
 
 if TYPE_CHECKING:
+    from pipeline.config.params import Params
     from pipeline.record.config import RecordConfig
 
 __all__ = [
     "PARAM_TABLES",
-    "camera_fps",
-    "effective_params",
+    "VOLATILE_SERIAL",
     "record_config",
     "record_from_table",
+    "spec_params",
     "sweep_box",
 ]
 
 PARAM_TABLES = ("rig", "cameras", "serial", "record")  # what a recording depends on, and records
 
 
-def effective_params(params: dict[str, Any], cameras: int | None) -> dict[str, Any]:
-    """The tables a recording depends on, with ``--cameras`` applied to ``[cameras] count``.
+VOLATILE_SERIAL = (
+    "port",
+    "timeout",
+    "retries",
+    "ready_timeout",
+    "move_timeout",
+    "poll_interval",
+    "boot_wait",
+    "virtual",
+)
+"""Keys (and the sub-table) of ``[serial]`` that say how the line is driven, not what is
+recorded: a recording's spec hash leaves them out, so another port or timeout resumes it."""
 
-    Raises:
-        ConfigError: ``--cameras`` is given and ``[cameras]`` is missing.
+
+def spec_params(tables: Params, baud: int, extract: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The parameters a recording's spec hash covers (and its manifest holds).
+
+    Args:
+        tables: The tables the recording stores (:data:`PARAM_TABLES`, ``--cameras`` applied).
+        baud: The line speed the board runs at [bit/s] (``[serial] baud``, or the protocol's
+            when not given), recorded in ``[serial]``.
+        extract: ``[extract]`` as given, when it decides where samples go (an adaptive plan).
+
+    Returns:
+        A fresh copy of ``tables`` with ``extract``, ``[serial] baud`` set and the
+        :data:`VOLATILE_SERIAL` keys left out.
     """
-    eff = {k: copy.deepcopy(params[k]) for k in PARAM_TABLES if k in params}
-    if cameras is not None:
-        section(eff, "cameras")["count"] = int(cameras)
-    return eff
+    content = tables.tables()
+    if extract is not None:
+        content["extract"] = extract
+    content.setdefault("serial", {})["baud"] = baud
+    for volatile in VOLATILE_SERIAL:
+        content.get("serial", {}).pop(volatile, None)
+    return content
 
 
 def record_config(params: dict[str, Any], **overrides: Any) -> RecordConfig:
@@ -61,15 +84,6 @@ def record_from_table(table: dict[str, Any], **overrides: Any) -> RecordConfig:
     from pipeline.record.config import RecordConfig  # the stage's package imports this one
 
     return from_table(RecordConfig, table, "record", **overrides)
-
-
-def camera_fps(params: dict[str, Any]) -> float:
-    """The cameras' frame rate ``[cameras] fps`` [Hz] (the record schedule's frame clock).
-
-    Raises:
-        ConfigError: ``[cameras]`` is missing.
-    """
-    return float(section(params, "cameras").get("fps", default("cameras", "fps")))
 
 
 def sweep_box(

@@ -38,7 +38,7 @@ from pipeline._io import canonical_json
 from pipeline._progress import progress_bar
 from pipeline.compute import map_tasks, resolve_workers
 from pipeline.config import params_hash
-from pipeline.config.evaluate import INSTANCE_SPREADS, scaled_instance
+from pipeline.config.evaluate import INSTANCE_SPREADS, gap_instance, scaled_instance
 from pipeline.config.keys import default
 from pipeline.config.params import Params
 from pipeline.config.record import PARAM_TABLES
@@ -229,9 +229,7 @@ def reality_gap(
         "schema": "softik.reality_gap",
         "schema_version": 1,
         "config": cfg.to_json(),
-        "instance": {
-            k: params.table("rig.instance")[k] for k in ("seed", *INSTANCE_SPREADS, "slack")
-        },
+        "instance": gap_instance(params),
         "rows": rows,
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -28,7 +28,7 @@ from pipeline._io import atomic_write_text, canonical_json
 from pipeline._progress import progress_bar
 from pipeline.config import params_hash
 from pipeline.config.params import Params
-from pipeline.config.record import PARAM_TABLES, sweep_box
+from pipeline.config.record import PARAM_TABLES, spec_params, sweep_box
 from pipeline.errors import OutputError, RecordingError, SoftIKError
 from pipeline.outputs import claim, os_error_line
 from pipeline.record.config import RecordConfig
@@ -211,24 +211,9 @@ def record(
     first = cfg.first_batch_size if adaptive else None
     plan = build_plan(lo, hi, cfg.grid, cfg.random, cfg.plan_seed, cfg.plan, cfg.budget, first)
     plan.check_limits(board.min_steps, board.max_steps)
-    content_params = eff.tables()
-    if adaptive:  # what decides the placements is part of what the recording depends on
-        content_params["extract"] = params.table("extract")
+    extract = params.table("extract") if adaptive else None  # it decides the placements
+    content_params = spec_params(eff, board.baud, extract)
     n_cams = eff.cameras.count
-    content_params.setdefault("serial", {})["baud"] = board.baud  # the protocol's when not given
-    for volatile in (
-        "port",
-        "timeout",
-        "retries",
-        "ready_timeout",
-        "move_timeout",
-        "poll_interval",
-        "boot_wait",
-        "virtual",
-    ):
-        content_params.get("serial", {}).pop(
-            volatile, None
-        )  # how the line is driven, not what is recorded
     manifest: dict[str, Any] = {
         "layout_version": layout.LAYOUT_VERSION,
         "params": content_params,
