@@ -78,6 +78,17 @@ def test_a_gap_scale_is_a_new_params_whose_tables_record_the_scaled_instance(par
     assert params.table("rig.instance") == inst  # the original is untouched
 
 
+def test_a_gap_scale_of_parameters_made_in_code_without_a_spread_is_one_error_line(params_file):
+    """scaled_instance on a Params.of lacking a required [rig.instance] half-range raises the
+    ConfigError naming the key, not a KeyError."""
+    tables = load_params(params_file)
+    del tables["rig"]["instance"]["offset_spread"]
+    params = Params.of(tables)
+    with pytest.raises(ConfigError, match="offset_spread") as e:
+        scaled_instance(params, 2.0, params.gap)
+    assert "\n" not in str(e.value)
+
+
 def test_the_example_in_docs_params_runs():
     """The code block of docs/params.md's 'From code' runs as written, from the checkout."""
     text = (REPO / "docs" / "params.md").read_text(encoding="utf-8")

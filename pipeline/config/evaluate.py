@@ -125,13 +125,17 @@ def scaled_instance(params: Params, scale: float, cfg: GapConfig) -> Params:
     ``[rig.instance]`` times ``scale``, the sweep's plan (``[record] grid``, ``random``) and
     ``[evaluate] targets``, and no ``[evaluate.gap]``. Every table a stage records is that of
     the new object, so each scale's artifacts record the instance they were made for.
+
+    Raises:
+        ConfigError: A bad ``[rig.*]`` table (as :func:`gap_instance`).
     """
     from pipeline.config.params import Params
 
+    given = gap_instance(params)  # checked first: a bad [rig.*] table is one line
     tables = params.tables()
-    instance = tables["rig"]["instance"]
+    instance = tables.setdefault("rig", {}).setdefault("instance", {})
     for key in INSTANCE_SPREADS:
-        instance[key] = float(instance[key]) * scale
+        instance[key] = float(given[key]) * scale
     tables["record"] = {**tables.get("record", {}), "grid": cfg.grid, "random": cfg.random}
     tables["evaluate"] = {k: v for k, v in tables.get("evaluate", {}).items() if k != "gap"}
     tables["evaluate"]["targets"] = cfg.targets
