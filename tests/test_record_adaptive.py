@@ -143,13 +143,34 @@ def _adaptive_params(params_file: Path) -> dict:
     return p
 
 
+@pytest.fixture(scope="module")
+def whole_adaptive(params_file, tmp_path_factory):
+    """One uninterrupted adaptive recording of ADAPTIVE (11 samples), recorded with its
+    progress bars, and what they drew on stderr."""
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    out = tmp_path_factory.mktemp("adaptive") / "whole.mcap"
+    with contextlib.redirect_stderr(err):
+        whole = record(Params.of(_adaptive_params(params_file)), out, cameras=2, quiet=False)
+    return whole, err.getvalue()
+
+
+def test_an_adaptive_recording_shows_its_placement_between_rounds(whole_adaptive):
+    """Between rounds the bar shows 'placing' as the 7 samples so far are extracted, then the
+    recording goes on to all 11."""
+    _, err = whole_adaptive
+    assert "placing" in err and "7/7" in err and "11/11" in err
+
+
 def test_adaptive_recording_killed_inside_a_round_resumes_to_the_uninterrupted_file(
-    params_file, tmp_path
+    params_file, tmp_path, whole_adaptive
 ):
     """SIGKILL after the first placed sample; the resumed run re-derives the placement from the
     segments' camera data and ends byte-identical to an uninterrupted recording."""
     params = _adaptive_params(params_file)
-    whole = record(Params.of(params), tmp_path / "whole.mcap", cameras=2, quiet=True)
+    whole = whole_adaptive[0]
     assert whole.samples == 11 and whole.recorded == 11
     meta = read_metadata(whole.out)["plan"]
     assert meta["kind"] == "adaptive" and meta["first_batch"] == 7 and meta["budget"] == 10

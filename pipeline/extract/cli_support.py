@@ -23,10 +23,12 @@ def run_from_params(
     workers: int | None = None,
     scheduler: str | None = None,
     quiet: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> ExtractSummary:
     """Run the stage with settings from ``params`` (``mode``, ``workers`` and ``scheduler``
     override them; a scheduler, from here or ``[compute] scheduler``, runs it on that Dask
-    cluster)."""
+    cluster). ``progress`` (samples done, total): a caller's own bar, drawn instead of this
+    stage's (``record`` extracting an adaptive plan's samples between rounds)."""
     if mode is not None:
         params = params.replace("extract", mode=mode)
     index = index_recording(recording)
@@ -49,6 +51,8 @@ def run_from_params(
             cluster=cluster,
         )
 
+    if progress is not None:
+        return go(progress)
     from pipeline._progress import progress_bar
 
     label = "extract" if cluster is None else f"extract on {cluster.address}"

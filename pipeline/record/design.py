@@ -12,6 +12,7 @@ a resumed run finds the same shapes, and the same placement, as the run it resum
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,8 +36,11 @@ def design_data(
     channels: Channels,
     metadata: dict[str, dict[str, str]],
     params: Params,
+    progress: Callable[[int, int], None] | None = None,
 ) -> FitData:
     """Merge and extract samples 0..samples-1; their design rows as training data.
+
+    ``progress`` is called with (samples extracted, samples) as extraction goes.
 
     Raises:
         ExtractError: Nothing could be extracted, or a camera could not be registered.
@@ -46,7 +50,7 @@ def design_data(
 
     interim, table_path = parts.folder / "design.mcap", parts.folder / "design.parquet"
     merge(parts, samples, channels, metadata, 64 << 20, into=interim)
-    run_from_params(interim, table_path, params, quiet=True)
+    run_from_params(interim, table_path, params, quiet=True, progress=progress)
     table = read_table(table_path)
     return FitData.from_table(table.subset(np.asarray(table.split) == "grid"))
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from pipeline._io import atomic_write_text, canonical_json
-from pipeline._progress import progress_bar
+from pipeline._progress import Bar, progress_bar
 from pipeline.config import params_hash
 from pipeline.config.params import Params
 from pipeline.config.record import PARAM_TABLES, spec_params, sweep_box
@@ -326,7 +326,7 @@ def _record(
                         advance()
                     final, plan = (
                         plan,
-                        _grown(plan, grow, parts, channels, manifest, rig_desc, params, done),
+                        _grown(plan, grow, parts, channels, manifest, rig_desc, params, done, bar),
                     )
             finally:
                 if rig is not None:
@@ -377,8 +377,11 @@ def _grown(
     rig_desc: dict[str, Any] | None,
     params: Params,
     done: set[int],
+    bar: Bar,
 ) -> Plan | None:
     """The plan's next step (None: complete), checked against segments already recorded for it.
+    The camera data of the samples so far are extracted for the placement under a ``placing``
+    task of ``bar``.
 
     Raises:
         RecordingError: A resumed segment was recorded at other positions than the plan now
@@ -389,7 +392,12 @@ def _grown(
     from pipeline.record.design import design_data, recorded_alpha
 
     metadata = _metadata(manifest, rig_desc or {})
-    nxt = grow(plan, lambda n: design_data(parts, n, channels, metadata, params))
+    nxt = grow(
+        plan,
+        lambda n: design_data(
+            parts, n, channels, metadata, params, progress=bar.counter("placing", n)
+        ),
+    )
     if nxt is None:
         return None
     for k in range(len(plan), len(nxt)):
