@@ -7,8 +7,9 @@ tree models: ``softik validate``'s 5-fold study over the default region counts, 
 samples and to the spline, its best configuration by mean forward error refitted on every
 sample. That model's forward error is then measured against **simulator truth** on the same
 held-out samples for every plan: the plans' own ``random`` validation samples of
-``plan_seed`` (uniform whole steps over the motor box), ``--held-out`` of them. Truth is used
-for this evaluation only; extract, fit and the adaptive placement never see it.
+``plan_seed`` (uniform whole steps over the box the plans sweep: from home up to the motor
+limits), ``--held-out`` of them, the truth counted from where each recording homed the motors.
+Truth is used for this evaluation only; extract, fit and the adaptive placement never see it.
 
 Robots: ``two``, the default rig (P = 2); ``three``, the default rig with three tendons at
 120° (5 mm from the centreline), motor limits [0, 800] each, and four cameras.
@@ -31,13 +32,14 @@ import numpy as np
 
 from pipeline.config import load_params
 from pipeline.config.params import Params
+from pipeline.config.record import sweep_box
 from pipeline.evaluate.targets import shape_vector
 from pipeline.extract.cli_support import run_from_params
 from pipeline.models.fit import FitConfig, FitData, fit_model
 from pipeline.record import record
 from pipeline.record.plan import random_points
 from pipeline.rig.finger import load_finger
-from pipeline.table import read_table
+from pipeline.table import ShapeTable, read_table
 from pipeline.validate.metrics import prediction_errors
 from pipeline.validate.study import StudyConfig, run_study
 
@@ -63,14 +65,22 @@ def robot_params(robot: str, base: str) -> dict:
     return p
 
 
-def held_out(params: dict, n: int) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """The plans' own random samples [steps] (n, P), their true shapes [m] (n, 3M), marker ids."""
-    finger = load_finger(Params.of(params).rig)
-    lo = np.asarray(finger.motors.min_steps, np.int64)
-    hi = np.asarray(finger.motors.max_steps, np.int64)
-    alpha = random_points(lo, hi, n, int(params["record"].get("plan_seed", 0)))
+def held_out(params: dict, n: int) -> np.ndarray:
+    """The plans' own random samples [steps] (n, P): uniform whole steps over the box the plans
+    sweep (from home up to the motor limits, as ``record`` samples it)."""
+    ps = Params.of(params)
+    cfg, board = ps.record_config(), ps.board
+    lo, hi = sweep_box(board.min_steps, board.max_steps, cfg.sweep_min, cfg.sweep_max, cfg.home)
+    return random_points(np.asarray(lo), np.asarray(hi), n, cfg.plan_seed)
+
+
+def truth_at(params: dict, table: ShapeTable, alpha: np.ndarray) -> np.ndarray:
+    """The true shapes [m] (n, 3M) at ``alpha`` [steps] of the robot ``table`` was recorded on,
+    its commands counted from where that recording homed the motors."""
+    home = ((table.metadata.get("source") or {}).get("home") or {}).get("offsets")
+    finger = load_finger(Params.of(params).rig, home=home)
     ids = list(finger.spec.markers.ids)
-    return alpha, np.stack([shape_vector(finger.solve(a), ids) for a in alpha]), ids
+    return np.stack([shape_vector(finger.solve(a), ids) for a in alpha])
 
 
 def exported_model(data: FitData):  # noqa: ANN201
@@ -93,8 +103,9 @@ def exported_model(data: FitData):  # noqa: ANN201
     return fit_model(data, fit), f"{target} R={regions}"
 
 
-def measure(params: dict, plan: dict, folder: Path, name: str, truth: tuple) -> dict:
-    """Record and extract one plan; the exported model's forward error on the held-out truth."""
+def measure(params: dict, plan: dict, folder: Path, name: str, truth: np.ndarray) -> dict:
+    """Record and extract one plan; the exported model's forward error at the held-out
+    samples ``truth`` [steps] (n, P), against the simulator's shapes there."""
     p = copy.deepcopy(params)
     for key in ("plan", "grid", "budget", "first_batch", "rounds"):  # the params file's own plan
         p["record"].pop(key, None)
@@ -106,8 +117,7 @@ def measure(params: dict, plan: dict, folder: Path, name: str, truth: tuple) -> 
     run_from_params(out, table_path, Params.of(p), quiet=True)
     table = read_table(table_path)
     model, pick = exported_model(FitData.from_table(table))
-    alpha, shapes, _ = truth
-    mean, p95 = prediction_errors(model.predict(alpha.astype(float)), shapes)
+    mean, p95 = prediction_errors(model.predict(truth.astype(float)), truth_at(p, table, truth))
     return {
         "samples": r.samples,
         "mean": mean,
@@ -158,7 +168,7 @@ def main() -> None:
     for robot in robots:
         params = robot_params(robot, args.params)
         truth = held_out(params, args.held_out)
-        p = truth[0].shape[1]
+        p = truth.shape[1]
         results[robot] = []
         for budget in args.budgets or BUDGETS[robot]:
             levels = round(budget ** (1.0 / p))
