@@ -61,6 +61,16 @@ def finger_shape(alpha: np.ndarray, p: int) -> np.ndarray:
     return np.stack(out, axis=-1)
 
 
+def finger_data(p: int, rng: np.random.Generator, count: int = 1500):  # noqa: ANN201
+    """``count`` samples of :func:`finger_shape` at uniform random α over [0, 1000]ᴾ steps
+    (drawn from ``rng``), as the FitData a fit takes (3 markers)."""
+    from pipeline.models.fit import FitData
+
+    alpha = rng.uniform(0.0, 1000.0, (count, p))
+    shapes = finger_shape(alpha, p)
+    return FitData(alpha, shapes, shapes[0], np.zeros(p), np.full(p, 1000.0), np.arange(3))
+
+
 def smooth_regions(p: int, r: int = 8, count: int = 1500, seed: int = 0) -> dict[str, np.ndarray]:
     """A grid of R box regions over [0, 1000]ᴾ steps, each the finger linearised at its centre.
 

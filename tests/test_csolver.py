@@ -429,13 +429,10 @@ GRIDS = {4: (2, 1, 2, 2), 5: (2, 1, 2, 1, 2), 6: (2, 1, 2, 1, 1, 2), 8: (2, 1, 1
 @pytest.mark.parametrize("p", [1, 4, 5, 6, 8])
 def test_c_solver_answers_as_numpy_for_one_to_eight_motors(tmp_path, cache, p):
     """With P = 1 (tree) and P = 4, 5, 6, 8 (grid, face enumeration; 8 is the most the C export takes) the C solver gives numpy's objectives and, where unique, its α."""
-    from pipeline.models.fit import FitData
-    from tests.problems import finger_shape
+    from tests.problems import finger_data
 
     rng = np.random.default_rng(p)
-    alpha = rng.uniform(0.0, 1000.0, (1500, p))
-    shapes = finger_shape(alpha, p)
-    data = FitData(alpha, shapes, shapes[0], np.zeros(p), np.full(p, 1000.0), np.arange(3))
+    data = finger_data(p, rng)
     cfg = (
         FitConfig(order=1, partition="tree", regions=5)
         if p == 1

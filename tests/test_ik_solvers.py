@@ -354,13 +354,11 @@ def test_active_set_is_exact_on_nearly_redundant_motors(p):
     """Beyond P = 5 (the active-set path), regions of a finger with more motors than effects
     (κ(H) > 10⁶) give an optimum: no region's BVLS value is lower, and the KKT conditions hold
     at the answer (BVLS itself stops short on some of these goals), single goals and batches alike."""
-    from pipeline.models.fit import FitConfig, FitData, fit_model
-    from tests.problems import finger_shape
+    from pipeline.models.fit import FitConfig, fit_model
+    from tests.problems import finger_data
 
     rng = np.random.default_rng(p)
-    alpha = rng.uniform(0.0, 1000.0, (1500, p))
-    shapes = finger_shape(alpha, p)
-    data = FitData(alpha, shapes, shapes[0], np.zeros(p), np.full(p, 1000.0), np.arange(3))
+    data = finger_data(p, rng)
     model = fit_model(data, FitConfig(order=1, partition="grid", grid_shape=(2,) + (1,) * (p - 1)))
     J, c = model.first_order_terms()
     lo, hi = model.partition.boxes[:, :, 0], model.partition.boxes[:, :, 1]

@@ -228,11 +228,11 @@ def summarise(
     peer_configs = _peer_summaries(peers)
     best_peer = min(peer_configs, key=lambda c: c["mean"]["forward_mean_mm"], default=None)
     local = [c for c in complete if c["order"] == 1 and c["regions"] > 1]
+    whole = [c for c in singles if c["folds"] == folds]
     overtaking = []
-    for order in sorted({c["order"] for c in singles if c["folds"] == folds}):
+    for order in sorted({c["order"] for c in whole}):
         glob = min(
-            (c for c in singles if c["order"] == order and c["folds"] == folds),
-            key=lambda c: score(c, "ik_alpha_error"),
+            (c for c in whole if c["order"] == order), key=lambda c: score(c, "ik_alpha_error")
         )
         below = [c for c in local if c["mean"]["ik_alpha_error"] < glob["mean"]["ik_alpha_error"]]
         first = min(below, key=lambda c: (c["regions"], score(c, "ik_alpha_error")), default=None)
